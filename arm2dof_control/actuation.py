@@ -1,0 +1,58 @@
+"""Joint torque <-> motor current through a harmonic drive (shared by controller and sim).
+
+Joint torque ``tau = ratio * efficiency * kt * i`` (efficiency applied as a constant factor
+in both directions: our assumption). Defaults: maxon EC45 flat 70 W datasheet (kt) and our
+assumptions for the harmonic drive (ratio 100:1, efficiency 0.75) and the current limit;
+see docs/parameters.md for the source of each.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+class ActuationError(ValueError):
+    """Drive constants are invalid."""
+
+
+@dataclass(frozen=True)
+class DriveConstants:
+    """Constants for the torque -> current conversion of one joint's drive train.
+
+    ``torque_constant`` in N m/A (EC45 flat 70 W: 36.9 mNm/A), ``gear_ratio`` motor turns
+    per joint turn, ``efficiency`` in (0, 1], ``current_limit`` in A (the drive's limit).
+    """
+
+    torque_constant: float = 0.0369
+    gear_ratio: float = 100.0
+    efficiency: float = 0.75
+    current_limit: float = 5.0
+
+    def __post_init__(self) -> None:
+        for name in ("torque_constant", "gear_ratio", "current_limit"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ActuationError(f"{name} must be finite and > 0, got {value!r}")
+        if not (math.isfinite(self.efficiency) and 0.0 < self.efficiency <= 1.0):
+            raise ActuationError(f"efficiency must be in (0, 1], got {self.efficiency!r}")
+
+    @property
+    def torque_per_amp(self) -> float:
+        """Joint torque per amp of motor current, N m/A."""
+        return self.gear_ratio * self.efficiency * self.torque_constant
+
+    @property
+    def max_torque(self) -> float:
+        """Joint torque at the current limit, N m."""
+        return self.torque_per_amp * self.current_limit
+
+    def current_for(self, tau: float) -> float:
+        """Motor current (A) for joint torque ``tau`` (N m), clipped to the current limit."""
+        i = tau / self.torque_per_amp
+        lim = self.current_limit
+        return lim if i > lim else (-lim if i < -lim else i)
+
+    def torque_for(self, current: float) -> float:
+        """Joint torque (N m) produced by motor current ``current`` (A)."""
+        return current * self.torque_per_amp

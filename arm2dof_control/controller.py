@@ -1,0 +1,218 @@
+"""The controller core: law + reference + limits + bumpless switching, no ROS.
+
+The controller node and the offline engine both drive this class, so a lockstep ROS run
+and an offline run of the same scenario compute bit-identical commands.
+
+Bumpless switching (law or gains changed mid-run, see docs/switching.md): at the switch
+step both the old and the new law are evaluated on the same sample; the difference of their
+*continuous* torques (everything but the switching terms ``M (u_r + u_h)``) becomes an
+offset added to the new law's torque and decays as ``exp(-(t - t_s)/bumpless_tau)``.
+Hence at the switch step ``tau_new - tau_old = M(q) (u_r,new + u_h,new - u_r,old - u_h,old)``
+exactly (before limits): the torque moves by no more than the laws' own switching terms.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+from arm2dof_control.actuation import DriveConstants
+from arm2dof_control.laws import (
+    LAW_IDS,
+    LawConfig,
+    LawOutput,
+    Pair,
+    RefSample,
+    SlidingModeLaw,
+    make_law,
+)
+from arm2dof_control.model import gravity_terms, mass_matrix_terms
+from arm2dof_control.reference import Reference, Sine
+
+
+class InputRejected(ValueError):
+    """A joint-state sample was rejected (non-finite, wrong size, time not increasing)."""
+
+
+#: Labels of the ``~/state`` Float64MultiArray, in order (also in the message's layout).
+STATE_LABELS: tuple[str, ...] = (
+    "e1", "e2", "ed1", "ed2", "sigma1", "sigma2",
+    "u_eq1", "u_eq2", "u_r1", "u_r2", "u_h1", "u_h2", "U1", "U2",
+    "tau_raw1", "tau_raw2", "tau1", "tau2", "bumpless1", "bumpless2",
+    "qdd_d1", "qdd_d2", "law_id", "switch_count", "t",
+)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """A plain snapshot of everything the controller core reads.
+
+    ``bumpless_tau`` (s): decay time of the switching offset; 0 disables bumpless transfer.
+    ``drives``: per-joint constants for tau -> current (and the current limit).
+    """
+
+    law: LawConfig = field(default_factory=LawConfig)
+    reference: Reference = field(default_factory=Sine)
+    drives: tuple[DriveConstants, DriveConstants] = (DriveConstants(), DriveConstants())
+    bumpless_tau: float = 0.05
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.bumpless_tau) and self.bumpless_tau >= 0.0):
+            raise ValueError(f"bumpless_tau must be >= 0, got {self.bumpless_tau!r}")
+        if len(self.drives) != 2:
+            raise ValueError("drives must hold one DriveConstants per joint")
+
+
+class ControlStep(NamedTuple):
+    """One controller step: the commands and everything behind them."""
+
+    t: float
+    tau: Pair
+    current: Pair
+    ref: RefSample
+    law: LawOutput
+    offset: Pair
+    law_id: int
+    switch_count: int
+    saturated: tuple[bool, bool]
+
+    def state_vector(self) -> list[float]:
+        """Values in :data:`STATE_LABELS` order."""
+        o = self.law
+        return [*o.e, *o.ed, *o.sigma, *o.u_eq, *o.u_r, *o.u_h, *o.U, *o.tau_raw, *self.tau,
+                *self.offset, *self.ref.qdd, float(self.law_id), float(self.switch_count),
+                self.t]
+
+
+def _finite_pair(name: str, x: Sequence[float]) -> Pair:
+    if len(x) != 2:
+        raise InputRejected(f"{name} has {len(x)} values, expected 2")
+    a, b = float(x[0]), float(x[1])
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise InputRejected(f"{name} is not finite: {[a, b]}")
+    return a, b
+
+
+class Controller:
+    """Stateful controller core; call :meth:`step` once per control period."""
+
+    def __init__(self, config: ControllerConfig) -> None:
+        self.config = config
+        self._law: SlidingModeLaw = make_law(config.law)
+        self._pending: ControllerConfig | None = None
+        self._t_last: float | None = None
+        self._offset0: Pair = (0.0, 0.0)
+        self._t_switch = 0.0
+        self.switch_count = 0
+        self.last: ControlStep | None = None
+
+    @property
+    def law_name(self) -> str:
+        """Name of the active law."""
+        return self.config.law.law
+
+    def reset(self) -> None:
+        """Restart from scratch (integral state, time, offsets); keeps the configuration."""
+        if self._pending is not None:
+            self.config = self._pending
+            self._pending = None
+        self._law = make_law(self.config.law)
+        self._t_last = None
+        self._offset0 = (0.0, 0.0)
+        self.last = None
+
+    def reconfigure(self, config: ControllerConfig) -> None:
+        """Apply ``config`` at the next step, bumplessly (see the module docstring)."""
+        self._pending = config
+
+    def _offset(self, t: float) -> Pair:
+        tau_b = self.config.bumpless_tau
+        if tau_b <= 0.0 or self._offset0 == (0.0, 0.0):
+            return 0.0, 0.0
+        k = math.exp(-(t - self._t_switch) / tau_b)
+        return self._offset0[0] * k, self._offset0[1] * k
+
+    def _switching_torque(self, cfg: LawConfig, q2: float, out: LawOutput) -> Pair:
+        m11, m12, m22 = mass_matrix_terms(cfg.model, q2)
+        a1 = out.u_r[0] + out.u_h[0]
+        a2 = out.u_r[1] + out.u_h[1]
+        return m11 * a1 + m12 * a2, m12 * a1 + m22 * a2
+
+    def step(self, t: float, q: Sequence[float], qd: Sequence[float]) -> ControlStep:
+        """Compute commands for the sample ``(q, qd)`` taken at ``t`` (s since start).
+
+        Raises :class:`InputRejected` (and changes nothing) for a bad sample.
+        """
+        qq = _finite_pair("position", q)
+        vv = _finite_pair("velocity", qd)
+        if not math.isfinite(t):
+            raise InputRejected(f"time is not finite: {t!r}")
+        if self._t_last is not None and t <= self._t_last:
+            raise InputRejected(f"sample time {t} is not after the previous one {self._t_last}")
+        ref = self.config.reference.sample(t)
+        out = self._law.step(t, qq, vv, ref)
+        if self._pending is not None:
+            out = self._switch(t, qq, vv, out)
+            ref = self.config.reference.sample(t)
+        self._t_last = t
+        off = self._offset(t)
+        cfg = self.config
+        tau: list[float] = []
+        sat: list[bool] = []
+        cur: list[float] = []
+        for j in range(2):
+            drive = cfg.drives[j]
+            lim = min(cfg.law.torque_limit[j], drive.max_torque)
+            raw = out.tau_raw[j] + off[j]
+            val = min(max(raw, -lim), lim)
+            tau.append(val)
+            sat.append(val != raw)
+            cur.append(drive.current_for(val))
+        step = ControlStep(t, (tau[0], tau[1]), (cur[0], cur[1]), ref, out, off,
+                           LAW_IDS[cfg.law.law], self.switch_count, (sat[0], sat[1]))
+        self.last = step
+        return step
+
+    def _switch(self, t: float, q: Pair, qd: Pair, old: LawOutput) -> LawOutput:
+        new_cfg = self._pending
+        assert new_cfg is not None
+        self._pending = None
+        old_cfg = self.config
+        old_off = self._offset(t)
+        sw_old = self._switching_torque(old_cfg.law, q[1], old)
+        law = make_law(new_cfg.law)
+        law.initialise(t, old.e, old.ed, old.sigma)
+        self.config = new_cfg
+        ref = new_cfg.reference.sample(t)
+        new = law.step(t, q, qd, ref)
+        self._law = law
+        sw_new = self._switching_torque(new_cfg.law, q[1], new)
+        if new_cfg.bumpless_tau > 0.0:
+            self._offset0 = (
+                (old.tau_raw[0] - sw_old[0] + old_off[0]) - (new.tau_raw[0] - sw_new[0]),
+                (old.tau_raw[1] - sw_old[1] + old_off[1]) - (new.tau_raw[1] - sw_new[1]),
+            )
+        else:
+            self._offset0 = (0.0, 0.0)
+        self._t_switch = t
+        self.switch_count += 1
+        return new
+
+    def safe_torque(self, mode: str, q_last: Sequence[float] | None) -> Pair:
+        """Torque to send when input is stale: ``zero``, or ``hold`` = gravity at ``q_last``.
+
+        ``hold`` uses the nominal model's ``G(q)`` at the last valid sample (no feedback, so
+        no damping can be computed from stale data); without a sample it is zero.
+        """
+        if mode == "zero" or q_last is None:
+            return 0.0, 0.0
+        if mode != "hold":
+            raise ValueError(f"unknown timeout mode {mode!r}")
+        g1, g2 = gravity_terms(self.config.law.model, float(q_last[0]), float(q_last[1]))
+        out: list[float] = []
+        for j, g in enumerate((g1, g2)):
+            lim = min(self.config.law.torque_limit[j], self.config.drives[j].max_torque)
+            out.append(min(max(g, -lim), lim))
+        return out[0], out[1]

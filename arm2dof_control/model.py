@@ -1,0 +1,208 @@
+"""Rigid-body model of the 2-DoF arm (paper Sec. II and Appendix A, erratum fixed).
+
+One source of truth: the controller uses it as its nominal model and the simulator as the
+true plant, each with its own :class:`ArmParams`.
+
+Conventions: ``q = (theta1, theta2)``, angles in rad measured from the upward vertical
+(``q = 0`` is the arm pointing straight up), so the potential energy is
+``V = (m1 + m2) g L1 cos(th1) + m2 g L2 cos(th1 + th2)``; the masses are point masses at
+the distal end of each link, as Appendix A's ``M(q)`` implies. SI units throughout.
+
+All functions take plain floats/sequences and return numpy arrays; the scalar-math core
+(``*_terms``) is shared by the vector API so both give identical numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from enum import Enum
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+class CoriolisForm(str, Enum):
+    """Which Coriolis/centrifugal vector to use.
+
+    ``CORRECTED`` (default): second row ``+m2 L1 L2 sin(th2) th1'^2``, the one consistent
+    with Appendix A's ``M(q)`` (energy is conserved). ``PAPER``: Appendix A's literal second
+    row ``-m2 L1 L2 sin(th2) th1' th2'`` (kept for comparison only; see docs/errata.md).
+    """
+
+    CORRECTED = "corrected"
+    PAPER = "paper"
+
+
+@dataclass(frozen=True)
+class ArmParams:
+    """Physical parameters of the arm (defaults: the paper's rig, Sec. "Experimental results").
+
+    ``rotor_inertia`` is extra diagonal inertia seen at each joint (kg m^2), e.g. a motor's
+    reflected rotor inertia ``ratio^2 * J_rotor``; 0 reproduces Appendix A exactly.
+    """
+
+    l1: float = 0.32
+    l2: float = 0.36
+    m1: float = 0.386
+    m2: float = 0.722
+    g: float = 9.81
+    rotor_inertia: tuple[float, float] = (0.0, 0.0)
+    coriolis: CoriolisForm = CoriolisForm.CORRECTED
+
+    def __post_init__(self) -> None:
+        for name in ("l1", "l2", "m1", "m2"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"ArmParams.{name} must be finite and > 0, got {value!r}")
+        if not (math.isfinite(self.g) and self.g >= 0.0):
+            raise ValueError(f"ArmParams.g must be finite and >= 0, got {self.g!r}")
+        if len(self.rotor_inertia) != 2 or not all(
+            math.isfinite(j) and j >= 0.0 for j in self.rotor_inertia
+        ):
+            raise ValueError(f"ArmParams.rotor_inertia must be two values >= 0, got "
+                             f"{self.rotor_inertia!r}")
+        object.__setattr__(self, "rotor_inertia", tuple(float(j) for j in self.rotor_inertia))
+        object.__setattr__(self, "coriolis", CoriolisForm(self.coriolis))
+
+    def scaled(self, mass: float = 1.0, length: float = 1.0) -> ArmParams:
+        """Return a copy with both masses times ``mass`` and both lengths times ``length``."""
+        return replace(self, m1=self.m1 * mass, m2=self.m2 * mass, l1=self.l1 * length,
+                       l2=self.l2 * length)
+
+
+def mass_matrix_terms(p: ArmParams, q2: float) -> tuple[float, float, float]:
+    """Entries ``(M11, M12, M22)`` of the symmetric inertia matrix ``M(q)`` (Appendix A)."""
+    a = p.m2 * p.l2 * p.l2
+    b = p.m2 * p.l1 * p.l2 * math.cos(q2)
+    m11 = (p.m1 + p.m2) * p.l1 * p.l1 + a + 2.0 * b + p.rotor_inertia[0]
+    m12 = a + b
+    m22 = a + p.rotor_inertia[1]
+    return m11, m12, m22
+
+
+def coriolis_terms(p: ArmParams, q2: float, qd1: float, qd2: float) -> tuple[float, float]:
+    """Centrifugal/Coriolis torque vector ``N(q, qd)`` (Appendix A, row 2 corrected).
+
+    The paper writes ``N(q, qd) qd`` in Eqs. 1-5, 10, 23; Appendix A already gives the 2x1
+    vector, which is what this returns (``J qd = M^-1 N``).
+    """
+    h = p.m2 * p.l1 * p.l2 * math.sin(q2)
+    n1 = -h * (2.0 * qd1 * qd2 + qd2 * qd2)
+    n2 = h * qd1 * qd1 if p.coriolis is CoriolisForm.CORRECTED else -h * qd1 * qd2
+    return n1, n2
+
+
+def gravity_terms(p: ArmParams, q1: float, q2: float) -> tuple[float, float]:
+    """Gravity torque vector ``G(q)`` (Appendix A), angles from the upward vertical."""
+    s12 = math.sin(q1 + q2)
+    g2 = -p.m2 * p.g * p.l2 * s12
+    g1 = -(p.m1 + p.m2) * p.g * p.l1 * math.sin(q1) + g2
+    return g1, g2
+
+
+def _vec(x: Sequence[float] | FloatArray) -> tuple[float, float]:
+    return float(x[0]), float(x[1])
+
+
+def mass_matrix(p: ArmParams, q: Sequence[float] | FloatArray) -> FloatArray:
+    """Inertia matrix ``M(q)`` (Eq. 1, Appendix A), 2x2, symmetric positive definite."""
+    m11, m12, m22 = mass_matrix_terms(p, float(q[1]))
+    return np.array([[m11, m12], [m12, m22]])
+
+
+def mass_matrix_dot(
+    p: ArmParams, q: Sequence[float] | FloatArray, qd: Sequence[float] | FloatArray
+) -> FloatArray:
+    """Time derivative of ``M(q)`` along ``qd``."""
+    dm = -p.m2 * p.l1 * p.l2 * math.sin(float(q[1])) * float(qd[1])
+    return np.array([[2.0 * dm, dm], [dm, 0.0]])
+
+
+def coriolis(
+    p: ArmParams, q: Sequence[float] | FloatArray, qd: Sequence[float] | FloatArray
+) -> FloatArray:
+    """Coriolis/centrifugal torque vector ``N(q, qd)`` (Appendix A, erratum fixed)."""
+    return np.array(coriolis_terms(p, float(q[1]), float(qd[0]), float(qd[1])))
+
+
+def coriolis_matrix(
+    p: ArmParams, q: Sequence[float] | FloatArray, qd: Sequence[float] | FloatArray
+) -> FloatArray:
+    """Christoffel-form matrix ``C(q, qd)`` with ``C qd = N`` (corrected form only).
+
+    ``Mdot - 2 C`` is skew-symmetric for this choice.
+    """
+    h = -p.m2 * p.l1 * p.l2 * math.sin(float(q[1]))
+    qd1, qd2 = _vec(qd)
+    return np.array([[h * qd2, h * (qd1 + qd2)], [-h * qd1, 0.0]])
+
+
+def gravity(p: ArmParams, q: Sequence[float] | FloatArray) -> FloatArray:
+    """Gravity torque vector ``G(q)`` (Appendix A)."""
+    return np.array(gravity_terms(p, float(q[0]), float(q[1])))
+
+
+def forward_dynamics_terms(
+    p: ArmParams, q1: float, q2: float, qd1: float, qd2: float, tau1: float, tau2: float
+) -> tuple[float, float]:
+    """Joint accelerations ``qdd = M^-1 (tau - N - G)`` (Eq. 2), scalar fast path."""
+    m11, m12, m22 = mass_matrix_terms(p, q2)
+    n1, n2 = coriolis_terms(p, q2, qd1, qd2)
+    g1, g2 = gravity_terms(p, q1, q2)
+    r1 = tau1 - n1 - g1
+    r2 = tau2 - n2 - g2
+    det = m11 * m22 - m12 * m12
+    return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+
+
+def forward_dynamics(
+    p: ArmParams,
+    q: Sequence[float] | FloatArray,
+    qd: Sequence[float] | FloatArray,
+    tau: Sequence[float] | FloatArray,
+) -> FloatArray:
+    """Joint accelerations ``qdd = M^-1(q) (tau - N(q, qd) - G(q))`` (Eq. 2)."""
+    q1, q2 = _vec(q)
+    qd1, qd2 = _vec(qd)
+    t1, t2 = _vec(tau)
+    return np.array(forward_dynamics_terms(p, q1, q2, qd1, qd2, t1, t2))
+
+
+def inverse_dynamics(
+    p: ArmParams,
+    q: Sequence[float] | FloatArray,
+    qd: Sequence[float] | FloatArray,
+    qdd: Sequence[float] | FloatArray,
+) -> FloatArray:
+    """Joint torques ``tau = M(q) qdd + N(q, qd) + G(q)`` (Eq. 1)."""
+    m11, m12, m22 = mass_matrix_terms(p, float(q[1]))
+    n1, n2 = coriolis_terms(p, float(q[1]), float(qd[0]), float(qd[1]))
+    g1, g2 = gravity_terms(p, float(q[0]), float(q[1]))
+    a1, a2 = _vec(qdd)
+    return np.array([m11 * a1 + m12 * a2 + n1 + g1, m12 * a1 + m22 * a2 + n2 + g2])
+
+
+def kinetic_energy(
+    p: ArmParams, q: Sequence[float] | FloatArray, qd: Sequence[float] | FloatArray
+) -> float:
+    """Kinetic energy ``qd^T M(q) qd / 2`` in J."""
+    m11, m12, m22 = mass_matrix_terms(p, float(q[1]))
+    qd1, qd2 = _vec(qd)
+    return 0.5 * (m11 * qd1 * qd1 + 2.0 * m12 * qd1 * qd2 + m22 * qd2 * qd2)
+
+
+def potential_energy(p: ArmParams, q: Sequence[float] | FloatArray) -> float:
+    """Potential energy ``(m1+m2) g L1 cos th1 + m2 g L2 cos(th1+th2)`` in J (G = dV/dq)."""
+    q1, q2 = _vec(q)
+    return (p.m1 + p.m2) * p.g * p.l1 * math.cos(q1) + p.m2 * p.g * p.l2 * math.cos(q1 + q2)
+
+
+def total_energy(
+    p: ArmParams, q: Sequence[float] | FloatArray, qd: Sequence[float] | FloatArray
+) -> float:
+    """Kinetic plus potential energy in J."""
+    return kinetic_energy(p, q, qd) + potential_energy(p, q)
