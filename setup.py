@@ -9,8 +9,9 @@ PACKAGE = "arm2dof"
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=find_packages(include=["arm2dof_control", "arm2dof_control.*", "arm2dof_sim",
-                                    "arm2dof_sim.*"]),
+    packages=find_packages(
+        include=["arm2dof_control", "arm2dof_control.*", "arm2dof_sim", "arm2dof_sim.*"]
+    ),
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

@@ -38,10 +38,31 @@ class InputRejected(ValueError):
 
 #: Labels of the ``~/state`` Float64MultiArray, in order (also in the message's layout).
 STATE_LABELS: tuple[str, ...] = (
-    "e1", "e2", "ed1", "ed2", "sigma1", "sigma2",
-    "u_eq1", "u_eq2", "u_r1", "u_r2", "u_h1", "u_h2", "U1", "U2",
-    "tau_raw1", "tau_raw2", "tau1", "tau2", "bumpless1", "bumpless2",
-    "qdd_d1", "qdd_d2", "law_id", "switch_count", "t",
+    "e1",
+    "e2",
+    "ed1",
+    "ed2",
+    "sigma1",
+    "sigma2",
+    "u_eq1",
+    "u_eq2",
+    "u_r1",
+    "u_r2",
+    "u_h1",
+    "u_h2",
+    "U1",
+    "U2",
+    "tau_raw1",
+    "tau_raw2",
+    "tau1",
+    "tau2",
+    "bumpless1",
+    "bumpless2",
+    "qdd_d1",
+    "qdd_d2",
+    "law_id",
+    "switch_count",
+    "t",
 )
 
 
@@ -81,9 +102,22 @@ class ControlStep(NamedTuple):
     def state_vector(self) -> list[float]:
         """Values in :data:`STATE_LABELS` order."""
         o = self.law
-        return [*o.e, *o.ed, *o.sigma, *o.u_eq, *o.u_r, *o.u_h, *o.U, *o.tau_raw, *self.tau,
-                *self.offset, *self.ref.qdd, float(self.law_id), float(self.switch_count),
-                self.t]
+        return [
+            *o.e,
+            *o.ed,
+            *o.sigma,
+            *o.u_eq,
+            *o.u_r,
+            *o.u_h,
+            *o.U,
+            *o.tau_raw,
+            *self.tau,
+            *self.offset,
+            *self.ref.qdd,
+            float(self.law_id),
+            float(self.switch_count),
+            self.t,
+        ]
 
 
 def _finite_pair(name: str, x: Sequence[float]) -> Pair:
@@ -170,8 +204,17 @@ class Controller:
             tau.append(val)
             sat.append(val != raw)
             cur.append(drive.current_for(val))
-        step = ControlStep(t, (tau[0], tau[1]), (cur[0], cur[1]), ref, out, off,
-                           LAW_IDS[cfg.law.law], self.switch_count, (sat[0], sat[1]))
+        step = ControlStep(
+            t,
+            (tau[0], tau[1]),
+            (cur[0], cur[1]),
+            ref,
+            out,
+            off,
+            LAW_IDS[cfg.law.law],
+            self.switch_count,
+            (sat[0], sat[1]),
+        )
         self.last = step
         return step
 

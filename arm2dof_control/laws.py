@@ -79,8 +79,9 @@ def switch(function: SwitchFunction | str, x: float, phi: float = 0.0) -> float:
     return _SWITCH[SwitchFunction(function)](x, phi)
 
 
-def _pair(name: str, value: Sequence[float], *, positive: bool = False,
-          allow_inf: bool = False) -> Pair:
+def _pair(
+    name: str, value: Sequence[float], *, positive: bool = False, allow_inf: bool = False
+) -> Pair:
     try:
         items = [float(v) for v in value]
     except (TypeError, ValueError) as exc:
@@ -147,8 +148,9 @@ class Switching:
             object.__setattr__(self, "function", SwitchFunction(self.function))
         except ValueError as exc:
             raise LawError(str(exc)) from exc
-        object.__setattr__(self, "boundary_layer",
-                           _pair("switching.boundary_layer", self.boundary_layer))
+        object.__setattr__(
+            self, "boundary_layer", _pair("switching.boundary_layer", self.boundary_layer)
+        )
 
 
 LAW_NAMES: tuple[str, ...] = ("smc", "nismc", "hnismc")
@@ -175,9 +177,11 @@ class LawConfig:
     def __post_init__(self) -> None:
         if self.law not in LAW_NAMES:
             raise LawError(f"unknown law {self.law!r}; choose one of {', '.join(LAW_NAMES)}")
-        object.__setattr__(self, "torque_limit",
-                           _pair("torque_limit", self.torque_limit, positive=True,
-                                 allow_inf=True))
+        object.__setattr__(
+            self,
+            "torque_limit",
+            _pair("torque_limit", self.torque_limit, positive=True, allow_inf=True),
+        )
 
     def with_law(self, law: str) -> LawConfig:
         """Return a copy with another active law."""
@@ -240,13 +244,13 @@ class SlidingModeLaw:
     def _initialise_state(self, e: Pair, ed: Pair, sigma: Pair | None) -> None:
         self._z = [0.0, 0.0]
 
-    def _continuous(self, e1: float, e2: float, ed1: float, ed2: float,
-                    dt: float) -> tuple[float, float, float, float]:
+    def _continuous(
+        self, e1: float, e2: float, ed1: float, ed2: float, dt: float
+    ) -> tuple[float, float, float, float]:
         """Return (c1, c2, sigma1, sigma2): the continuous part of U - q_d'' - M^-1(N+G)."""
         raise NotImplementedError
 
-    def step(self, t: float, q: Sequence[float], qd: Sequence[float],
-             ref: RefSample) -> LawOutput:
+    def step(self, t: float, q: Sequence[float], qd: Sequence[float], ref: RefSample) -> LawOutput:
         """Compute the torque for the state ``(q, qd)`` sampled at ``t`` and reference ``ref``."""
         cfg = self.config
         p = cfg.model
@@ -288,14 +292,32 @@ class SlidingModeLaw:
         lim1, lim2 = cfg.torque_limit
         tc1 = min(max(t1, -lim1), lim1)
         tc2 = min(max(t2, -lim2), lim2)
-        return LawOutput((e1, e2), (ed1, ed2), (s1, s2), ueq, (ur1, ur2), (uh1, uh2),
-                         u_total, (t1, t2), (tc1, tc2), (tc1 != t1, tc2 != t2))
+        return LawOutput(
+            (e1, e2),
+            (ed1, ed2),
+            (s1, s2),
+            ueq,
+            (ur1, ur2),
+            (uh1, uh2),
+            u_total,
+            (t1, t2),
+            (tc1, tc2),
+            (tc1 != t1, tc2 != t2),
+        )
 
     def _gamma(self) -> Pair:
         raise NotImplementedError
 
-    def _hybrid(self, fn: Callable[[float, float], float], e1: float, e2: float, ed1: float,
-                ed2: float, phi1: float, phi2: float) -> Pair:
+    def _hybrid(
+        self,
+        fn: Callable[[float, float], float],
+        e1: float,
+        e2: float,
+        ed1: float,
+        ed2: float,
+        phi1: float,
+        phi2: float,
+    ) -> Pair:
         return 0.0, 0.0
 
 
@@ -304,8 +326,9 @@ class Smc(SlidingModeLaw):
 
     name = "smc"
 
-    def _continuous(self, e1: float, e2: float, ed1: float, ed2: float,
-                    dt: float) -> tuple[float, float, float, float]:
+    def _continuous(
+        self, e1: float, e2: float, ed1: float, ed2: float, dt: float
+    ) -> tuple[float, float, float, float]:
         lam = self.config.smc.lam
         return lam[0] * ed1, lam[1] * ed2, ed1 + lam[0] * e1, ed2 + lam[1] * e2
 
@@ -328,8 +351,9 @@ class Nismc(SlidingModeLaw):
         else:
             self._z = [sigma[0] - ed[0], sigma[1] - ed[1]]
 
-    def _continuous(self, e1: float, e2: float, ed1: float, ed2: float,
-                    dt: float) -> tuple[float, float, float, float]:
+    def _continuous(
+        self, e1: float, e2: float, ed1: float, ed2: float, dt: float
+    ) -> tuple[float, float, float, float]:
         g = self.config.nismc
         z = self._z
         z[0] += (g.alpha[0] * e1 + g.beta[0] * ed1) * dt
@@ -347,11 +371,21 @@ class Hnismc(Nismc):
 
     name = "hnismc"
 
-    def _hybrid(self, fn: Callable[[float, float], float], e1: float, e2: float, ed1: float,
-                ed2: float, phi1: float, phi2: float) -> Pair:
+    def _hybrid(
+        self,
+        fn: Callable[[float, float], float],
+        e1: float,
+        e2: float,
+        ed1: float,
+        ed2: float,
+        phi1: float,
+        phi2: float,
+    ) -> Pair:
         h = self.config.hnismc
-        return (-h.xi1[0] * fn(e1, phi1) - h.xi2[0] * fn(ed1, phi1),
-                -h.xi1[1] * fn(e2, phi2) - h.xi2[1] * fn(ed2, phi2))
+        return (
+            -h.xi1[0] * fn(e1, phi1) - h.xi2[0] * fn(ed1, phi1),
+            -h.xi1[1] * fn(e2, phi2) - h.xi2[1] * fn(ed2, phi2),
+        )
 
 
 LAWS: dict[str, type[SlidingModeLaw]] = {"smc": Smc, "nismc": Nismc, "hnismc": Hnismc}

@@ -63,15 +63,17 @@ class ArmParams:
         if len(self.rotor_inertia) != 2 or not all(
             math.isfinite(j) and j >= 0.0 for j in self.rotor_inertia
         ):
-            raise ValueError(f"ArmParams.rotor_inertia must be two values >= 0, got "
-                             f"{self.rotor_inertia!r}")
+            raise ValueError(
+                f"ArmParams.rotor_inertia must be two values >= 0, got {self.rotor_inertia!r}"
+            )
         object.__setattr__(self, "rotor_inertia", tuple(float(j) for j in self.rotor_inertia))
         object.__setattr__(self, "coriolis", CoriolisForm(self.coriolis))
 
     def scaled(self, mass: float = 1.0, length: float = 1.0) -> ArmParams:
         """Return a copy with both masses times ``mass`` and both lengths times ``length``."""
-        return replace(self, m1=self.m1 * mass, m2=self.m2 * mass, l1=self.l1 * length,
-                       l2=self.l2 * length)
+        return replace(
+            self, m1=self.m1 * mass, m2=self.m2 * mass, l1=self.l1 * length, l2=self.l2 * length
+        )
 
 
 def mass_matrix_terms(p: ArmParams, q2: float) -> tuple[float, float, float]:

@@ -61,8 +61,9 @@ class Sine:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "amplitude", _pair("sine.amplitude", self.amplitude))
-        object.__setattr__(self, "frequency",
-                           _pair("sine.frequency", self.frequency, positive=True))
+        object.__setattr__(
+            self, "frequency", _pair("sine.frequency", self.frequency, positive=True)
+        )
         object.__setattr__(self, "offset", _pair("sine.offset", self.offset))
         object.__setattr__(self, "phase", _pair("sine.phase", self.phase))
 
@@ -89,8 +90,11 @@ def _quintic(s: float) -> tuple[float, float, float]:
     if s >= 1.0:
         return 1.0, 0.0, 0.0
     s2 = s * s
-    return (s2 * s * (10.0 - 15.0 * s + 6.0 * s2), 30.0 * s2 * (1.0 - s) ** 2,
-            60.0 * s * (1.0 - s) * (1.0 - 2.0 * s))
+    return (
+        s2 * s * (10.0 - 15.0 * s + 6.0 * s2),
+        30.0 * s2 * (1.0 - s) ** 2,
+        60.0 * s * (1.0 - s) * (1.0 - 2.0 * s),
+    )
 
 
 @dataclass(frozen=True)
