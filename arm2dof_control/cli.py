@@ -1,0 +1,80 @@
+"""``arm2dof``: the user-facing command (demo, analyze, record, simulate, presets).
+
+Each subcommand lives in its own module and is imported only when used, so ``arm2dof
+analyze`` works without ROS and ``arm2dof --help`` is instant.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from collections.abc import Callable, Sequence
+
+#: subcommand -> (module, function taking argv and returning an exit code, one-line help)
+COMMANDS: dict[str, tuple[str, str, str]] = {
+    "demo": (
+        "arm2dof_control.demo",
+        "demo_main",
+        "run SMC, NISMC and HNISMC in simulation, record bags, write a report",
+    ),
+    "analyze": (
+        "arm2dof_control.analysis.cli",
+        "analyze_main",
+        "turn bags into metrics.json/csv, the paper's figures and index.html",
+    ),
+    "record": (
+        "arm2dof_control.recorder_node",
+        "record_main",
+        "record topics to a rosbag2-compatible MCAP file",
+    ),
+    "simulate": (
+        "arm2dof_sim.engine",
+        "main",
+        "run the offline engine (no ROS) and print the comparison table",
+    ),
+    "presets": ("arm2dof_control.cli", "presets_main", "list the installed parameter files"),
+}
+
+
+def presets_main(argv: Sequence[str]) -> int:
+    """Print every installed parameter file, one path per line."""
+    from arm2dof_control.paths import config_dir
+
+    for path in sorted(config_dir().glob("*.yaml")):
+        print(path)
+    return 0
+
+
+def _usage() -> str:
+    width = max(len(c) for c in COMMANDS)
+    lines = ["usage: arm2dof COMMAND [ARGS ...]", "", "commands:"]
+    lines += [f"  {name:<{width}}  {text}" for name, (_, _, text) in COMMANDS.items()]
+    lines += ["", "Run 'arm2dof COMMAND --help' for a command's options."]
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``arm2dof`` console script."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in ("-h", "--help", "help"):
+        print(_usage())
+        return 0
+    if args[0] == "--version":
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            print(version("arm2dof"))
+        except PackageNotFoundError:
+            print("arm2dof (source tree)")
+        return 0
+    name = args[0]
+    if name not in COMMANDS:
+        print(f"arm2dof: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
+        return 2
+    module, func, _ = COMMANDS[name]
+    fn: Callable[[Sequence[str]], int] = getattr(importlib.import_module(module), func)
+    return int(fn(args[1:]) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
