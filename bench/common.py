@@ -1,0 +1,437 @@
+"""Shared benchmark machinery: figures, tables, JSON results, timing, ROS env, processes.
+
+Every benchmark compares against a baseline measured in the same run, because this
+machine is shared and noisy. A figure is ``{"name", "value", "unit", "baseline", "ratio",
+"goal", "met"}`` with ``ratio = value / baseline`` (always this way round; the goal says
+which direction is good). Results go to ``<out>/<bench>.json`` (default ``bench/results``)
+with the machine they came from.
+
+Importing this module puts the repository root first on ``sys.path`` so the benchmarks
+measure the source tree, not a possibly stale installed copy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import datetime as _dt
+import json
+import math
+import operator
+import os
+import platform
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[1]
+BENCH_DIR = REPO / "bench"
+RESULTS_DIR = BENCH_DIR / "results"
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+SCHEMA_KEYS: tuple[str, ...] = ("name", "value", "unit", "baseline", "ratio", "goal", "met")
+_OPS: dict[str, Callable[[float, float], bool]] = {
+    "<=": operator.le,
+    ">=": operator.ge,
+    "==": operator.eq,
+}
+
+
+@dataclass(frozen=True)
+class Goal:
+    """One condition ``<field> <op> <threshold>`` on a figure's ``value`` or ``ratio``."""
+
+    field: str
+    op: str
+    threshold: float
+
+    def check(self, value: float | None, ratio: float | None) -> bool | None:
+        """True/False, or None when the quantity it tests is unknown (not finite)."""
+        x = value if self.field == "value" else ratio
+        if x is None or not math.isfinite(x):
+            return None
+        return _OPS[self.op](x, self.threshold)
+
+    def __str__(self) -> str:
+        return f"{self.field} {self.op} {self.threshold:g}"
+
+
+def goal(*conditions: str) -> tuple[Goal, ...]:
+    """Parse conditions like ``"value <= 10"``, ``"ratio >= 0.8"`` into goals."""
+    out: list[Goal] = []
+    for cond in conditions:
+        fld, op, thr = cond.split()
+        if fld not in ("value", "ratio") or op not in _OPS:
+            raise ValueError(f"bad goal {cond!r}")
+        out.append(Goal(fld, op, float(thr)))
+    return tuple(out)
+
+
+def _num(x: float | None) -> float | None:
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+@dataclass
+class Figure:
+    """One measured number, its same-run baseline and the goal it is judged against."""
+
+    name: str
+    value: float | None
+    unit: str
+    baseline: float | None = None
+    goals: tuple[Goal, ...] = ()
+    note: str = ""
+
+    @property
+    def ratio(self) -> float | None:
+        """``value / baseline`` (None without a usable baseline)."""
+        v, b = _num(self.value), _num(self.baseline)
+        if v is None or b is None or b == 0.0:
+            return None
+        return v / b
+
+    @property
+    def met(self) -> bool | None:
+        """All goals hold (None: no goal, or a tested quantity is unknown)."""
+        if not self.goals:
+            return None
+        results = [g.check(_num(self.value), self.ratio) for g in self.goals]
+        if any(r is None for r in results):
+            return None
+        return all(results)
+
+    def record(self) -> dict[str, Any]:
+        """The JSON record (schema :data:`SCHEMA_KEYS`, plus ``note`` when set)."""
+        rec: dict[str, Any] = {
+            "name": self.name,
+            "value": _num(self.value),
+            "unit": self.unit,
+            "baseline": _num(self.baseline),
+            "ratio": self.ratio,
+            "goal": " and ".join(str(g) for g in self.goals) or None,
+            "met": self.met,
+        }
+        if self.note:
+            rec["note"] = self.note
+        return rec
+
+
+def machine_info() -> dict[str, Any]:
+    """CPU model, core count, load, Python/numpy versions, git commit and date."""
+    cpu = platform.processor() or "unknown"
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    import numpy
+
+    commit = "unknown"
+    with contextlib.suppress(OSError, subprocess.SubprocessError):
+        commit = subprocess.run(
+            ["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "load_avg_1m": round(load[0], 2),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "numpy": numpy.__version__,
+        "commit": commit,
+        "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+    }
+
+
+def parser(description: str) -> argparse.ArgumentParser:
+    """Argument parser with the flags every benchmark takes (``--quick``, ``--out``)."""
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--quick", action="store_true", help="short smoke run (CI)")
+    ap.add_argument(
+        "--out", type=Path, default=RESULTS_DIR, help="directory for <bench>.json results"
+    )
+    return ap
+
+
+def _fmt(x: float | None) -> str:
+    if x is None:
+        return "-"
+    ax = abs(x)
+    if ax != 0.0 and (ax >= 1e6 or ax < 1e-3):
+        return f"{x:.3g}"
+    if ax >= 100:
+        return f"{x:.0f}"
+    return f"{x:.3g}"
+
+
+def table(figures: Sequence[Figure], title: str = "") -> str:
+    """Plain-text table of figures (name, value, unit, baseline, ratio, goal, met)."""
+    rows = [("figure", "value", "unit", "baseline", "ratio", "goal", "met")]
+    for f in figures:
+        r = f.record()
+        met = {True: "yes", False: "NO", None: "-"}[r["met"]]
+        rows.append(
+            (
+                f.name,
+                _fmt(r["value"]),
+                f.unit,
+                _fmt(r["baseline"]),
+                _fmt(r["ratio"]),
+                r["goal"] or "-",
+                met,
+            )
+        )
+    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
+    lines = [title] if title else []
+    for k, row in enumerate(rows):
+        lines.append("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip())
+        if k == 0:
+            lines.append("  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def write_results(
+    bench: str,
+    figures: Sequence[Figure],
+    out: Path,
+    *,
+    quick: bool,
+    extra: dict[str, Any] | None = None,
+) -> Path:
+    """Write ``out/<bench>.json`` and print the table; return the path written."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"{bench}.json"
+    doc = {
+        "bench": bench,
+        "quick": quick,
+        "machine": machine_info(),
+        "figures": [f.record() for f in figures],
+        "extra": extra or {},
+    }
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
+    tmp.replace(path)
+    print(table(figures, title=f"== {bench}{' (quick)' if quick else ''} =="))
+    print(f"-> {path}")
+    return path
+
+
+# ---------------------------------------------------------------- timing
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Per-call times (s) of repeated batches: ``best`` (min), ``median`` and all batches."""
+
+    best: float
+    median: float
+    batches: tuple[float, ...]
+    calls_per_batch: int
+
+
+def time_per_call(
+    fn: Callable[[], object],
+    *,
+    calls: int,
+    repeats: int,
+    max_seconds: float,
+    warmup: int = 100,
+) -> Timing:
+    """Time ``fn()`` in ``repeats`` batches of ``calls``; stop early after ``max_seconds``.
+
+    The loop is bounded in count (``repeats * calls``) and in time (``max_seconds``,
+    checked between batches; at least one batch always runs).
+    """
+    for _ in range(warmup):
+        fn()
+    batches: list[float] = []
+    deadline = time.perf_counter() + max_seconds
+    for _ in range(repeats):
+        t0 = time.perf_counter_ns()
+        for _ in range(calls):
+            fn()
+        batches.append((time.perf_counter_ns() - t0) * 1e-9 / calls)
+        if time.perf_counter() > deadline:
+            break
+    return Timing(min(batches), statistics.median(batches), tuple(batches), calls)
+
+
+def percentile(xs: Sequence[float], p: float) -> float:
+    """Linear-interpolated percentile ``p`` (0-100) of ``xs`` (NaN when empty)."""
+    if not xs:
+        return math.nan
+    s = sorted(xs)
+    k = (len(s) - 1) * p / 100.0
+    lo = math.floor(k)
+    hi = min(lo + 1, len(s) - 1)
+    return s[lo] + (s[hi] - s[lo]) * (k - lo)
+
+
+# ---------------------------------------------------------------- processes and ROS
+
+
+#: ROS domain ids reserved for the benchmarks (100-119), one range per bench.
+DOMAINS: dict[str, int] = {"lockstep": 100, "realtime": 104, "recorder": 108, "smoke": 112}
+CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+
+
+def ros_env(domain_id: int, tmp: Path, extra: dict[str, str] | None = None) -> dict[str, str]:
+    """Environment for a ROS process: loopback-only DDS, own domain, logs under ``tmp``."""
+    if not 100 <= domain_id <= 119:
+        raise ValueError(f"benchmark ROS_DOMAIN_ID must be in 100-119, got {domain_id}")
+    env = dict(os.environ)
+    venv = Path(sys.executable).resolve().parent.parent
+    env.update(
+        {
+            "AMENT_PREFIX_PATH": env.get("AMENT_PREFIX_PATH") or str(REPO / ".venv"),
+            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+            "ROS_DOMAIN_ID": str(domain_id),
+            "ROS_LOG_DIR": str(tmp / "ros_log"),
+            "ROS_HOME": str(tmp / "ros_home"),
+            "RCUTILS_LOGGING_BUFFERED_STREAM": "1",
+            "PYTHONPATH": os.pathsep.join(p for p in (str(REPO), env.get("PYTHONPATH", "")) if p),
+            "PYTHONUNBUFFERED": "1",
+        }
+    )
+    if not (Path(env["AMENT_PREFIX_PATH"]) / "share").exists():
+        env["AMENT_PREFIX_PATH"] = str(venv)
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    if extra:
+        env.update(extra)
+    return env
+
+
+@contextlib.contextmanager
+def temp_dir(prefix: str) -> Iterator[Path]:
+    """A temporary directory removed afterwards."""
+    with tempfile.TemporaryDirectory(prefix=prefix) as d:
+        yield Path(d)
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time (s) of process ``pid`` from ``/proc/<pid>/stat`` (NaN if gone)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return math.nan
+    fields = stat.rsplit(")", 1)[1].split()
+    # fields[0] is field 3 (state); utime, stime are fields 14, 15.
+    return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+
+@dataclass
+class Proc:
+    """A child process started in its own session and ended by its PID only."""
+
+    name: str
+    argv: list[str]
+    env: dict[str, str]
+    log: Path
+    cwd: Path = REPO
+    popen: subprocess.Popen[bytes] | None = field(default=None, repr=False)
+
+    def start(self) -> Proc:
+        """Start the process, stdout+stderr to ``log``."""
+        self.log.parent.mkdir(parents=True, exist_ok=True)
+        fh = self.log.open("wb")
+        self.popen = subprocess.Popen(
+            self.argv,
+            env=self.env,
+            cwd=self.cwd,
+            stdout=fh,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
+        )
+        fh.close()
+        return self
+
+    @property
+    def pid(self) -> int:
+        """PID of the running child."""
+        assert self.popen is not None
+        return self.popen.pid
+
+    def alive(self) -> bool:
+        """True while the child runs."""
+        return self.popen is not None and self.popen.poll() is None
+
+    def cpu(self) -> float:
+        """CPU seconds used so far (NaN once reaped)."""
+        return cpu_seconds(self.pid) if self.alive() else math.nan
+
+    def wait(self, timeout: float) -> int | None:
+        """Wait at most ``timeout`` s; return the exit code or None if still running."""
+        assert self.popen is not None
+        try:
+            return self.popen.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def stop(self, timeout: float = 5.0) -> int | None:
+        """SIGINT, then SIGTERM, then SIGKILL, each with a bounded wait; return exit code."""
+        if self.popen is None:
+            return None
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            if self.popen.poll() is not None:
+                break
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(self.popen.pid, sig)
+            if self.wait(timeout) is not None:
+                break
+        return self.popen.poll()
+
+    def tail(self, n: int = 20) -> str:
+        """Last ``n`` lines of the log (for error messages)."""
+        try:
+            return "\n".join(self.log.read_text(errors="replace").splitlines()[-n:])
+        except OSError:
+            return ""
+
+
+@contextlib.contextmanager
+def processes(*procs: Proc) -> Iterator[tuple[Proc, ...]]:
+    """Start ``procs`` in order and stop them all (reverse order) on exit, whatever happens."""
+    started: list[Proc] = []
+    try:
+        for p in procs:
+            started.append(p.start())
+        yield procs
+    finally:
+        for p in reversed(started):
+            p.stop()
+
+
+def wait_for(
+    predicate: Callable[[], bool], timeout: float, interval: float = 0.05, what: str = ""
+) -> None:
+    """Poll ``predicate`` until true; raise TimeoutError after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(interval)
+    raise TimeoutError(f"timed out after {timeout} s waiting for {what or predicate}")
+
+
+def python_argv(script_or_module: str, *args: str) -> list[str]:
+    """``[python, script, *args]`` for a path ending in .py, else ``[python, -m, module]``."""
+    if script_or_module.endswith(".py"):
+        return [sys.executable, script_or_module, *args]
+    return [sys.executable, "-m", script_or_module, *args]
