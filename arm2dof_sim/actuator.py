@@ -1,0 +1,249 @@
+"""One joint's drive: maxon EC45 flat 70 W motor, harmonic drive, 50 us PI current loop.
+
+Electrical model: ``L di/dt = V - R i - ke w_m`` with ``ke = kt`` (SI), advanced exactly
+(constant ``V`` and motor speed ``w_m = ratio * qd`` over each plant sub-step). The joint
+torque is ``tau = ratio * eff * kt * i`` (same convention as
+:class:`arm2dof_control.actuation.DriveConstants`), taken as the exact mean of ``i`` over the
+sub-step.
+
+Current loop (paper Fig. 3 and Sec. "Experimental results"): a discrete controller every
+``period_ns`` (50 us) on the feedback current filtered by a 2nd-order low-pass (zeta 0.9,
+omega0 3000 rad/s). The paper says "Proportional controller" in one place and "PI
+controller" in another; this is a PI ``V = kp e + ki int(e)`` with conditional-integration
+anti-windup, and ``ki = 0`` is the literal P-only reading (steady-state current
+``kp / (R + kp)`` of the set-point at standstill). The default gains (kp 0.45 V/A,
+ki 470 V/(A s), our choice) give a loop without overshoot whose step reaches 63% in about
+0.70 ms and 98% in about 1.75 ms (see docs/parameters.md and test_actuator.py).
+
+Limits: the set-point is clipped to ``current_limit``; the voltage to +-``supply_voltage``;
+and, as a drive's hardware current limit would, the voltage is further restricted so the
+unfiltered current cannot leave +-``current_limit`` within one period (whenever the supply
+allows it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from arm2dof_control.actuation import DriveConstants
+from arm2dof_sim.sensors import SecondOrderLowPass
+
+
+class DriveError(ValueError):
+    """Motor, drive or current-loop parameters are invalid."""
+
+
+def _positive(obj: object, *names: str) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        if not (math.isfinite(value) and value > 0.0):
+            raise DriveError(f"{type(obj).__name__}.{name} must be finite and > 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class MotorParams:
+    """maxon EC45 flat 70 W (datasheet values; SI units).
+
+    ``torque_constant`` 36.9 mNm/A (= speed constant ``ke`` in V s/rad), ``resistance``
+    0.608 ohm (terminal), ``inductance`` 0.463 mH (terminal), ``rotor_inertia``
+    181 g cm^2, ``nominal_current`` 3.21 A, ``nominal_voltage`` 24 V, 8 pole pairs.
+    """
+
+    torque_constant: float = 0.0369
+    resistance: float = 0.608
+    inductance: float = 0.463e-3
+    rotor_inertia: float = 1.81e-5
+    nominal_current: float = 3.21
+    nominal_voltage: float = 24.0
+    pole_pairs: int = 8
+
+    def __post_init__(self) -> None:
+        _positive(
+            self,
+            "torque_constant",
+            "resistance",
+            "inductance",
+            "rotor_inertia",
+            "nominal_current",
+            "nominal_voltage",
+        )
+        if self.pole_pairs < 1:
+            raise DriveError(f"pole_pairs must be >= 1, got {self.pole_pairs!r}")
+
+    @property
+    def back_emf_constant(self) -> float:
+        """``ke`` in V s/rad; equal to ``kt`` in SI units."""
+        return self.torque_constant
+
+    @property
+    def electrical_time_constant(self) -> float:
+        """``L / R`` in s (0.76 ms for the EC45 flat 70 W)."""
+        return self.inductance / self.resistance
+
+
+@dataclass(frozen=True)
+class CurrentLoopParams:
+    """The discrete current controller and its feedback filter.
+
+    ``kp`` V/A, ``ki`` V/(A s) (0 = the paper's P-only reading), ``period_ns`` controller
+    period, ``feedback_zeta``/``feedback_omega0`` the paper's feedback low-pass,
+    ``feedback_decimation`` = controller periods per feedback sample (1: the filter runs at
+    the loop rate, our assumption; 20: the paper's "sampling rate 1 ms" read literally).
+    ``hard_limit``: the drive keeps the unfiltered current within the limit.
+    """
+
+    kp: float = 0.45
+    ki: float = 470.0
+    period_ns: int = 50_000
+    feedback_zeta: float = 0.9
+    feedback_omega0: float = 3000.0
+    feedback_decimation: int = 1
+    hard_limit: bool = True
+
+    def __post_init__(self) -> None:
+        _positive(self, "kp", "feedback_zeta", "feedback_omega0")
+        if not (math.isfinite(self.ki) and self.ki >= 0.0):
+            raise DriveError(f"CurrentLoopParams.ki must be finite and >= 0, got {self.ki!r}")
+        if self.period_ns <= 0 or self.feedback_decimation < 1:
+            raise DriveError("period_ns must be > 0 and feedback_decimation >= 1")
+
+
+@dataclass(frozen=True)
+class DriveParams:
+    """Motor + harmonic drive + current loop of one joint.
+
+    ``gear_ratio`` 100 and ``efficiency`` 0.75 (our assumptions), ``current_limit`` 5 A
+    (our assumption, above the 3.21 A nominal current for short peaks), ``supply_voltage``
+    24 V (the motor's nominal voltage).
+    """
+
+    motor: MotorParams = field(default_factory=MotorParams)
+    gear_ratio: float = 100.0
+    efficiency: float = 0.75
+    current_limit: float = 5.0
+    supply_voltage: float = 24.0
+    loop: CurrentLoopParams = field(default_factory=CurrentLoopParams)
+
+    def __post_init__(self) -> None:
+        _positive(self, "gear_ratio", "current_limit", "supply_voltage")
+        if not (math.isfinite(self.efficiency) and 0.0 < self.efficiency <= 1.0):
+            raise DriveError(f"efficiency must be in (0, 1], got {self.efficiency!r}")
+
+    @property
+    def constants(self) -> DriveConstants:
+        """The sim's own torque <-> current constants for this drive."""
+        return DriveConstants(
+            torque_constant=self.motor.torque_constant,
+            gear_ratio=self.gear_ratio,
+            efficiency=self.efficiency,
+            current_limit=self.current_limit,
+        )
+
+    @property
+    def reflected_inertia(self) -> float:
+        """Rotor inertia seen at the joint, ``ratio^2 J_rotor`` (kg m^2)."""
+        return self.gear_ratio * self.gear_ratio * self.motor.rotor_inertia
+
+
+class Drive:
+    """State of one drive: current, voltage, controller integral, feedback filter.
+
+    Per plant sub-step the simulator calls :meth:`control` when a current-loop period
+    starts and :meth:`advance` once; ``substep_ns`` must divide ``loop.period_ns``.
+    """
+
+    def __init__(self, params: DriveParams, substep_ns: int) -> None:
+        loop = params.loop
+        if substep_ns <= 0 or loop.period_ns % substep_ns != 0:
+            raise DriveError(
+                f"plant sub-step {substep_ns} ns must divide the current-loop period "
+                f"{loop.period_ns} ns"
+            )
+        self.params = params
+        self.constants = params.constants
+        m = params.motor
+        self._r = m.resistance
+        self._ke = m.back_emf_constant
+        self._ratio = params.gear_ratio
+        self._tpa = self.constants.torque_per_amp
+        self._lim = params.current_limit
+        self._vs = params.supply_voltage
+        self._kp, self._ki = loop.kp, loop.ki
+        self._tc = loop.period_ns * 1e-9
+        self._dec = loop.feedback_decimation
+        self._hard = loop.hard_limit
+        h = substep_ns * 1e-9
+        tau_e = m.electrical_time_constant
+        self._a_sub = math.exp(-h / tau_e)
+        self._mean_sub = (1.0 - self._a_sub) * tau_e / h
+        self._a_tc = math.exp(-self._tc / tau_e)
+        self._filter = SecondOrderLowPass(
+            loop.feedback_zeta, loop.feedback_omega0, self._tc * loop.feedback_decimation
+        )
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero current, voltage, set-point, integral and filter."""
+        self.current = 0.0
+        self.voltage = 0.0
+        self.setpoint = 0.0
+        self.feedback = 0.0
+        self.integral = 0.0
+        self.saturated = False
+        self._ticks = 0
+        self._filter.reset(0.0)
+
+    def set_current(self, current: float) -> float:
+        """Set the current set-point (A), clipped to the current limit; return it."""
+        if not math.isfinite(current):
+            raise DriveError(f"current set-point is not finite: {current!r}")
+        lim = self._lim
+        self.setpoint = lim if current > lim else (-lim if current < -lim else float(current))
+        return self.setpoint
+
+    def set_torque(self, tau: float) -> float:
+        """Set the set-point from a joint torque (N m) with the sim's constants; return it."""
+        if not math.isfinite(tau):
+            raise DriveError(f"torque command is not finite: {tau!r}")
+        return self.set_current(self.constants.current_for(tau))
+
+    def control(self, joint_speed: float) -> float:
+        """Run one current-controller period at joint speed ``joint_speed``; return ``V``."""
+        if self._ticks % self._dec == 0:
+            self.feedback = self._filter.update(self.current)
+        self._ticks += 1
+        e = self.setpoint - self.feedback
+        z = self.integral + e * self._tc
+        v = self._kp * e + self._ki * z
+        emf = self._ke * self._ratio * joint_speed
+        vs = self._vs
+        hi, lo = vs, -vs
+        if self._hard:
+            # Voltages that keep the current within +-lim at the end of one period.
+            g = self._r / (1.0 - self._a_tc)
+            ia = self.current * self._a_tc
+            hi = min(hi, max(lo, g * (self._lim - ia) + emf))
+            lo = max(lo, min(hi, g * (-self._lim - ia) + emf))
+        if v > hi:
+            v, sat = hi, True
+            if e < 0.0:
+                self.integral = z
+        elif v < lo:
+            v, sat = lo, True
+            if e > 0.0:
+                self.integral = z
+        else:
+            sat = False
+            self.integral = z
+        self.voltage = v
+        self.saturated = sat
+        return v
+
+    def advance(self, joint_speed: float) -> float:
+        """Advance the current exactly over one sub-step; return the joint torque (N m)."""
+        i_inf = (self.voltage - self._ke * self._ratio * joint_speed) / self._r
+        d = self.current - i_inf
+        mean = i_inf + d * self._mean_sub
+        self.current = i_inf + d * self._a_sub
+        return self._tpa * mean

@@ -1,0 +1,313 @@
+"""Offline closed loop: the controller core against the simulator, no ROS.
+
+Per control tick ``j`` (``t_ns = j * control_period_ns``, 1.25 ms by default):
+
+    sim.advance_to(t_ns); s = sim.latest_sample()
+    step = controller.step((s.stamp_ns - origin_ns) * 1e-9, s.q, s.qd)
+    sim.set_torque_command(step.tau, t_ns)
+
+with ``origin_ns`` the first sample's stamp. The torque is thus held between ticks (ZOH).
+The ROS lockstep mode does exactly this arithmetic, so both give the same numbers. If a tick
+sees no new sample (control period shorter than the sensor period) the previous command is
+held. Mid-run law switches are ``(time_s, ControllerConfig)`` events applied through
+:meth:`Controller.reconfigure` at the first tick with ``t_ns >= round(time_s * 1e9)``.
+
+``python -m arm2dof_sim.engine`` prints the RMSE and max |e| per law and joint on the
+default scenario (docs/scenario.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from arm2dof_control.controller import STATE_LABELS, Controller, ControllerConfig
+from arm2dof_control.laws import LAW_NAMES, NISMC_B, LawConfig, NismcGains
+from arm2dof_control.model import ArmParams
+from arm2dof_control.reference import Sine
+from arm2dof_sim.plant import DisturbanceParams, FrictionParams, PlantParams, default_arm
+from arm2dof_sim.simulator import SimConfig, Simulator
+
+FloatArray = NDArray[np.float64]
+
+
+class ScenarioError(ValueError):
+    """A scenario is inconsistent."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One closed-loop experiment: duration (s), controller, simulator, control period."""
+
+    duration: float = 10.0
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    control_period_ns: int = 1_250_000
+    events: tuple[tuple[float, ControllerConfig], ...] = ()
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.duration) and self.duration > 0.0):
+            raise ScenarioError(f"duration must be > 0, got {self.duration!r}")
+        p = self.control_period_ns
+        h = self.sim.substep_ns
+        if not (isinstance(p, int) and p > 0 and p % h == 0):
+            raise ScenarioError(f"control_period_ns ({p!r}) must be a positive multiple of {h}")
+        object.__setattr__(self, "events", tuple(sorted(self.events, key=lambda ev: ev[0])))
+
+    @property
+    def n_ticks(self) -> int:
+        """Number of control ticks, ``t = 0`` to ``duration`` inclusive."""
+        return round(self.duration * 1e9) // self.control_period_ns + 1
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """Every signal at every control tick (row ``j`` is tick ``j``); SI units.
+
+    ``t`` tick time (s); ``stamp`` the used sample's stamp (s since the first sample, the
+    law's time); ``q``/``qd`` measured; ``q_true``/``qd_true`` the true state at that
+    sample's stamp; ``q_d``/``qd_d``/``qdd_d`` the reference; ``tau`` joint torque and
+    ``current`` the controller's commands; ``motor_current`` the actual motor currents at
+    the tick; ``state`` the ``ControlStep.state_vector()`` rows (``STATE_LABELS``).
+    """
+
+    scenario: Scenario
+    t: FloatArray
+    stamp: FloatArray
+    q: FloatArray
+    qd: FloatArray
+    q_true: FloatArray
+    qd_true: FloatArray
+    q_d: FloatArray
+    qd_d: FloatArray
+    qdd_d: FloatArray
+    tau: FloatArray
+    current: FloatArray
+    motor_current: FloatArray
+    state: FloatArray
+    law_id: NDArray[np.int64]
+    labels: tuple[str, ...] = STATE_LABELS
+    wall_time: float = 0.0
+
+    def arrays(self) -> dict[str, NDArray[np.generic]]:
+        """All arrays by name (for comparisons and saving)."""
+        names = "t stamp q qd q_true qd_true q_d qd_d qdd_d tau current motor_current state law_id"
+        return {n: getattr(self, n) for n in names.split()}
+
+    def error(self, measured: bool = False) -> FloatArray:
+        """Tracking error ``q_d - q`` per tick, of the true position (default) or measured."""
+        return self.q_d - (self.q if measured else self.q_true)
+
+
+def run(scenario: Scenario) -> RunResult:
+    """Run the closed loop of ``scenario``; deterministic (same scenario, same arrays)."""
+    wall0 = time.perf_counter()
+    sim = Simulator(scenario.sim)
+    ctrl = Controller(scenario.controller)
+    period = scenario.control_period_ns
+    events = [(round(t * 1e9), cfg) for t, cfg in scenario.events]
+    ev_i = 0
+    origin_ns = sim.latest_sample().stamp_ns
+    last_stamp: int | None = None
+    step = None
+    rows_t: list[float] = []
+    rows_stamp: list[float] = []
+    rows_q: list[tuple[float, float]] = []
+    rows_qd: list[tuple[float, float]] = []
+    rows_qt: list[tuple[float, float]] = []
+    rows_qdt: list[tuple[float, float]] = []
+    rows_ref: list[tuple[float, ...]] = []
+    rows_cmd: list[tuple[float, ...]] = []
+    rows_state: list[list[float]] = []
+    for j in range(scenario.n_ticks):
+        t_ns = j * period
+        sim.advance_to(t_ns)
+        s = sim.latest_sample()
+        while ev_i < len(events) and events[ev_i][0] <= t_ns:
+            ctrl.reconfigure(events[ev_i][1])
+            ev_i += 1
+        if s.stamp_ns != last_stamp:
+            step = ctrl.step((s.stamp_ns - origin_ns) * 1e-9, s.q, s.qd)
+            last_stamp = s.stamp_ns
+        assert step is not None
+        sim.set_torque_command(step.tau, t_ns)
+        true = sim.latest_true_sample()
+        i1, i2 = sim.currents()
+        ref = step.ref
+        rows_t.append(t_ns * 1e-9)
+        rows_stamp.append(step.t)
+        rows_q.append(s.q)
+        rows_qd.append(s.qd)
+        rows_qt.append(true.q)
+        rows_qdt.append(true.qd)
+        rows_ref.append((*ref.q, *ref.qd, *ref.qdd))
+        rows_cmd.append((*step.tau, *step.current, i1, i2))
+        rows_state.append(step.state_vector())
+    ref_a = np.array(rows_ref, dtype=float)
+    cmd_a = np.array(rows_cmd, dtype=float)
+    state = np.array(rows_state, dtype=float)
+    return RunResult(
+        scenario=scenario,
+        t=np.array(rows_t),
+        stamp=np.array(rows_stamp),
+        q=np.array(rows_q),
+        qd=np.array(rows_qd),
+        q_true=np.array(rows_qt),
+        qd_true=np.array(rows_qdt),
+        q_d=ref_a[:, 0:2],
+        qd_d=ref_a[:, 2:4],
+        qdd_d=ref_a[:, 4:6],
+        tau=cmd_a[:, 0:2],
+        current=cmd_a[:, 2:4],
+        motor_current=cmd_a[:, 4:6],
+        state=state,
+        law_id=state[:, STATE_LABELS.index("law_id")].astype(np.int64),
+        wall_time=time.perf_counter() - wall0,
+    )
+
+
+# --- the default scenario -------------------------------------------------------------------
+
+#: Mass factor of the true plant against the nominal model (docs/scenario.md).
+DEFAULT_MASS_MISMATCH = 1.2
+
+
+def default_law_config(
+    law: str = "smc", reading: str = "a", model: ArmParams | None = None
+) -> LawConfig:
+    """The paper's gains for ``law`` (NISMC/HNISMC gains: reading ``a`` or ``b``)."""
+    if law not in LAW_NAMES:
+        raise ScenarioError(f"unknown law {law!r}; choose one of {', '.join(LAW_NAMES)}")
+    if reading not in ("a", "b"):
+        raise ScenarioError(f"reading must be 'a' or 'b', got {reading!r}")
+    nismc = NismcGains() if reading == "a" else NISMC_B
+    return LawConfig(law=law, nismc=nismc, model=model or ArmParams())
+
+
+def default_scenario(
+    law: str = "smc",
+    reading: str = "a",
+    *,
+    duration: float = 10.0,
+    nominal_rotor_inertia: bool = True,
+    sim: SimConfig | None = None,
+) -> Scenario:
+    """The documented default experiment (docs/scenario.md) for one law.
+
+    Sine reference (0.5 rad, 0.25 Hz, both joints) from rest at ``q = 0``; true link masses
+    +20% against the nominal model; friction (FrictionParams defaults); disturbance: sines of
+    0.3 / 0.2 N m at 0.7 / 1.1 Hz plus seeded noise of 0.05 N m std on a 1 ms grid.
+    ``nominal_rotor_inertia``: the nominal model includes the reflected rotor inertia.
+    """
+    nominal_arm = default_arm() if nominal_rotor_inertia else ArmParams()
+    if sim is None:
+        plant = PlantParams(
+            arm=default_arm().scaled(mass=DEFAULT_MASS_MISMATCH),
+            friction=FrictionParams(),
+            disturbance=DisturbanceParams(
+                sine_amplitude=(0.3, 0.2),
+                sine_frequency=(0.7, 1.1),
+                noise_std=(0.05, 0.05),
+                seed=1,
+            ),
+        )
+        sim = SimConfig(plant=plant)
+    controller = ControllerConfig(
+        law=default_law_config(law, reading, nominal_arm),
+        reference=Sine(amplitude=(0.5, 0.5), frequency=(0.25, 0.25)),
+        drives=(sim.drives[0].constants, sim.drives[1].constants),
+    )
+    name = law if law == "smc" else f"{law} ({reading})"
+    return Scenario(duration=duration, controller=controller, sim=sim, name=name)
+
+
+# --- comparison -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MetricsRow:
+    """Tracking metrics of one law and joint (rad)."""
+
+    law: str
+    joint: int
+    rmse_true: float
+    max_true: float
+    rmse_measured: float
+    max_measured: float
+    wall_time: float
+
+
+def metrics(result: RunResult) -> list[MetricsRow]:
+    """RMSE and max |e| per joint, of the true and of the measured position vs q_d."""
+    rows = []
+    et = result.error()
+    em = result.error(measured=True)
+    for j in range(2):
+        rows.append(
+            MetricsRow(
+                result.scenario.name,
+                j + 1,
+                float(np.sqrt(np.mean(et[:, j] ** 2))),
+                float(np.max(np.abs(et[:, j]))),
+                float(np.sqrt(np.mean(em[:, j] ** 2))),
+                float(np.max(np.abs(em[:, j]))),
+                result.wall_time,
+            )
+        )
+    return rows
+
+
+def compare(
+    laws: Iterable[str], scenario_factory: Callable[[str], Scenario] = default_scenario
+) -> list[MetricsRow]:
+    """Run ``scenario_factory(law)`` for each law; return the metrics rows."""
+    rows: list[MetricsRow] = []
+    for law in laws:
+        rows.extend(metrics(run(scenario_factory(law))))
+    return rows
+
+
+def format_table(rows: Sequence[MetricsRow]) -> str:
+    """A plain-text table of the metrics (errors in mrad)."""
+    head = (
+        f"{'law':<12} {'joint':>5} {'RMSE true':>10} {'max true':>10} "
+        f"{'RMSE meas':>10} {'max meas':>10} {'wall s':>7}"
+    )
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        lines.append(
+            f"{r.law:<12} {r.joint:>5} {r.rmse_true * 1e3:>10.3f} {r.max_true * 1e3:>10.3f} "
+            f"{r.rmse_measured * 1e3:>10.3f} {r.max_measured * 1e3:>10.3f} {r.wall_time:>7.2f}"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print the default-scenario comparison of SMC, NISMC and HNISMC."""
+    ap = argparse.ArgumentParser(
+        prog="python -m arm2dof_sim.engine", description="Offline comparison of the laws."
+    )
+    ap.add_argument("--laws", default="smc,nismc,hnismc", help="comma-separated law names")
+    ap.add_argument("--reading", default="a", choices=("a", "b"), help="NISMC gain reading")
+    ap.add_argument("--duration", type=float, default=10.0, help="seconds of simulated time")
+    args = ap.parse_args(argv)
+    laws = [x.strip() for x in args.laws.split(",") if x.strip()]
+
+    def factory(law: str) -> Scenario:
+        return default_scenario(law, args.reading, duration=args.duration)
+
+    rows = compare(laws, factory)
+    print(f"default scenario, {args.duration:g} s; errors q_d - q in mrad (docs/scenario.md)")
+    print(format_table(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,207 @@
+"""Hall-sensor joint measurement: quantised angle, velocity estimate, 2nd-order low-pass.
+
+The rig (paper Sec. "Experimental results") reads each motor's built-in Hall sensors every
+1 ms and filters with a 2nd-order low-pass (zeta 0.9, omega0 30 rad/s). A Hall sensor has
+6 states per electrical revolution, so with 8 pole pairs a motor revolution has 48 states
+and, through a gear of ratio ``N``, one joint revolution ``48 N`` states: the joint angle is
+known only to within ``2 pi / (48 N)`` (1.309e-3 rad at N = 100). The velocity is estimated
+from that quantised angle by a backward difference over ``velocity_window`` samples and then
+filtered. Which signals the low-pass filters, and its omega0, are options: see
+docs/parameters.md for the paper's values against the defaults and why they differ.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+
+class SensorError(ValueError):
+    """Sensor or filter parameters are invalid."""
+
+
+def _expm2(a00: float, a01: float, a10: float, a11: float, t: float) -> tuple[float, ...]:
+    """Matrix exponential of the real 2x2 matrix ``A t`` (closed form), row-major."""
+    s = 0.5 * (a00 + a11)
+    det = a00 * a11 - a01 * a10
+    d2 = s * s - det  # eigenvalues s +- sqrt(d2)
+    es = math.exp(s * t)
+    if d2 < 0.0:
+        w = math.sqrt(-d2)
+        c, k = math.cos(w * t), math.sin(w * t) / w
+    elif d2 > 0.0:
+        w = math.sqrt(d2)
+        c, k = math.cosh(w * t), math.sinh(w * t) / w
+    else:
+        c, k = 1.0, t
+    return (
+        es * (c + k * (a00 - s)),
+        es * k * a01,
+        es * k * a10,
+        es * (c + k * (a11 - s)),
+    )
+
+
+class SecondOrderLowPass:
+    """``H(s) = w0^2 / (s^2 + 2 zeta w0 s + w0^2)``, discretised exactly with a ZOH.
+
+    State ``x = (y, y')``; ``x[k+1] = Ad x[k] + Bd u[k]`` with ``Ad = exp(A T)``,
+    ``Bd = A^-1 (Ad - I) B``. :meth:`update` absorbs the newest sample and returns the
+    output, i.e. the continuous filter's output at the end of a period over which the input
+    was held at that sample: a unit step fed from sample 0 on gives exactly ``s(T), s(2T),
+    ...`` with ``s`` the analytic step response (:meth:`step_response`).
+    """
+
+    __slots__ = (
+        "_a00",
+        "_a01",
+        "_a10",
+        "_a11",
+        "_b0",
+        "_b1",
+        "omega0",
+        "period",
+        "x0",
+        "x1",
+        "zeta",
+    )
+
+    def __init__(self, zeta: float, omega0: float, period: float) -> None:
+        for name, value in (("zeta", zeta), ("omega0", omega0), ("period", period)):
+            if not (math.isfinite(value) and value > 0.0):
+                raise SensorError(f"low-pass {name} must be finite and > 0, got {value!r}")
+        self.zeta = float(zeta)
+        self.omega0 = float(omega0)
+        self.period = float(period)
+        w2 = omega0 * omega0
+        a00, a01, a10, a11 = _expm2(0.0, 1.0, -w2, -2.0 * zeta * omega0, period)
+        self._a00, self._a01, self._a10, self._a11 = a00, a01, a10, a11
+        self._b0 = 1.0 - a00  # = (A^-1 (Ad - I) B)[0], so that DC gain is exactly 1
+        self._b1 = w2 * a01
+        self.x0 = 0.0
+        self.x1 = 0.0
+
+    @property
+    def output(self) -> float:
+        """Current output ``y[k]``."""
+        return self.x0
+
+    def reset(self, value: float = 0.0) -> None:
+        """Set the filter to rest at ``value`` (output ``value``, zero derivative)."""
+        self.x0 = float(value)
+        self.x1 = 0.0
+
+    def update(self, u: float) -> float:
+        """Advance one period with input ``u`` held; return the new output ``y[k+1]``."""
+        x0, x1 = self.x0, self.x1
+        self.x0 = self._a00 * x0 + self._a01 * x1 + self._b0 * u
+        self.x1 = self._a10 * x0 + self._a11 * x1 + self._b1 * u
+        return self.x0
+
+    def step_response(self, t: float) -> float:
+        """Analytic unit-step response of the continuous filter at ``t`` >= 0."""
+        z, w = self.zeta, self.omega0
+        if t <= 0.0:
+            return 0.0
+        if z < 1.0:
+            wd = w * math.sqrt(1.0 - z * z)
+            return 1.0 - math.exp(-z * w * t) * (
+                math.cos(wd * t) + z / math.sqrt(1.0 - z * z) * math.sin(wd * t)
+            )
+        if z == 1.0:
+            return 1.0 - math.exp(-w * t) * (1.0 + w * t)
+        r = math.sqrt(z * z - 1.0)
+        p1, p2 = -w * (z - r), -w * (z + r)
+        return 1.0 + (p2 * math.exp(p1 * t) - p1 * math.exp(p2 * t)) / (p1 - p2)
+
+
+def hall_step(gear_ratio: float, pole_pairs: int = 8, states_per_electrical_rev: int = 6) -> float:
+    """Joint-angle resolution of the Hall sensor: ``2 pi / (states * pole_pairs * ratio)``."""
+    return 2.0 * math.pi / (states_per_electrical_rev * pole_pairs * gear_ratio)
+
+
+def quantise(angle: float, step: float) -> float:
+    """Angle of the nearest Hall state (``step * round(angle / step)``)."""
+    return step * round(angle / step)
+
+
+#: The paper's sensor low-pass (zeta 0.9, omega0 30 rad/s).
+PAPER_FILTER_OMEGA0 = 30.0
+PAPER_FILTER_ZETA = 0.9
+
+
+@dataclass(frozen=True)
+class SensorParams:
+    """Hall sensing and filtering options (shared by both joints).
+
+    ``velocity_window``: the estimate is ``(q[k] - q[k-n]) / (n T)`` (1 = backward
+    difference). ``filter_velocity`` / ``filter_position``: what the low-pass filters.
+    ``quantise``: False gives the exact angle (an ideal encoder), for tests and comparisons.
+    """
+
+    pole_pairs: int = 8
+    hall_states: int = 6
+    quantise: bool = True
+    velocity_window: int = 1
+    filter_velocity: bool = True
+    filter_position: bool = False
+    filter_zeta: float = PAPER_FILTER_ZETA
+    filter_omega0: float = 300.0
+
+    def __post_init__(self) -> None:
+        if self.pole_pairs < 1 or self.hall_states < 1:
+            raise SensorError("pole_pairs and hall_states must be >= 1")
+        if self.velocity_window < 1:
+            raise SensorError(f"velocity_window must be >= 1, got {self.velocity_window!r}")
+        for name in ("filter_zeta", "filter_omega0"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise SensorError(f"{name} must be finite and > 0, got {value!r}")
+
+    @classmethod
+    def paper(cls) -> SensorParams:
+        """The paper's literal sensing: 1 ms backward difference, omega0 = 30 rad/s."""
+        return cls(filter_omega0=PAPER_FILTER_OMEGA0)
+
+
+class JointSensor:
+    """One joint's Hall angle, velocity estimate and filters, sampled every ``period`` s."""
+
+    def __init__(self, params: SensorParams, gear_ratio: float, period: float) -> None:
+        self.params = params
+        self.period = period
+        self.step = hall_step(gear_ratio, params.pole_pairs, params.hall_states)
+        self._vel_filter = SecondOrderLowPass(params.filter_zeta, params.filter_omega0, period)
+        self._pos_filter = SecondOrderLowPass(params.filter_zeta, params.filter_omega0, period)
+        self._history: deque[float] = deque()
+        self.q = 0.0
+        self.qd = 0.0
+
+    def _measure(self, q_true: float) -> float:
+        return quantise(q_true, self.step) if self.params.quantise else q_true
+
+    def reset(self, q_true: float, qd_true: float) -> tuple[float, float]:
+        """Start at rest in the filters' sense at the true state; return the first sample."""
+        qm = self._measure(q_true)
+        n = self.params.velocity_window
+        # Angles at samples -n+1 .. 0, as if the joint had moved at qd_true before.
+        self._history = deque(qm - qd_true * self.period * (n - 1 - i) for i in range(n))
+        self._vel_filter.reset(qd_true)
+        self._pos_filter.reset(qm)
+        self.q = qm
+        self.qd = qd_true
+        return self.q, self.qd
+
+    def sample(self, q_true: float) -> tuple[float, float]:
+        """Take the next sample of the true angle; return the measured ``(q, qd)``."""
+        p = self.params
+        qm = self._measure(q_true)
+        hist = self._history
+        oldest = hist.popleft()  # the angle n samples ago
+        hist.append(qm)
+        v = (qm - oldest) / (p.velocity_window * self.period)
+        qd = self._vel_filter.update(v) if p.filter_velocity else v
+        q = self._pos_filter.update(qm) if p.filter_position else qm
+        self.q, self.qd = q, qd
+        return q, qd

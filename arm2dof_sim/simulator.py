@@ -1,0 +1,217 @@
+"""Plant + two drives + Hall sensors on an integer-nanosecond timeline (docs/architecture.md).
+
+Per plant sub-step ``[t, t + h]`` (h = ``substep_ns``, default 50 us): the watchdog is
+checked; each drive whose current-loop period starts at ``t`` runs its controller; each
+drive's current is advanced exactly and gives a joint torque held over the sub-step; the arm
+is advanced by RK4. At every multiple of ``sensor_period_ns`` (1 ms) the sensors take a
+sample of the true angles. A sample at ``t = 0`` exists right after construction.
+
+Commands take effect from the simulator's current time ``t_ns``. The watchdog sets both
+current set-points to zero once no command has arrived for ``command_timeout`` seconds of
+simulated time, as a real drive's watchdog would.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+from arm2dof_sim.actuator import Drive, DriveParams
+from arm2dof_sim.plant import Pair, Plant, PlantParams
+from arm2dof_sim.sensors import JointSensor, SensorParams
+
+
+class SimError(ValueError):
+    """A simulator configuration or call is invalid."""
+
+
+def _command(name: str, value: Sequence[float]) -> Pair:
+    if len(value) != 2:
+        raise SimError(f"{name} command must have 2 values, got {len(value)}")
+    a, b = float(value[0]), float(value[1])
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise SimError(f"{name} command is not finite: {[a, b]}")
+    return a, b
+
+
+class Sample(NamedTuple):
+    """A joint-state sample: stamp (ns of sim time), positions (rad), velocities (rad/s)."""
+
+    stamp_ns: int
+    q: Pair
+    qd: Pair
+
+
+def _pair(name: str, value: Sequence[float]) -> Pair:
+    items = [float(v) for v in value]
+    if len(items) != 2 or not all(math.isfinite(v) for v in items):
+        raise SimError(f"{name} must be 2 finite numbers, got {list(value)!r}")
+    return items[0], items[1]
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Everything the simulator needs; all periods in integer ns.
+
+    ``substep_ns`` must divide ``sensor_period_ns``, each drive's current-loop period and
+    (with noise) the disturbance's noise period. ``command_timeout`` in s (``inf`` = off).
+    """
+
+    plant: PlantParams = field(default_factory=PlantParams)
+    drives: tuple[DriveParams, DriveParams] = field(
+        default_factory=lambda: (DriveParams(), DriveParams())
+    )
+    sensors: SensorParams = field(default_factory=SensorParams)
+    substep_ns: int = 50_000
+    sensor_period_ns: int = 1_000_000
+    q0: Pair = (0.0, 0.0)
+    qd0: Pair = (0.0, 0.0)
+    command_timeout: float = 0.1
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "q0", _pair("q0", self.q0))
+        object.__setattr__(self, "qd0", _pair("qd0", self.qd0))
+        h = self.substep_ns
+        if not (isinstance(h, int) and h > 0):
+            raise SimError(f"substep_ns must be a positive int, got {h!r}")
+        if len(self.drives) != 2:
+            raise SimError("drives must hold one DriveParams per joint")
+        periods = {"sensor_period_ns": self.sensor_period_ns}
+        for j, d in enumerate(self.drives):
+            periods[f"drives[{j}].loop.period_ns"] = d.loop.period_ns
+        if self.plant.disturbance.has_noise:
+            periods["disturbance.noise_period_ns"] = self.plant.disturbance.noise_period_ns
+        for name, period in periods.items():
+            if not (isinstance(period, int) and period > 0 and period % h == 0):
+                raise SimError(f"{name} ({period!r}) must be a positive multiple of {h} ns")
+        if not (self.command_timeout > 0.0):
+            raise SimError(f"command_timeout must be > 0, got {self.command_timeout!r}")
+
+
+class Simulator:
+    """The simulated rig; see the module docstring for the order of events."""
+
+    def __init__(self, config: SimConfig) -> None:
+        self.config = config
+        self.plant = Plant(config.plant, config.q0, config.qd0)
+        self.drives = (
+            Drive(config.drives[0], config.substep_ns),
+            Drive(config.drives[1], config.substep_ns),
+        )
+        period = config.sensor_period_ns * 1e-9
+        self.sensors = (
+            JointSensor(config.sensors, config.drives[0].gear_ratio, period),
+            JointSensor(config.sensors, config.drives[1].gear_ratio, period),
+        )
+        timeout = config.command_timeout
+        self._timeout_ns = math.inf if math.isinf(timeout) else round(timeout * 1e9)
+        self.reset()
+
+    @property
+    def t_ns(self) -> int:
+        """Current simulated time (ns)."""
+        return self._t_ns
+
+    @property
+    def watchdog_tripped(self) -> bool:
+        """True while the set-points are zero because commands stopped arriving."""
+        return self._tripped
+
+    def reset(self) -> None:
+        """Back to ``t = 0`` and the configured initial state; take the sample at 0."""
+        cfg = self.config
+        self._t_ns = 0
+        self._last_cmd_ns = 0
+        self._tripped = False
+        self.plant.reset(cfg.q0, cfg.qd0)
+        for d in self.drives:
+            d.reset()
+        s1 = self.sensors[0].reset(cfg.q0[0], cfg.qd0[0])
+        s2 = self.sensors[1].reset(cfg.q0[1], cfg.qd0[1])
+        self._sample = Sample(0, (s1[0], s2[0]), (s1[1], s2[1]))
+        self._true_sample = Sample(0, cfg.q0, cfg.qd0)
+
+    def latest_sample(self) -> Sample:
+        """The most recent sensor sample (stamp <= ``t_ns``)."""
+        return self._sample
+
+    def latest_true_sample(self) -> Sample:
+        """The true state at the most recent sample's stamp."""
+        return self._true_sample
+
+    def true_state(self) -> Sample:
+        """The true state now (stamp ``t_ns``)."""
+        p = self.plant
+        return Sample(self._t_ns, (p.q1, p.q2), (p.v1, p.v2))
+
+    def currents(self) -> Pair:
+        """Actual (unfiltered) motor currents (A)."""
+        return self.drives[0].current, self.drives[1].current
+
+    def setpoints(self) -> Pair:
+        """Current set-points of the drives (A)."""
+        return self.drives[0].setpoint, self.drives[1].setpoint
+
+    def _command_time(self, t_ns: int) -> None:
+        if not (0 <= t_ns <= self._t_ns):
+            raise SimError(f"command time {t_ns} ns is not in [0, now = {self._t_ns} ns]")
+        self._last_cmd_ns = t_ns
+        self._tripped = False
+
+    def set_torque_command(self, tau: Sequence[float], t_ns: int) -> Pair:
+        """Joint torques (N m) -> current set-points with the sim's constants; return them.
+
+        ``t_ns`` is the command's time (<= ``t_ns`` of the sim), used by the watchdog.
+        """
+        t1, t2 = _command("torque", tau)
+        self._command_time(t_ns)
+        return self.drives[0].set_torque(t1), self.drives[1].set_torque(t2)
+
+    def set_current_command(self, current: Sequence[float], t_ns: int) -> Pair:
+        """Motor current set-points (A), clipped to each drive's limit; return them."""
+        i1, i2 = _command("current", current)
+        self._command_time(t_ns)
+        return self.drives[0].set_current(i1), self.drives[1].set_current(i2)
+
+    def advance_to(self, t_ns: int) -> None:
+        """Integrate up to ``t_ns`` (a multiple of the sub-step, >= now), sampling on the way."""
+        cfg = self.config
+        h = cfg.substep_ns
+        if t_ns < self._t_ns or t_ns % h != 0:
+            raise SimError(
+                f"advance_to({t_ns}): must be >= now ({self._t_ns}) and a multiple of {h} ns"
+            )
+        t = self._t_ns
+        plant = self.plant
+        d1, d2 = self.drives
+        tc1 = d1.params.loop.period_ns
+        tc2 = d2.params.loop.period_ns
+        ts = cfg.sensor_period_ns
+        deadline = self._last_cmd_ns + self._timeout_ns
+        step = plant.step
+        while t < t_ns:
+            if not self._tripped and t >= deadline:
+                d1.set_current(0.0)
+                d2.set_current(0.0)
+                self._tripped = True
+            v1, v2 = plant.v1, plant.v2
+            if t % tc1 == 0:
+                d1.control(v1)
+            if t % tc2 == 0:
+                d2.control(v2)
+            step(d1.advance(v1), d2.advance(v2), t, h)
+            t += h
+            if t % ts == 0:
+                self._t_ns = t
+                self._take_sample()
+        self._t_ns = t
+
+    def _take_sample(self) -> None:
+        p = self.plant
+        s1 = self.sensors[0].sample(p.q1)
+        s2 = self.sensors[1].sample(p.q2)
+        t = self._t_ns
+        self._sample = Sample(t, (s1[0], s2[0]), (s1[1], s2[1]))
+        self._true_sample = Sample(t, (p.q1, p.q2), (p.v1, p.v2))
