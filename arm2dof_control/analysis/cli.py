@@ -1,0 +1,111 @@
+"""``arm2dof analyze BAG [BAG ...] --out DIR``: bags -> metrics, the paper's figures, a report.
+
+Also runs as ``python -m arm2dof_control.analysis.cli``. Exit codes: 0 done, 1 analysis
+error (one line on stderr, nothing written), 2 bad command line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from arm2dof_control.analysis.extract import JOINTS, ExtractError
+from arm2dof_control.analysis.metrics import HF_CUTOFF_HZ, MetricError
+from arm2dof_control.analysis.report import AnalysisError, analyze
+
+PROG = "arm2dof analyze"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line parser."""
+    p = argparse.ArgumentParser(
+        prog=PROG,
+        description=(
+            "Analyse arm2dof bags (ours, or `ros2 bag record -s mcap` folders / .mcap files): "
+            "per-joint tracking and torque metrics per law segment, the paper's Figs. 5-7, "
+            "metrics.json, metrics.csv and index.html in DIR."
+        ),
+    )
+    p.add_argument("bags", nargs="+", metavar="BAG", help=".mcap file or rosbag2 folder")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument(
+        "--transient",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="exclude the first S seconds of each run from the metrics (default 0)",
+    )
+    p.add_argument(
+        "--label",
+        action="extend",
+        nargs="+",
+        default=[],
+        metavar="NAME",
+        help="run names, one per bag in order; a law name (smc/nismc/hnismc) in it is used "
+        "when the bag does not record the law",
+    )
+    p.add_argument(
+        "--cutoff",
+        type=float,
+        default=HF_CUTOFF_HZ,
+        metavar="HZ",
+        help=f"cut-off of the high-frequency torque power share (default {HF_CUTOFF_HZ:g})",
+    )
+    p.add_argument(
+        "--torque-limit",
+        type=float,
+        default=None,
+        metavar="NM",
+        help="torque limit for the saturation fraction of bags without ~/state",
+    )
+    return p
+
+
+def _fmt(x: Any) -> str:
+    return "-" if x is None else f"{x:.4g}"
+
+
+def summary(report: dict[str, Any]) -> str:
+    """The metrics table printed after a run."""
+    lines = [
+        f"{'run':<20} {'law':<7} {'seg':>3} {'joint':<8} {'rmse':>10} {'max|e|':>10} "
+        f"{'rms tau':>10} {'tv tau':>10}"
+    ]
+    for r in report["runs"]:
+        for s in r["segments"]:
+            for joint in JOINTS:
+                v = s["joints"][joint]
+                lines.append(
+                    f"{r['name'][:20]:<20} {s['law']:<7} {s['index']:>3} {joint:<8} "
+                    f"{_fmt(v['rmse']):>10} {_fmt(v['max_abs_error']):>10} "
+                    f"{_fmt(v['rms_torque']):>10} {_fmt(v['tv_torque']):>10}"
+                )
+    lines.append(report["ordering"]["sentence"])
+    return "\n".join(lines)
+
+
+def analyze_main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``arm2dof analyze``; returns the exit code."""
+    args = build_parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    try:
+        report = analyze(
+            args.bags,
+            args.out,
+            transient=args.transient,
+            labels=args.label,
+            cutoff_hz=args.cutoff,
+            torque_limit=args.torque_limit,
+        )
+    except (ExtractError, AnalysisError, MetricError) as exc:
+        print(f"{PROG}: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 1
+    print(summary(report))
+    print(f"report: {Path(args.out) / 'index.html'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(analyze_main())

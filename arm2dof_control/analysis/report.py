@@ -1,0 +1,455 @@
+"""Runs -> metrics.json, metrics.csv, the three figures and index.html, written atomically.
+
+:func:`analyze` reads every bag first and computes everything in memory; files are written
+into a temporary folder and moved into ``out_dir`` only when all succeeded, so an error
+leaves ``out_dir`` untouched (not even created).
+
+metrics.json (``schema`` = :data:`SCHEMA`)::
+
+    {"schema", "transient_s", "hf_cutoff_hz", "joints", "units",
+     "runs": [{"name", "path", "law", "laws", "law_source", "duration_s", "t0_ns",
+               "n_samples", "tau_source", "topics": {topic: {"type", "count"}},
+               "lost", "notes", "timing": {...} | null,
+               "segments": [{"index", "law", "switch_count", "t_start", "t_end",
+                             "t_from", "t_to", "n_samples", "n_commands",
+                             "joints": {joint: {<METRIC_NAMES>: float | null,
+                                                "true_error": {<ERROR_METRICS>} | null}}}]}],
+     "ordering": {"holds": bool | null, "sentence", "rmse_by_law": {joint: {law: rmse}}},
+     "files": [...]}
+
+The transient window is measured from the start of each run (t = 0, its first sample).
+"""
+
+from __future__ import annotations
+
+import csv
+import html
+import io
+import json
+import math
+import shutil
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from arm2dof_control.analysis.extract import JOINTS, ExtractError, Run, Segment, load_runs
+from arm2dof_control.analysis.metrics import (
+    ERROR_METRICS,
+    HF_CUTOFF_HZ,
+    METRIC_NAMES,
+    error_metrics,
+    saturation_fraction,
+    torque_metrics,
+)
+
+SCHEMA = "arm2dof.analysis/1"
+PAPER_LAWS: tuple[str, ...] = ("smc", "nismc", "hnismc")
+UNITS: dict[str, str] = {
+    "rmse": "rad",
+    "mae": "rad",
+    "max_abs_error": "rad",
+    "iae": "rad s",
+    "ise": "rad^2 s",
+    "itae": "rad s^2",
+    "rms_torque": "N m",
+    "peak_torque": "N m",
+    "effort": "N^2 m^2 s",
+    "tv_torque": "N m / s",
+    "hf_power_share": "1",
+    "saturation_fraction": "1",
+    "timing": "s (fractions: 1)",
+}
+OUTPUT_FILES: tuple[str, ...] = (
+    "metrics.json",
+    "metrics.csv",
+    "position.png",
+    "error.png",
+    "input.png",
+    "index.html",
+)
+
+
+class AnalysisError(ValueError):
+    """The analysis cannot run as asked (bad option, unusable output folder)."""
+
+
+def _window(t: np.ndarray, seg: Segment, last: bool, transient: float) -> np.ndarray:
+    return np.asarray(seg.mask(t, last) & (t >= transient - 1e-12), dtype=np.bool_)
+
+
+def segment_metrics(
+    run: Run,
+    seg: Segment,
+    transient: float = 0.0,
+    cutoff_hz: float = HF_CUTOFF_HZ,
+    torque_limit: float | None = None,
+) -> dict[str, Any]:
+    """Per-joint metrics of one segment after the transient window (see module docstring)."""
+    last = seg.index == len(run.segments) - 1
+    mask = _window(run.t, seg, last, transient)
+    t = run.t[mask]
+    cmask = (
+        _window(run.t_cmd, seg, last, transient)
+        if run.t_cmd is not None
+        else np.zeros(0, dtype=np.bool_)
+    )
+    t_cmd = run.t_cmd[cmask] if run.t_cmd is not None else np.zeros(0)
+    smask = (
+        _window(run.t_sat, seg, last, transient)
+        if run.t_sat is not None
+        else np.zeros(0, dtype=np.bool_)
+    )
+    joints: dict[str, Any] = {}
+    for j, joint in enumerate(JOINTS):
+        vals: dict[str, Any] = dict.fromkeys(METRIC_NAMES)
+        if t.size >= 2:
+            vals.update(error_metrics(t, run.e[mask, j]))
+        if run.tau is not None and t_cmd.size >= 2:
+            flags = run.sat[smask, j] if run.sat is not None and np.any(smask) else None
+            vals.update(
+                torque_metrics(
+                    t_cmd,
+                    run.tau[cmask, j],
+                    cutoff_hz,
+                    limit=None if flags is not None else torque_limit,
+                    flags=flags,
+                )
+            )
+        elif run.sat is not None and np.any(smask):
+            vals["saturation_fraction"] = saturation_fraction(flags=run.sat[smask, j])
+        true_err = None
+        if run.e_true is not None and t.size >= 2:
+            et = run.e_true[mask, j]
+            ok = np.isfinite(et)
+            if int(np.sum(ok)) >= 2:
+                true_err = error_metrics(t[ok], et[ok])
+        vals["true_error"] = true_err
+        joints[joint] = vals
+    return {
+        "index": seg.index,
+        "law": seg.law,
+        "switch_count": seg.switch_count,
+        "t_start": seg.t_start,
+        "t_end": seg.t_end,
+        "t_from": float(t[0]) if t.size else None,
+        "t_to": float(t[-1]) if t.size else None,
+        "n_samples": int(t.size),
+        "n_commands": int(t_cmd.size),
+        "joints": joints,
+    }
+
+
+def run_entry(
+    run: Run, transient: float, cutoff_hz: float, torque_limit: float | None
+) -> dict[str, Any]:
+    """The metrics.json entry of one run."""
+    return {
+        "name": run.name,
+        "path": run.path,
+        "law": run.law,
+        "laws": run.laws,
+        "law_source": run.law_source,
+        "duration_s": run.duration,
+        "t0_ns": run.t0_ns,
+        "n_samples": int(run.t_all.size),
+        "tau_source": run.tau_source,
+        "topics": {k: {"type": v, "count": run.counts.get(k, 0)} for k, v in run.topics.items()},
+        "lost": run.lost,
+        "notes": list(run.notes),
+        "timing": run.timing.as_dict() if run.timing is not None else None,
+        "segments": [
+            segment_metrics(run, s, transient, cutoff_hz, torque_limit) for s in run.segments
+        ],
+    }
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.3g}"
+
+
+def paper_ordering(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Does SMC have the largest and HNISMC the smallest RMSE, per joint, on these runs?
+
+    Segments of the same law are pooled by duration: ``sqrt(sum rmse^2 T / sum T)``.
+    """
+    acc: dict[str, dict[str, list[float]]] = {j: {} for j in JOINTS}
+    for r in runs:
+        for s in r["segments"]:
+            if s["law"] not in PAPER_LAWS or s["t_from"] is None:
+                continue
+            dur = float(s["t_to"] - s["t_from"])
+            for j in JOINTS:
+                v = s["joints"][j]["rmse"]
+                if v is not None and dur > 0.0:
+                    a = acc[j].setdefault(s["law"], [0.0, 0.0])
+                    a[0] += v * v * dur
+                    a[1] += dur
+    by_law = {
+        j: {law: math.sqrt(a[0] / a[1]) for law, a in sorted(acc[j].items())} for j in JOINTS
+    }
+    claim = "The paper's ordering (SMC worst, HNISMC best)"
+    missing = [
+        law.upper() for law in ("smc", "hnismc") if not all(law in by_law[j] for j in JOINTS)
+    ]
+    if missing:
+        return {
+            "holds": None,
+            "sentence": f"{claim} cannot be judged on these runs: no {' or '.join(missing)} run "
+            "with a tracking error.",
+            "rmse_by_law": by_law,
+        }
+    verdict: dict[str, bool] = {}
+    ranks: dict[str, str] = {}
+    for j in JOINTS:
+        order = sorted(by_law[j], key=lambda law: by_law[j][law])
+        verdict[j] = order[0] == "hnismc" and order[-1] == "smc"
+        ranks[j] = " < ".join(f"{law.upper()} {_fmt(by_law[j][law])}" for law in order)
+    detail = "; ".join(f"{j}: {ranks[j]} rad" for j in JOINTS)
+    if all(verdict.values()):
+        text = f"{claim} holds on these runs for both joints by RMSE ({detail})."
+        holds: bool | None = True
+    elif not any(verdict.values()):
+        text = f"{claim} does not hold on these runs for either joint by RMSE ({detail})."
+        holds = False
+    else:
+        ok = [j for j in JOINTS if verdict[j]]
+        bad = [j for j in JOINTS if not verdict[j]]
+        text = (
+            f"{claim} holds on these runs for the {' and '.join(ok)} but not for the "
+            f"{' and '.join(bad)} by RMSE ({detail})."
+        )
+        holds = False
+    if all("nismc" in by_law[j] for j in JOINTS):
+        gaps = [
+            abs(by_law[j]["hnismc"] - by_law[j]["nismc"]) / by_law[j]["nismc"]
+            for j in JOINTS
+            if by_law[j]["nismc"] > 0.0
+        ]
+        if gaps and max(gaps) < 0.01:
+            text += f" HNISMC and NISMC differ by less than {max(gaps):.2%} in RMSE."
+    return {"holds": holds, "sentence": text, "rmse_by_law": by_law}
+
+
+def build_report(
+    runs: Sequence[Run],
+    transient: float = 0.0,
+    cutoff_hz: float = HF_CUTOFF_HZ,
+    torque_limit: float | None = None,
+) -> dict[str, Any]:
+    """The metrics.json content for ``runs`` (without the ``files`` list)."""
+    entries = [run_entry(r, transient, cutoff_hz, torque_limit) for r in runs]
+    return {
+        "schema": SCHEMA,
+        "transient_s": transient,
+        "hf_cutoff_hz": cutoff_hz,
+        "joints": list(JOINTS),
+        "units": UNITS,
+        "runs": entries,
+        "ordering": paper_ordering(entries),
+    }
+
+
+def csv_text(report: dict[str, Any]) -> str:
+    """metrics.csv: one row per run, segment and joint."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    true_cols = [f"true_{k}" for k in ERROR_METRICS]
+    head = ["run", "law", "segment", "switch_count", "joint", "t_from", "t_to", "n_samples"]
+    w.writerow([*head, *METRIC_NAMES, *true_cols])
+    for r in report["runs"]:
+        for s in r["segments"]:
+            for joint in JOINTS:
+                v = s["joints"][joint]
+                te = v["true_error"] or {}
+                row = [r["name"], s["law"], s["index"], s["switch_count"], joint]
+                row += [s["t_from"], s["t_to"], s["n_samples"]]
+                row += [v[k] for k in METRIC_NAMES] + [te.get(k) for k in ERROR_METRICS]
+                w.writerow(
+                    ["" if x is None else repr(x) if isinstance(x, float) else x for x in row]
+                )
+    return buf.getvalue()
+
+
+_HTML_COLS: tuple[tuple[str, str], ...] = (
+    ("rmse", "RMSE (rad)"),
+    ("mae", "MAE (rad)"),
+    ("max_abs_error", "max |e| (rad)"),
+    ("iae", "IAE (rad s)"),
+    ("ise", "ISE (rad² s)"),
+    ("itae", "ITAE (rad s²)"),
+    ("rms_torque", "RMS τ (N m)"),
+    ("peak_torque", "peak |τ| (N m)"),
+    ("effort", "∫τ² dt (N² m² s)"),
+    ("tv_torque", "TV(τ)/s (N m/s)"),
+    ("hf_power_share", "τ power > cut-off"),
+    ("saturation_fraction", "saturated"),
+)
+
+
+def _cell(x: Any) -> str:
+    if x is None:
+        return "–"
+    if isinstance(x, float):
+        return f"{x:.4g}"
+    return html.escape(str(x))
+
+
+def html_text(report: dict[str, Any]) -> str:
+    """index.html: the ordering sentence, the figures, the metrics and timing tables."""
+    esc = html.escape
+    rows = []
+    for r in report["runs"]:
+        for s in r["segments"]:
+            for joint in JOINTS:
+                v = s["joints"][joint]
+                cells = "".join(f"<td>{_cell(v[k])}</td>" for k, _ in _HTML_COLS)
+                span = f"{_cell(s['t_from'])}–{_cell(s['t_to'])}"
+                rows.append(
+                    f"<tr><td>{esc(r['name'])}</td><td>{esc(s['law'].upper())}</td>"
+                    f"<td>{s['index']}</td><td>{span}</td><td>{esc(joint)}</td>{cells}</tr>"
+                )
+    head = "".join(f"<th>{esc(h)}</th>" for _, h in _HTML_COLS)
+    timing_rows = []
+    keys = ("period_p50", "period_p99", "latency_p50", "latency_p99", "late_fraction")
+    for r in report["runs"]:
+        tm = r["timing"]
+        if tm is None:
+            continue
+        cells = "".join(f"<td>{_cell(tm[k])}</td>" for k in keys)
+        timing_rows.append(f"<tr><td>{esc(r['name'])}</td>{cells}</tr>")
+    timing = ""
+    if timing_rows:
+        th = "".join(f"<th>{k}</th>" for k in keys)
+        timing = (
+            "<h2>Loop timing (s)</h2><table><tr><th>run</th>"
+            f"{th}</tr>{''.join(timing_rows)}</table>"
+        )
+    notes = []
+    for r in report["runs"]:
+        src = f"law from {r['law_source']}; torque from {r['tau_source'] or 'nowhere'}"
+        items = [src, *r["notes"]]
+        notes.append(
+            f"<li><b>{esc(r['name'])}</b> ({esc(r['path'])}): " + esc("; ".join(items)) + "</li>"
+        )
+    transient = report["transient_s"]
+    window = f"first {transient:g} s of each run excluded" if transient else "whole runs"
+    figs = "".join(
+        f'<figure><img src="{name}" alt="{name}"></figure>'
+        for name in ("position.png", "error.png", "input.png")
+    )
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>arm2dof analysis</title>
+<style>
+body {{ font-family: sans-serif; margin: 2em; max-width: 1300px; }}
+table {{ border-collapse: collapse; font-size: 0.85em; margin-bottom: 1.5em; }}
+th, td {{ border: 1px solid #bbb; padding: 3px 6px; text-align: right; }}
+th {{ background: #eee; }}
+td:nth-child(-n+5) {{ text-align: left; }}
+img {{ max-width: 100%; }}
+.verdict {{ font-size: 1.1em; padding: 0.6em; background: #f4f4f4; border-left: 4px solid #888; }}
+</style></head><body>
+<h1>arm2dof: SMC, NISMC and HNISMC compared</h1>
+<p class="verdict">{esc(report["ordering"]["sentence"])}</p>
+<p>Metrics over {esc(window)}; error e = q<sub>d</sub> − q; torque power share above
+{report["hf_cutoff_hz"]:g} Hz; <a href="metrics.json">metrics.json</a>,
+<a href="metrics.csv">metrics.csv</a>.</p>
+<h2>Metrics per run, segment and joint</h2>
+<table><tr><th>run</th><th>law</th><th>seg</th><th>t (s)</th><th>joint</th>{head}</tr>
+{"".join(rows)}
+</table>
+{timing}
+<h2>Figures</h2>
+{figs}
+<h2>Runs</h2><ul>{"".join(notes)}</ul>
+</body></html>
+"""
+
+
+def _json_safe(obj: Any) -> Any:
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_json_safe(v) for v in obj]
+    return obj
+
+
+def write_report(
+    runs: Sequence[Run], report: dict[str, Any], out_dir: Path, transient: float = 0.0
+) -> list[Path]:
+    """Write every output file into a temporary folder, then move them into ``out_dir``."""
+    from arm2dof_control.analysis.plots import write_figures
+
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise AnalysisError(f"{out_dir}: exists and is not a directory")
+    tmp = Path(tempfile.mkdtemp(prefix="arm2dof-analyze-"))
+    try:
+        report = dict(report, files=list(OUTPUT_FILES))
+        write_figures(runs, tmp, transient)
+        (tmp / "metrics.json").write_text(
+            json.dumps(_json_safe(report), indent=2, allow_nan=False) + "\n"
+        )
+        (tmp / "metrics.csv").write_text(csv_text(report))
+        (tmp / "index.html").write_text(html_text(report))
+        out_dir.mkdir(parents=True, exist_ok=True)
+        out = []
+        for name in OUTPUT_FILES:
+            dst = out_dir / name
+            shutil.move(str(tmp / name), str(dst))
+            out.append(dst)
+        return out
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def analyze(
+    paths: Sequence[str | Path],
+    out_dir: str | Path,
+    transient: float = 0.0,
+    labels: Sequence[str] | None = None,
+    cutoff_hz: float = HF_CUTOFF_HZ,
+    torque_limit: float | None = None,
+) -> dict[str, Any]:
+    """Analyse bags into ``out_dir`` (see the module docstring); returns the report.
+
+    Raises :class:`~arm2dof_control.analysis.extract.ExtractError` for an unusable bag and
+    :class:`AnalysisError` for bad options; in both cases nothing is written.
+    """
+    if not paths:
+        raise AnalysisError("no bag given")
+    if not (math.isfinite(transient) and transient >= 0.0):
+        raise AnalysisError(f"--transient must be >= 0 s, got {transient!r}")
+    if not (math.isfinite(cutoff_hz) and cutoff_hz > 0.0):
+        raise AnalysisError(f"--cutoff must be > 0 Hz, got {cutoff_hz!r}")
+    if torque_limit is not None and not (math.isfinite(torque_limit) and torque_limit > 0.0):
+        raise AnalysisError(f"--torque-limit must be > 0 N m, got {torque_limit!r}")
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise AnalysisError(f"{out}: exists and is not a directory")
+    runs = load_runs(paths, labels)
+    for r in runs:
+        if transient > 0.0 and r.t.size and not np.any(r.t >= transient):
+            raise AnalysisError(
+                f"{r.name}: --transient {transient:g} s leaves no samples "
+                f"(run lasts {r.duration:.3g} s)"
+            )
+    report = build_report(runs, transient, cutoff_hz, torque_limit)
+    files = write_report(runs, report, out, transient)
+    return dict(report, files=[str(f) for f in files])
+
+
+__all__ = [
+    "OUTPUT_FILES",
+    "SCHEMA",
+    "AnalysisError",
+    "ExtractError",
+    "analyze",
+    "build_report",
+    "paper_ordering",
+    "write_report",
+]

@@ -1,0 +1,224 @@
+"""`arm2dof analyze` end to end on synthetic bags: files, schema, known metrics, errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import struct
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from arm2dof_control.analysis import cli, report
+from arm2dof_control.analysis.metrics import METRIC_NAMES
+
+REPO = Path(__file__).resolve().parents[3]
+# 4 of 5 samples, gaps of 1-2 ms: trapezoid error on sin^2 <= (w h)^2 / 6 ~ 3e-4 relative.
+REL = 1e-3
+AMPS = {"smc": (0.02, 0.01), "nismc": (0.01, 0.005), "hnismc": (0.008, 0.004)}
+
+
+def _png_size(path: Path) -> tuple[int, int]:
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n", f"{path.name} is not a PNG"
+    assert data[12:16] == b"IHDR"
+    w, h = struct.unpack(">II", data[16:24])
+    assert data[-8:-4] == b"IEND"
+    return w, h
+
+
+@pytest.fixture(scope="module")
+def analysed(three_bags: list[Path], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("report") / "out"
+    assert cli.analyze_main([*map(str, three_bags), "--out", str(out)]) == 0
+    return out
+
+
+def test_all_outputs_written(analysed: Path) -> None:
+    assert sorted(p.name for p in analysed.iterdir()) == sorted(report.OUTPUT_FILES)
+
+
+def test_figures_are_valid_pngs_of_sane_size(analysed: Path) -> None:
+    for name in ("position.png", "error.png", "input.png"):
+        w, h = _png_size(analysed / name)
+        assert 800 <= w <= 2000 and 500 <= h <= 1500, (name, w, h)
+        assert (analysed / name).stat().st_size > 20_000  # lines drawn, not an empty canvas
+
+
+def test_metrics_json_schema_and_known_values(analysed: Path) -> None:
+    doc = json.loads((analysed / "metrics.json").read_text())
+    assert doc["schema"] == report.SCHEMA
+    assert doc["joints"] == ["shoulder", "elbow"]
+    assert {r["law"] for r in doc["runs"]} == {"smc", "nismc", "hnismc"}
+    for r in doc["runs"]:
+        assert r["law_source"] == "state" and r["lost"] is None
+        assert r["timing"] is not None and r["timing"]["latency_p50"] == pytest.approx(2e-4)
+        (seg,) = r["segments"]
+        for j, joint in enumerate(("shoulder", "elbow")):
+            vals = seg["joints"][joint]
+            assert set(METRIC_NAMES) | {"true_error"} == set(vals)
+            a = AMPS[r["law"]][j]
+            assert vals["rmse"] == pytest.approx(a / math.sqrt(2), rel=REL)
+            assert vals["max_abs_error"] == pytest.approx(a, rel=REL)
+            assert vals["ise"] == pytest.approx(a * a * 2.0 / 2.0, rel=2 * REL)
+            assert vals["true_error"]["rmse"] == pytest.approx(
+                math.sqrt(a * a / 2 + 0.001**2), rel=REL
+            )
+            assert all(vals[k] is not None for k in METRIC_NAMES)
+        # Shoulder torque 1 + 0.5 sin(2 pi 5 t), clipped at 1.4: a 5 Hz signal, harmonics of
+        # the clip only; elbow -0.5 + 0.2 sin(2 pi t) never saturates.
+        sh, el = seg["joints"]["shoulder"], seg["joints"]["elbow"]
+        assert sh["peak_torque"] == pytest.approx(1.4)
+        assert sh["saturation_fraction"] == pytest.approx(0.2048, abs=0.01)
+        assert el["saturation_fraction"] == 0.0
+        assert el["rms_torque"] == pytest.approx(math.sqrt(0.25 + 0.02), rel=REL)
+        assert el["tv_torque"] == pytest.approx(4 * 0.2 * 1.0, rel=REL)
+        assert el["hf_power_share"] < 1e-3
+
+
+def test_ordering_sentence_in_json_and_html(analysed: Path) -> None:
+    doc = json.loads((analysed / "metrics.json").read_text())
+    assert doc["ordering"]["holds"] is True
+    assert "holds on these runs for both joints" in doc["ordering"]["sentence"]
+    page = (analysed / "index.html").read_text()
+    assert "holds on these runs for both joints" in page
+    for name in ("position.png", "error.png", "input.png"):
+        assert f'src="{name}"' in page
+    assert page.count("<tr>") >= 1 + 3 * 2  # header + 3 runs x 2 joints
+
+
+def test_csv_has_one_row_per_run_segment_joint(analysed: Path) -> None:
+    with open(analysed / "metrics.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 6
+    smc = [r for r in rows if r["law"] == "smc" and r["joint"] == "shoulder"]
+    assert float(smc[0]["rmse"]) == pytest.approx(0.02 / math.sqrt(2), rel=REL)
+
+
+def test_transient_window_and_switch_segments(synth, tmp_path: Path) -> None:
+    bag = synth.write_run(tmp_path / "sw.mcap", synth.Spec(switch_at=1.0))
+    doc = report.analyze([bag], tmp_path / "out", transient=0.5)
+    segs = doc["runs"][0]["segments"]
+    assert [s["law"] for s in segs] == ["smc", "hnismc"]
+    assert segs[0]["t_from"] == pytest.approx(0.5, abs=2e-3)
+    # 0.5 .. 1.0 s is one whole period of the 2 Hz error: rmse = A / sqrt(2).
+    assert segs[0]["joints"]["shoulder"]["rmse"] == pytest.approx(0.02 / math.sqrt(2), rel=5e-3)
+    assert segs[1]["joints"]["shoulder"]["rmse"] == pytest.approx(0.01 / math.sqrt(2), rel=REL)
+    # One SMC and one HNISMC segment: ordering judged on them.
+    assert doc["ordering"]["holds"] is True
+
+
+def _seg(law: str, rmse: tuple[float, float]) -> dict[str, Any]:
+    return {
+        "law": law,
+        "t_from": 0.0,
+        "t_to": 1.0,
+        "joints": {"shoulder": {"rmse": rmse[0]}, "elbow": {"rmse": rmse[1]}},
+    }
+
+
+def test_ordering_verdicts() -> None:
+    def verdict(*segs: dict[str, Any]) -> dict[str, Any]:
+        return report.paper_ordering([{"segments": list(segs)}])
+
+    v = verdict(_seg("smc", (3, 3)), _seg("nismc", (2, 2)), _seg("hnismc", (1, 1)))
+    assert v["holds"] is True
+    v = verdict(_seg("smc", (3, 1)), _seg("nismc", (2, 2)), _seg("hnismc", (1, 3)))
+    assert v["holds"] is False and "holds on these runs for the shoulder but not" in v["sentence"]
+    v = verdict(_seg("smc", (1, 1)), _seg("hnismc", (2, 2)))
+    assert v["holds"] is False and "does not hold" in v["sentence"]
+    v = verdict(_seg("smc", (1, 1)), _seg("nismc", (2, 2)))
+    assert v["holds"] is None and "cannot be judged" in v["sentence"]
+    v = verdict(_seg("smc", (3, 3)), _seg("nismc", (1.001, 1.001)), _seg("hnismc", (1, 1)))
+    assert "differ by less than" in v["sentence"]
+
+
+def _fails_cleanly(args: list[str], out: Path, capsys: pytest.CaptureFixture[str], what: str):
+    rc = cli.analyze_main([*args, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 1
+    assert err.count("\n") == 1 and err.startswith("arm2dof analyze: error:"), err
+    assert what in err
+    assert not out.exists(), "nothing may be written on error"
+
+
+def test_error_missing_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    _fails_cleanly([str(tmp_path / "none.mcap")], tmp_path / "out", capsys, "no such file")
+
+
+def test_error_not_an_mcap(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    p = tmp_path / "notes.mcap"
+    p.write_bytes(b"\x00garbage" * 100)
+    _fails_cleanly([str(p)], tmp_path / "out", capsys, "notes.mcap")
+
+
+def test_error_empty_bag(synth, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    p = synth.write_bag(tmp_path / "empty.mcap", [])
+    _fails_cleanly([str(p)], tmp_path / "out", capsys, "no messages")
+
+
+def test_error_no_joint_state(synth, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    p = synth.write_run(tmp_path / "cmd.mcap", synth.Spec(topics=("/effort_controller/commands",)))
+    _fails_cleanly([str(p)], tmp_path / "out", capsys, "no JointState topic")
+
+
+def test_error_unknown_schema(synth, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    evts = synth.events(synth.Spec())
+    p = synth.write_bag(
+        tmp_path / "odd.mcap", evts, types={"/arm2dof_controller/reference": "odd_msgs/msg/Ref"}
+    )
+    _fails_cleanly([str(p)], tmp_path / "out", capsys, "unknown schema")
+
+
+def test_error_in_second_bag_writes_nothing(
+    three_bags: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _fails_cleanly(
+        [str(three_bags[0]), str(tmp_path / "missing.mcap")], tmp_path / "o", capsys, "missing"
+    )
+
+
+def test_error_transient_longer_than_run(
+    three_bags: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _fails_cleanly([str(three_bags[0]), "--transient", "5"], tmp_path / "o", capsys, "transient")
+
+
+def test_module_entry_point_runs(three_bags: list[Path], tmp_path: Path) -> None:
+    env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
+    out = tmp_path / "m"
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "arm2dof_control.analysis.cli",
+            str(three_bags[0]),
+            "--out",
+            str(out),
+            "--label",
+            "smc",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+        cwd=tmp_path,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "report:" in proc.stdout and (out / "index.html").is_file()
+    bad = subprocess.run(
+        [sys.executable, "-m", "arm2dof_control.analysis.cli", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+        cwd=tmp_path,
+        check=False,
+    )
+    assert bad.returncode == 2
