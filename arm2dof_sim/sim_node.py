@@ -1,0 +1,402 @@
+"""ROS 2 node ``arm2dof_sim``: the simulated rig (:class:`Simulator`) behind ROS topics.
+
+Publishes ``joint_states`` (joints ``shoulder``, ``elbow``; stamp = sample time),
+``~/true_joint_states`` (true angles/velocities at that stamp, effort = motor torque at the
+joint), ``~/drive_state`` (set-points, currents, watchdog flag) and ``/diagnostics``; in
+lockstep also ``/clock``. Takes torque from ``effort_controller/commands`` or
+``arm2dof_controller/command`` or current from ``arm2dof_controller/current_commands``
+(parameter ``command_input``).
+
+Modes (parameter ``mode``):
+
+- ``realtime``: a wall-clock (steady) timer at ``sensor_rate_hz`` advances the sim to the
+  elapsed time and publishes each new sample, stamped ``t_start + sample time``; commands
+  take effect at the sim's current time.
+- ``lockstep``: for control tick ``j``, ``t_ns = j * control period``:
+  ``sim.advance_to(t_ns)``; publish ``/clock`` = ``t_ns``; if the latest sample is new,
+  publish it (stamp = sim time from 0) and wait (bounded) for the ``~/command`` whose stamp
+  equals it; ``sim.set_torque_command(tau, t_ns)``. This is arm2dof_sim.engine.run's loop,
+  so a lockstep run reproduces the offline engine. It ends itself after ``duration``.
+
+The drive watchdog (no command for ``command_timeout`` of sim time -> current 0) is the
+simulator's own.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+if not os.environ.get("AMENT_PREFIX_PATH") and (Path(sys.prefix) / "share/ament_index").is_dir():
+    # A plain venv with ROS from PyPI: the message packages live under sys.prefix.
+    os.environ["AMENT_PREFIX_PATH"] = sys.prefix
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from arm2dof_control import params
+from arm2dof_control.controller_node import (
+    QOS,
+    SUB_QOS,
+    ParamBinding,
+    fail,
+    make_executor,
+    set_stamp,
+    spin,
+    stamp_ns,
+)
+from arm2dof_control.params import ParamError, SimNodeConfig
+from arm2dof_sim.engine import Scenario
+from arm2dof_sim.simulator import Sample, SimError, Simulator
+
+NODE_NAME = "arm2dof_sim"
+#: Labels of ``~/drive_state`` (Float64MultiArray), in order.
+DRIVE_LABELS: tuple[str, ...] = (
+    "setpoint1",
+    "setpoint2",
+    "current1",
+    "current2",
+    "watchdog_tripped",
+)
+_SETTLE_S = 0.3  # lockstep: let both discovery directions settle once the counts are met
+
+
+class SimNode(Node):
+    """The ``arm2dof_sim`` node (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self._binding = ParamBinding(self, params.sim_params(), params.sim_config, self._noop)
+        cfg: SimNodeConfig = self._binding.config
+        self.cfg = cfg
+        self.sim = Simulator(cfg.sim)
+        self.joints = cfg.joints
+        self.lockstep = cfg.mode == "lockstep"
+        self.commands = 0
+        self.rejected = 0
+        self.unmatched = 0
+        self.lockstep_timeouts = 0
+        self.late_ticks = 0
+        self.finished = False
+        self._n_stamped = 0
+        self._n_values = 0
+        self._value: tuple[float, float] | None = None
+        self._awaited: int | None = None
+        self._answered = False
+        self._t0_ns = 0
+        self._published_stamp: int | None = None
+
+        self.pub_js = self.create_publisher(JointState, "joint_states", QOS)
+        self.pub_true = self.create_publisher(JointState, "~/true_joint_states", QOS)
+        self.pub_drive = self.create_publisher(Float64MultiArray, "~/drive_state", QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", QOS)
+        self.pub_clock = self.create_publisher(ClockMsg, "/clock", QOS) if self.lockstep else None
+        self._drive_dim = MultiArrayDimension(
+            label=",".join(DRIVE_LABELS), size=len(DRIVE_LABELS), stride=len(DRIVE_LABELS)
+        )
+        inp = cfg.command_input
+        self.sub_stamped = None
+        if inp == "effort":
+            self.sub_value = self.create_subscription(
+                Float64MultiArray, "effort_controller/commands", self._on_array, SUB_QOS
+            )
+        elif inp == "current":
+            self.sub_value = self.create_subscription(
+                Float64MultiArray, "arm2dof_controller/current_commands", self._on_array, SUB_QOS
+            )
+        else:
+            self.sub_value = self.create_subscription(
+                JointState, "arm2dof_controller/command", self._on_command, SUB_QOS
+            )
+        if self.lockstep and inp != "command":
+            self.sub_stamped = self.create_subscription(
+                JointState, "arm2dof_controller/command", self._on_stamp_only, SUB_QOS
+            )
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._steady = steady
+        self._wall0 = time.monotonic()
+        self.diag_timer = self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        self.timer = None
+        if not self.lockstep:
+            self._t0_ns = int(self.get_clock().now().nanoseconds)
+            self._start_ns = int(steady.now().nanoseconds)
+            period = cfg.sim.sensor_period_ns * 1e-9
+            self.timer = self.create_timer(period, self._on_realtime_tick, clock=steady)
+            self._publish_sample(self.sim.latest_sample())
+        self.get_logger().info(
+            f"{cfg.mode} mode, sensor {1e9 / cfg.sim.sensor_period_ns:g} Hz, "
+            f"command input {inp}, duration {cfg.duration:g} s (0 = forever)"
+        )
+
+    @staticmethod
+    def _noop(cfg: SimNodeConfig, names: list[str]) -> None:
+        """Sim parameters are read-only: nothing changes after startup."""
+
+    # ---------------------------------------------------------------- commands
+    def _pair_from(self, msg: JointState) -> tuple[float, float] | None:
+        names = list(msg.name)
+        eff = list(msg.effort)
+        if names:
+            if len(names) != len(eff) or any(j not in names for j in self.joints):
+                return None
+            return float(eff[names.index(self.joints[0])]), float(eff[names.index(self.joints[1])])
+        if len(eff) != 2:
+            return None
+        return float(eff[0]), float(eff[1])
+
+    def _accept(self, value: tuple[float, float] | None) -> None:
+        ok = value is not None and all(math.isfinite(x) for x in value)
+        if self.lockstep:
+            self._n_values += 1
+            self._value = value if ok else None
+        if not ok:
+            self.rejected += 1
+            self.get_logger().warning(f"rejected command {value}", throttle_duration_sec=1.0)
+            return
+        assert value is not None
+        self.commands += 1
+        if not self.lockstep:
+            self._apply(value, self.sim.t_ns)
+
+    def _apply(self, value: tuple[float, float], t_ns: int) -> None:
+        try:
+            if self.cfg.command_input == "current":
+                self.sim.set_current_command(value, t_ns)
+            else:
+                self.sim.set_torque_command(value, t_ns)
+        except SimError as exc:
+            self.rejected += 1
+            self.get_logger().warning(f"rejected command: {exc}", throttle_duration_sec=1.0)
+
+    def _on_array(self, msg: Float64MultiArray) -> None:
+        data = list(msg.data)
+        self._accept((float(data[0]), float(data[1])) if len(data) == 2 else None)
+
+    def _match_stamp(self, msg: JointState) -> bool:
+        if not self.lockstep:
+            return True
+        self._n_stamped += 1
+        if self._awaited is not None and stamp_ns(msg) == self._awaited:
+            self._answered = True
+            return True
+        self.unmatched += 1
+        return False
+
+    def _on_command(self, msg: JointState) -> None:
+        if self._match_stamp(msg) or not self.lockstep:
+            self._accept(self._pair_from(msg))
+        else:
+            self._n_values += 1  # keep counts aligned; an unmatched stamp is not applied
+
+    def _on_stamp_only(self, msg: JointState) -> None:
+        self._match_stamp(msg)
+
+    # ---------------------------------------------------------------- outputs
+    def _stamp(self, s: Sample) -> int:
+        return self._t0_ns + s.stamp_ns
+
+    def _publish_sample(self, s: Sample) -> None:
+        st = self._stamp(s)
+        js = JointState(name=list(self.joints), position=list(s.q), velocity=list(s.qd))
+        set_stamp(js, st)
+        self.pub_js.publish(js)
+        tr = self.sim.latest_true_sample()
+        d0, d1 = self.sim.drives
+        tau = [d0.constants.torque_for(d0.current), d1.constants.torque_for(d1.current)]
+        true = JointState(
+            name=list(self.joints), position=list(tr.q), velocity=list(tr.qd), effort=tau
+        )
+        set_stamp(true, st)
+        self.pub_true.publish(true)
+        self._published_stamp = s.stamp_ns
+
+    def _publish_drive(self) -> None:
+        sp = self.sim.setpoints()
+        cur = self.sim.currents()
+        msg = Float64MultiArray(data=[*sp, *cur, float(self.sim.watchdog_tripped)])
+        msg.layout.dim = [self._drive_dim]
+        self.pub_drive.publish(msg)
+
+    def _duration_ns(self) -> int:
+        return round(self.cfg.duration * 1e9)
+
+    # ---------------------------------------------------------------- realtime
+    def _on_realtime_tick(self) -> None:
+        period = self.cfg.sim.sensor_period_ns
+        elapsed = int(self._steady.now().nanoseconds) - self._start_ns
+        target = (elapsed // period) * period
+        if self.cfg.duration > 0.0:
+            target = min(target, (self._duration_ns() // period) * period)
+        if target > self.sim.t_ns:
+            if target - self.sim.t_ns > period:
+                self.late_ticks += 1
+            self.sim.advance_to(target)
+            s = self.sim.latest_sample()
+            if s.stamp_ns != self._published_stamp:
+                self._publish_sample(s)
+            self._publish_drive()
+        if self.cfg.duration > 0.0 and self.sim.t_ns >= self._duration_ns():
+            self.finished = True
+
+    # ---------------------------------------------------------------- lockstep
+    def wait_for_peers(self, executor: Any) -> bool:
+        """Lockstep: spin until the readers/writers are matched (bounded by start_timeout)."""
+        need = self.cfg.start_subscribers
+        stamped = self.sub_stamped or self.sub_value
+
+        def ready() -> bool:
+            return (
+                self.pub_js.get_subscription_count() >= need
+                and stamped.get_publisher_count() >= 1
+                and self.sub_value.get_publisher_count() >= 1
+            )
+
+        deadline = time.monotonic() + self.cfg.start_timeout
+        while rclpy.ok() and not ready():
+            if time.monotonic() > deadline:
+                return False
+            executor.spin_once(timeout_sec=0.05)
+        settle = time.monotonic() + _SETTLE_S
+        while rclpy.ok() and time.monotonic() < settle:
+            executor.spin_once(timeout_sec=0.05)
+        return ready()
+
+    def run_lockstep(self, executor: Any) -> int:
+        """The lockstep loop (module docstring); returns the exit code."""
+        cfg = self.cfg
+        if not self.wait_for_peers(executor):
+            print(
+                f"{NODE_NAME}: lockstep: no controller/subscribers after {cfg.start_timeout:g} s"
+                f" (need {cfg.start_subscribers} on joint_states and a command publisher)",
+                file=sys.stderr,
+            )
+            return 1
+        period = cfg.control_period_ns
+        n_ticks = (
+            Scenario(duration=cfg.duration, sim=cfg.sim, control_period_ns=period).n_ticks
+            if cfg.duration > 0.0
+            else None
+        )
+        assert self.pub_clock is not None
+        clock = ClockMsg()
+        held: tuple[float, float] | None = None
+        last_stamp: int | None = None
+        j = 0
+        while rclpy.ok() and (n_ticks is None or j < n_ticks):
+            t_ns = j * period
+            self.sim.advance_to(t_ns)
+            s = self.sim.latest_sample()
+            clock.clock.sec, clock.clock.nanosec = divmod(t_ns, 1_000_000_000)
+            self.pub_clock.publish(clock)
+            if s.stamp_ns != last_stamp:
+                held = self._exchange(executor, s)
+                last_stamp = s.stamp_ns
+            if held is not None:
+                self._apply(held, t_ns)
+            self._publish_drive()
+            j += 1
+        self.finished = True
+        self.get_logger().info(
+            f"lockstep done: {j} ticks, {self.lockstep_timeouts} timeouts, sim t = "
+            f"{self.sim.t_ns * 1e-9:.6f} s, wall {time.monotonic() - self._wall0:.2f} s"
+        )
+        return 0
+
+    def _exchange(self, executor: Any, s: Sample) -> tuple[float, float] | None:
+        """Publish sample ``s`` and wait (bounded) for the command answering its stamp."""
+        self._awaited = s.stamp_ns
+        self._answered = False
+        self._publish_sample(s)
+        deadline = time.monotonic() + self.cfg.lockstep_timeout
+
+        def done() -> bool:
+            return self._answered and self._n_values >= self._n_stamped
+
+        while not done():
+            if not rclpy.ok():
+                return None
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                self.lockstep_timeouts += 1
+                self.get_logger().warning(
+                    f"lockstep: no command for stamp {s.stamp_ns} ns within "
+                    f"{self.cfg.lockstep_timeout:g} s; the drive watchdog decides",
+                    throttle_duration_sec=1.0,
+                )
+                self._awaited = None
+                return None
+            executor.spin_once(timeout_sec=min(left, 0.1))
+        self._awaited = None
+        return self._value
+
+    # ---------------------------------------------------------------- diagnostics
+    def _publish_diagnostics(self) -> None:
+        wall = max(time.monotonic() - self._wall0, 1e-9)
+        vals = {
+            "mode": self.cfg.mode,
+            "command_input": self.cfg.command_input,
+            "sim_time": f"{self.sim.t_ns * 1e-9:.6f}",
+            "realtime_factor": f"{self.sim.t_ns * 1e-9 / wall:.3f}",
+            "commands": str(self.commands),
+            "rejected_commands": str(self.rejected),
+            "unmatched_stamps": str(self.unmatched),
+            "lockstep_timeouts": str(self.lockstep_timeouts),
+            "late_ticks": str(self.late_ticks),
+            "watchdog_tripped": str(self.sim.watchdog_tripped).lower(),
+        }
+        level = DiagnosticStatus.WARN if self.sim.watchdog_tripped else DiagnosticStatus.OK
+        msg = "watchdog: no commands, current 0" if self.sim.watchdog_tripped else "running"
+        status = DiagnosticStatus(
+            level=level,
+            name=f"{self.get_name()}: simulator",
+            message=msg,
+            hardware_id="arm2dof_sim",
+            values=[KeyValue(key=k, value=v) for k, v in vals.items()],
+        )
+        arr = DiagnosticArray(status=[status])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(arr)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``sim_node`` (accepts ``--ros-args``)."""
+    rclpy.init(args=args)
+    node: SimNode | None = None
+    code = 0
+    try:
+        node = SimNode()
+        if node.lockstep:
+            ex = make_executor(node.cfg.executor)
+            ex.add_node(node)
+            try:
+                code = node.run_lockstep(ex)
+            finally:
+                ex.remove_node(node)
+                ex.shutdown()
+        else:
+            sim_node = node
+            spin(node, node.cfg.executor, until=lambda: sim_node.finished)
+    except (ParamError, ParameterException) as exc:
+        return fail(NODE_NAME, exc)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
