@@ -1,9 +1,10 @@
 """Bag -> per-run arrays: samples, reference, error, torque, law segments, loop timing.
 
 Input is any iterable of records ``(topic, type_name, log_time_ns, publish_time_ns,
-decoded)`` (what :func:`arm2dof_control.bag.read_bag` yields; decoded messages are dicts
-with ROS field names). :func:`extract_run` turns one such stream into a :class:`Run`;
-:func:`load_run` opens a bag file or a ``ros2 bag record`` folder first.
+message)`` in log-time order, messages with ROS field names as attributes (what
+:meth:`arm2dof_control.bag.BagReader.messages` yields). :func:`extract_run` turns one such
+stream into a :class:`Run`; :func:`load_run` opens a bag file or a ``ros2 bag record``
+folder with :class:`~arm2dof_control.bag.BagReader` first and decodes only the topics used.
 
 Time base: ``t = (stamp_ns - t0_ns) * 1e-9`` where ``t0_ns`` is the first joint-state
 stamp of the bag. Matching:
@@ -28,7 +29,7 @@ from __future__ import annotations
 import math
 import re
 from collections import Counter
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -140,9 +141,9 @@ def law_from_name(text: str) -> str | None:
     return found[-1] if found else None
 
 
-def _stamp_ns(msg: dict[str, Any]) -> int:
-    st = msg["header"]["stamp"]
-    return int(st["sec"]) * 1_000_000_000 + int(st["nanosec"])
+def _stamp_ns(msg: Any) -> int:
+    st = msg.header.stamp
+    return int(st.sec) * 1_000_000_000 + int(st.nanosec)
 
 
 class _JointStates:
@@ -175,16 +176,16 @@ class _JointStates:
             self._order[names] = idx
         return self._order[names]
 
-    def add(self, log_ns: int, pub_ns: int, msg: dict[str, Any]) -> None:
-        names = tuple(msg.get("name") or ())
-        first = msg.get(self.fields[0]) or ()
+    def add(self, log_ns: int, pub_ns: int, msg: Any) -> None:
+        names = tuple(msg.name)
+        first = getattr(msg, self.fields[0])
         idx = self._index(names, len(first))
         if idx is None:
             self.rejected += 1
             return
         vals: list[tuple[float, float]] = []
         for f in self.fields:
-            seq = msg.get(f) or ()
+            seq = getattr(msg, f)
             if len(seq) <= max(idx):
                 self.rejected += 1
                 return
@@ -221,10 +222,18 @@ class _JointStates:
         )
 
 
-def _state_labels(msg: dict[str, Any]) -> tuple[str, ...]:
-    dims = (msg.get("layout") or {}).get("dim") or []
+def _dim_labels(msg: Any) -> tuple[str, ...]:
+    """Comma-separated labels of ``layout.dim[0]`` (empty if none)."""
+    dims = msg.layout.dim
+    if not dims:
+        return ()
+    return tuple(s.strip() for s in str(dims[0].label).split(",") if s.strip())
+
+
+def _state_labels(msg: Any) -> tuple[str, ...]:
+    dims = msg.layout.dim
     if dims:
-        label = str(dims[0].get("label", ""))
+        label = str(dims[0].label)
         labels = tuple(s.strip() for s in label.split(","))
         if len(labels) > 1:
             return labels
@@ -283,6 +292,7 @@ def extract_run(
     state_log: list[int] = []
     state_rows: list[list[float]] = []
     labels: tuple[str, ...] | None = None
+    effort_order: tuple[int, int] | None = None
     notes: list[str] = []
 
     for topic, type_name, log_ns, pub_ns, msg in records:
@@ -303,14 +313,20 @@ def extract_run(
         elif topic == TOPIC_TRUE:
             true.add(log_ns, pub_ns, msg)
         elif topic == TOPIC_EFFORT:
-            data: Sequence[float] = msg.get("data") or ()
-            if len(data) >= 2 and math.isfinite(data[0]) and math.isfinite(data[1]):
+            data: Sequence[float] = msg.data
+            if effort_order is None:
+                names = _dim_labels(msg)
+                effort_order = (0, 1)
+                if joints[0] in names and joints[1] in names:
+                    effort_order = (names.index(joints[0]), names.index(joints[1]))
+            i0, i1 = effort_order
+            if len(data) > max(i0, i1) and math.isfinite(data[i0]) and math.isfinite(data[i1]):
                 effort_log.append(log_ns)
-                effort_val.append((float(data[0]), float(data[1])))
+                effort_val.append((float(data[i0]), float(data[i1])))
         elif topic == TOPIC_STATE:
             if labels is None:
                 labels = _state_labels(msg)
-            row = [float(x) for x in msg.get("data") or ()]
+            row = [float(x) for x in msg.data]
             if len(row) == len(labels):
                 state_log.append(log_ns)
                 state_rows.append(row)
@@ -451,11 +467,13 @@ def extract_run(
     tau_source: str | None = None
     timing: LoopTiming | None = None
     if len(cmd) >= 2:
-        c_stamp, _, c_pub, c_vals = cmd.arrays()
+        c_stamp, c_log, c_pub, c_vals = cmd.arrays()
         t_cmd = (c_stamp - t0).astype(np.float64) * 1e-9
         tau = c_vals["effort"]
         tau_source = TOPIC_COMMAND
-        if np.any(c_pub != c_stamp) and c_stamp.size >= 3:
+        # Only a run that went over a transport (receive time != send time) has timing; an
+        # offline-engine bag writes log time = publish time = the tick's sim time.
+        if np.any(c_log != c_pub) and c_stamp.size >= 3:
             try:
                 timing = loop_timing(c_pub, c_stamp, s_stamp)
             except MetricError as exc:
@@ -512,81 +530,50 @@ def extract_run(
     )
 
 
-def _bag_files(path: Path) -> list[Path]:
-    if path.is_dir():
-        files = sorted(
-            path.glob("*.mcap"),
-            key=lambda p: [int(s) if s.isdigit() else s for s in re.split(r"(\d+)", p.name)],
-        )
-        if not files:
-            raise ExtractError(f"{path}: folder holds no .mcap file")
-        return files
-    return [path]
+def _lost_text(trunc: Any) -> str:
+    """One line on what a crash-truncated bag lost (from ``BagReader.truncated``)."""
+    if isinstance(trunc, str):
+        return trunc
+    lost = getattr(trunc, "lost_bytes", None)
+    size = getattr(trunc, "file_size", None)
+    torn = getattr(trunc, "torn_chunk_messages", None)
+    reason = getattr(trunc, "reason", "")
+    text = f"{lost} of {size} bytes lost"
+    if torn:
+        text += f", at least {torn} messages in the torn chunk"
+    return f"{text} ({reason})" if reason else text
 
 
-def _to_plain(obj: Any) -> Any:
-    slots = getattr(type(obj), "__slots__", None)
-    if slots is not None:
-        return {k: _to_plain(getattr(obj, k)) for k in slots}
-    if isinstance(obj, list | tuple):
-        return [_to_plain(x) for x in obj]
-    return obj
+def _open(path: Path) -> Any:
+    """A :class:`arm2dof_control.bag.BagReader`, errors as :class:`ExtractError`."""
+    from arm2dof_control import bag
 
-
-class _McapFallback:
-    """Stand-in for ``arm2dof_control.bag`` until it lands (mcap + mcap_ros2 decoder)."""
-
-    class BagError(ValueError):
-        """Unreadable bag."""
-
-    class read_bag:  # noqa: N801 - mirrors the function name of bag.py
-        """Iterate records of one MCAP file."""
-
-        def __init__(self, path: Path) -> None:
-            self.path = path
-            self.truncated: str | None = None
-
-        def __iter__(self) -> Iterator[Record]:
-            from mcap.exceptions import McapError
-            from mcap.reader import make_reader
-            from mcap_ros2.decoder import DecoderFactory
-
-            try:
-                with open(self.path, "rb") as f:
-                    reader = make_reader(f, decoder_factories=[DecoderFactory()])
-                    for schema, channel, message, decoded in reader.iter_decoded_messages():
-                        yield (
-                            channel.topic,
-                            schema.name if schema else "",
-                            message.log_time,
-                            message.publish_time,
-                            _to_plain(decoded),
-                        )
-            except (McapError, OSError, ValueError, EOFError) as exc:
-                raise _McapFallback.BagError(f"not a readable MCAP bag ({exc})") from exc
-
-
-def _read(path: Path) -> tuple[Iterator[Record], list[str]]:
-    """Records of a bag and, once exhausted, what a truncated file lost (filled in)."""
     try:
-        from arm2dof_control import bag  # type: ignore[attr-defined,unused-ignore]
-    except ImportError:
-        bag = _McapFallback  # type: ignore[assignment,unused-ignore]
+        return bag.BagReader(path, allow_empty=True)
+    except bag.BagError as exc:
+        raise ExtractError(f"{path}: {exc}") from exc
+    except (OSError, ValueError) as exc:
+        raise ExtractError(f"{path}: not a readable MCAP bag ({exc})") from exc
 
-    lost: list[str] = []
 
-    def gen() -> Iterator[Record]:
-        for f in _bag_files(path):
-            try:
-                reader = bag.read_bag(f)
-                yield from reader
-            except bag.BagError as exc:
-                raise ExtractError(f"{f}: {exc}") from exc
-            trunc = getattr(reader, "truncated", None)
-            if trunc:
-                lost.append(f"{f.name}: {trunc}")
-
-    return gen(), lost
+def _wanted_topics(reader: Any, name: str) -> list[str]:
+    """Topics to decode; checks types (and decodability) before reading any message."""
+    wanted: list[str] = []
+    for topic, info in reader.topics.items():
+        want = EXPECTED_TYPES.get(topic)
+        if want is not None and info.type_name != want:
+            raise ExtractError(
+                f"{name}: topic {topic} has unknown schema {info.type_name!r} (expected {want})"
+            )
+        sample_like = want is None and info.type_name == JOINT_STATE
+        if (want is not None or sample_like) and info.message_count > 0:
+            if not info.decodable:
+                raise ExtractError(
+                    f"{name}: topic {topic} has unknown schema {info.type_name!r} "
+                    f"(encoding {info.message_encoding!r}, cannot decode)"
+                )
+            wanted.append(topic)
+    return wanted
 
 
 def run_name(path: str | Path) -> str:
@@ -600,16 +587,35 @@ def load_run(path: str | Path, label: str | None = None, joints: tuple[str, str]
 
     Raises :class:`ExtractError` (one line) for a missing file, a file that is not an MCAP
     bag, an empty bag, no JointState topic or an unexpected schema on a topic it reads.
+    A crash-truncated bag is read up to its last intact chunk; ``Run.lost`` says what was
+    lost.
     """
+    from arm2dof_control import bag
+
     p = Path(path)
     if not p.exists():
         raise ExtractError(f"{p}: no such file or directory")
-    records, lost = _read(p)
     name = label or run_name(p)
-    run = extract_run(records, name=name, path=str(p), label=label, joints=joints)
-    if lost:
-        run.lost = "; ".join(lost)
-        run.notes.append(f"truncated bag: {run.lost}")
+    reader = _open(p)
+    try:
+        if reader.message_count == 0:
+            raise ExtractError(f"{name}: the bag holds no messages")
+        wanted = _wanted_topics(reader, name)
+        if not any(reader.topics[t].type_name == JOINT_STATE for t in wanted):
+            raise ExtractError(f"{name}: no JointState topic (need {TOPIC_JOINT_STATES})")
+        try:
+            run = extract_run(
+                reader.messages(wanted), name=name, path=str(p), label=label, joints=joints
+            )
+        except bag.BagError as exc:
+            raise ExtractError(f"{name}: {exc}") from exc
+        run.topics = {t: i.type_name for t, i in reader.topics.items()}
+        run.counts = {t: i.message_count for t, i in reader.topics.items()}
+        if reader.truncated is not None:
+            run.lost = _lost_text(reader.truncated)
+            run.notes.append(f"truncated bag: {run.lost}")
+    finally:
+        reader.close()
     return run
 
 

@@ -29,6 +29,8 @@ _OTHER_COLORS = ("#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#7f7f7f", "#17becf
 _STYLES = ("-", "--", ":", "-.")
 #: Points per drawn line above which a series is reduced to its min/max envelope.
 MAX_POINTS = 6000
+#: Moving-average width (s) of the bold torque lines: 1 / the 20 Hz chattering cut-off.
+SMOOTH_S = 0.05
 FIGURE_FILES: dict[str, str] = {
     "position": "position.png",
     "error": "error.png",
@@ -121,6 +123,8 @@ def _plot_series(
     style: str,
     used: set[str],
     lw: float,
+    alpha: float = 1.0,
+    labelled: bool = True,
 ) -> None:
     for k, (seg, mask) in enumerate(_segment_slices(t, run.segments)):
         if not np.any(mask):
@@ -133,9 +137,25 @@ def _plot_series(
             style,
             color=law_color(seg.law, k),
             lw=lw * _LAW_WIDTH.get(seg.law, 1.0),
-            label=None if label in used else label,
+            alpha=alpha,
+            label=None if (label in used or not labelled) else label,
         )
-        used.add(label)
+        if labelled:
+            used.add(label)
+
+
+def moving_average(t: FloatArray, y: FloatArray, width: float) -> FloatArray:
+    """Centred moving average over ``width`` seconds on uneven stamps (trapezoid integral)."""
+    if t.size < 2:
+        return y.copy()
+    area = np.concatenate([[0.0], np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t))])
+    lo = np.maximum(t - 0.5 * width, t[0])
+    hi = np.minimum(t + 0.5 * width, t[-1])
+    span = hi - lo
+    out = y.copy()
+    ok = span > 0.0
+    out[ok] = (np.interp(hi[ok], t, area) - np.interp(lo[ok], t, area)) / span[ok]
+    return out
 
 
 def _decorate(ax: Axes, runs: Sequence[Run], transient: float) -> None:
@@ -231,8 +251,14 @@ def plot_error(runs: Sequence[Run], path: Path, transient: float = 0.0) -> Path:
     return _finish(fig, axes, "error $e = q_d - q$ (rad)", path, empty)
 
 
-def plot_input(runs: Sequence[Run], path: Path, transient: float = 0.0) -> Path:
-    """Fig. 7: commanded joint torque of every run, per joint."""
+def plot_input(
+    runs: Sequence[Run], path: Path, transient: float = 0.0, smooth: float = SMOOTH_S
+) -> Path:
+    """Fig. 7: commanded joint torque of every run, per joint.
+
+    The torque as commanded is drawn faint (sliding-mode chattering fills a band) and its
+    centred ``smooth``-second moving average bold on top, so the laws stay comparable.
+    """
     fig, axes = _figure("Control input under SMC, NISMC and HNISMC (cf. paper Fig. 7)")
     runs = paper_order(runs)
     labels, styles = _labels(runs), _styles(runs)
@@ -241,10 +267,26 @@ def plot_input(runs: Sequence[Run], path: Path, transient: float = 0.0) -> Path:
         used: set[str] = set()
         for i, r in enumerate(runs):
             if r.tau is not None and r.t_cmd is not None:
-                _plot_series(ax, r.t_cmd, r.tau[:, j], r, labels[i], styles[i], used, 0.7)
+                _plot_series(
+                    ax,
+                    r.t_cmd,
+                    r.tau[:, j],
+                    r,
+                    labels[i],
+                    styles[i],
+                    used,
+                    0.5,
+                    alpha=0.3,
+                    labelled=False,
+                )
+        for i, r in enumerate(runs):
+            if r.tau is not None and r.t_cmd is not None:
+                avg = moving_average(r.t_cmd, r.tau[:, j], smooth)
+                _plot_series(ax, r.t_cmd, avg, r, labels[i], styles[i], used, 1.4)
         _decorate(ax, runs, transient)
     empty = None if have else "no torque commands in these bags"
-    return _finish(fig, axes, "joint torque $\\tau$ (N m)", path, empty)
+    ylabel = f"torque $\\tau$ (N m)\nfaint: commanded, bold: {smooth * 1e3:g} ms mean"
+    return _finish(fig, axes, ylabel, path, empty)
 
 
 def write_figures(runs: Sequence[Run], out_dir: Path, transient: float = 0.0) -> list[Path]:

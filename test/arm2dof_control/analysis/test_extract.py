@@ -156,3 +156,34 @@ def test_labels_beyond_bags_are_refused(synth, tmp_path: Path) -> None:
         ex.load_runs([p], labels=["smc", "nismc"])
     runs = ex.load_runs([p, p])
     assert [r.name for r in runs] == ["a", "a#2"]
+
+
+def test_crash_truncated_bag_is_read_up_to_the_cut(synth, tmp_path: Path) -> None:
+    full = synth.write_run(tmp_path / "full.mcap", synth.Spec(duration=4.0))
+    data = full.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    run = ex.load_run(cut)
+    assert run.lost is not None and "bytes lost" in run.lost
+    assert any("truncated" in n for n in run.notes)
+    # The intact chunks hold a prefix of the run: shorter than 4 s, and what is there is
+    # exactly the recorded signal.
+    assert 0.5 < run.duration < 4.0
+    assert m.rmse(run.t, run.e[:, 0]) == pytest.approx(0.02 / math.sqrt(2), rel=0.02)
+    assert ex.load_run(full).lost is None
+
+
+def test_effort_columns_follow_the_layout_labels(synth, tmp_path: Path) -> None:
+    spec = synth.Spec(topics=("/joint_states", "/effort_controller/commands"))
+    evts = []
+    for log_ns, pub_ns, topic, msg in synth.events(spec):
+        out = msg
+        if topic == "/effort_controller/commands":
+            dim = dict(msg["layout"]["dim"][0], label="elbow,shoulder")
+            out = {"layout": dict(msg["layout"], dim=[dim]), "data": msg["data"][::-1]}
+        if topic in spec.topics:
+            evts.append((log_ns, pub_ns, topic, out))
+    run = ex.load_run(synth.write_bag(tmp_path / "lab.mcap", evts))
+    assert run.tau is not None
+    assert float(run.tau[:, 0].min()) > 0.4  # shoulder 1 + 0.5 sin(...) clipped, > 0.5
+    assert float(run.tau[:, 1].max()) < -0.2  # elbow -0.5 + 0.2 sin(...)
