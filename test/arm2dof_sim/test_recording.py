@@ -1,0 +1,59 @@
+"""Offline runs become bags with the ROS run's topics, readable by rosbags and our reader."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from arm2dof_control.bag import BagError, read_bag
+from arm2dof_sim import engine, recording
+
+
+@pytest.fixture(scope="module")
+def short_run() -> engine.RunResult:
+    return engine.run(dataclasses.replace(engine.default_scenario("hnismc"), duration=0.25))
+
+
+def test_every_topic_has_one_message_per_tick(short_run: engine.RunResult, tmp_path: Path) -> None:
+    from rosbags.highlevel import AnyReader
+
+    path = recording.write_run(short_run, tmp_path / "run.mcap")
+    n = short_run.t.shape[0]
+    with AnyReader([path]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        assert counts == dict.fromkeys(recording.TOPICS, n)
+        js = [
+            reader.deserialize(raw, c.msgtype)
+            for c, _, raw in reader.messages(
+                [c for c in reader.connections if c.topic == "/joint_states"]
+            )
+        ]
+        tau = [
+            reader.deserialize(raw, c.msgtype)
+            for c, _, raw in reader.messages(
+                [c for c in reader.connections if c.topic == "/effort_controller/commands"]
+            )
+        ]
+    np.testing.assert_array_equal([m.position for m in js], short_run.q)
+    np.testing.assert_array_equal([m.data for m in tau], short_run.tau)
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in js]
+    np.testing.assert_array_equal(np.array(stamps) * 1e-9, short_run.stamp)
+
+
+def test_state_topic_round_trips_through_our_reader(
+    short_run: engine.RunResult, tmp_path: Path
+) -> None:
+    path = recording.write_run(short_run, tmp_path / "run.mcap")
+    rows = [rec.message.data for rec in read_bag(path).messages(["/arm2dof_controller/state"])]
+    np.testing.assert_array_equal(np.array(rows), short_run.state)
+
+
+def test_refuses_to_overwrite(short_run: engine.RunResult, tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    path.write_bytes(b"precious")
+    with pytest.raises(BagError, match="overwrite"):
+        recording.write_run(short_run, path)
+    assert path.read_bytes() == b"precious"
