@@ -573,6 +573,8 @@ def _wanted_topics(reader: Any, name: str) -> list[str]:
                     f"(encoding {info.message_encoding!r}, cannot decode)"
                 )
             wanted.append(topic)
+    if TOPIC_COMMAND in wanted and TOPIC_EFFORT in wanted:
+        wanted.remove(TOPIC_EFFORT)  # the stamped copy carries the same torque, exactly placed
     return wanted
 
 

@@ -43,9 +43,9 @@ def law_color(law: str, k: int = 0) -> str:
     return LAW_COLORS.get(law, _OTHER_COLORS[k % len(_OTHER_COLORS)])
 
 
-#: Line width scale per law: NISMC drawn wider than HNISMC so that both stay visible when
-#: they overlap (the paper's gains make them differ by well under 1 %).
-_LAW_WIDTH: dict[str, float] = {"smc": 1.0, "nismc": 1.6, "hnismc": 0.8}
+#: Line width scale per law, decreasing in drawing order (SMC first, underneath), so that
+#: overlapping laws stay visible (the paper's gains make NISMC and HNISMC differ by < 1 %).
+_LAW_WIDTH: dict[str, float] = {"smc": 1.7, "nismc": 1.1, "hnismc": 0.6}
 
 
 def paper_order(runs: Sequence[Run]) -> list[Run]:

@@ -61,6 +61,7 @@ class Spec:
     )
     reversed_names: bool = True  # publish joints as (elbow, shoulder): match by name
     true_offset: float = 0.001  # rad: true q = measured q + this
+    transport: bool = True  # False: offline-engine style, log time = publish time
 
 
 def _time(ns: int) -> dict[str, int]:
@@ -159,6 +160,8 @@ def events(spec: Spec) -> list[tuple[int, int, str, dict[str, Any]]]:
         stamp = T0_NS + k * SAMPLE_NS
         s = signals(spec, (stamp - T0_NS) * 1e-9)
         sent, recv = stamp + 200_000, stamp + 300_000
+        if not spec.transport:
+            recv = sent
         out.append((recv, sent, "/effort_controller/commands", _array(s["tau"])))
         out.append(
             (recv, sent, "/arm2dof_controller/command", _js(stamp, [], [], s["tau"], False))

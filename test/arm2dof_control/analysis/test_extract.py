@@ -187,3 +187,10 @@ def test_effort_columns_follow_the_layout_labels(synth, tmp_path: Path) -> None:
     assert run.tau is not None
     assert float(run.tau[:, 0].min()) > 0.4  # shoulder 1 + 0.5 sin(...) clipped, > 0.5
     assert float(run.tau[:, 1].max()) < -0.2  # elbow -0.5 + 0.2 sin(...)
+
+
+def test_no_loop_timing_without_a_transport(synth, tmp_path: Path) -> None:
+    # Offline-engine bags write log time = publish time: there is no loop to time.
+    run = ex.load_run(synth.write_run(tmp_path / "off.mcap", synth.Spec(transport=False)))
+    assert run.timing is None
+    assert run.tau is not None and run.law == "smc"

@@ -222,3 +222,13 @@ def test_module_entry_point_runs(three_bags: list[Path], tmp_path: Path) -> None
         check=False,
     )
     assert bad.returncode == 2
+
+
+def test_top_level_cli_dispatches_analyze(three_bags: list[Path], tmp_path: Path) -> None:
+    from arm2dof_control import cli as top
+
+    out = tmp_path / "top"
+    assert top.main(["analyze", str(three_bags[1]), "--out", str(out)]) == 0
+    doc = json.loads((out / "metrics.json").read_text())
+    assert [r["law"] for r in doc["runs"]] == ["nismc"]
+    assert doc["ordering"]["holds"] is None  # one law cannot show an ordering
