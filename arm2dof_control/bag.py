@@ -1,0 +1,1244 @@
+"""rosbag2-compatible MCAP bags: a chunked, crash-tolerant writer and a reader.
+
+The writer produces what ``ros2 bag record -s mcap`` (rosbag2 Jazzy, rosbag2_storage_mcap)
+writes: header profile ``ros2``; one Schema per message type, encoding ``ros2msg``, data =
+:func:`msgdefs.full_text`; one Channel per topic, message encoding ``cdr``, metadata
+``offered_qos_profiles`` (the YAML list rosbag2 metadata version 9 writes) and
+``topic_type_hash`` (RIHS01); Message records with log time = receive time and publish time
+= send time; a ``rosbag2`` Metadata record with ``serialized_metadata`` (bag metadata YAML,
+version 9) at open and again at close; then summary (schemas, channels, statistics,
+metadata and chunk indexes), summary offsets and footer. Differences from rosbag2, none
+visible to readers: schemas and channels are written when a topic is added (outside chunks,
+so a crashed file still lists every topic), chunks carry a CRC, the library string is ours,
+and chunks are compressed (zstd by default; rosbag2's default is none).
+
+Crash safety: a chunk closes when it holds ``chunk_size`` bytes or when its messages would
+span ``chunk_duration_ns`` of log time, or on :meth:`BagWriter.flush_due`; a closed chunk is
+written with its message indexes and flushed to the OS at once, so a SIGKILL loses at most
+the open chunk. :class:`BagReader` reads such a file up to the last complete chunk and says
+what was lost in :attr:`BagReader.truncated`.
+"""
+
+from __future__ import annotations
+
+import heapq
+import mmap
+import os
+import re
+import struct
+import zlib
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+from typing import Any, BinaryIO, NamedTuple
+
+from arm2dof_control import cdr, msgdefs
+
+MAGIC = b"\x89MCAP0\r\n"
+PROFILE = "ros2"
+LIBRARY = "arm2dof_control.bag 0.1 (rosbag2 jazzy compatible)"
+#: rosbag2 bag metadata version written in ``serialized_metadata`` (Jazzy).
+METADATA_VERSION = 9
+#: rosbag2_storage_mcap's default chunk size (mcap::McapWriterOptions), bytes.
+DEFAULT_CHUNK_SIZE = 768 * 1024
+DEFAULT_CHUNK_DURATION_NS = 1_000_000_000
+COMPRESSIONS = ("zstd", "lz4", "")
+
+OP_HEADER = 0x01
+OP_FOOTER = 0x02
+OP_SCHEMA = 0x03
+OP_CHANNEL = 0x04
+OP_MESSAGE = 0x05
+OP_CHUNK = 0x06
+OP_MESSAGE_INDEX = 0x07
+OP_CHUNK_INDEX = 0x08
+OP_STATISTICS = 0x0B
+OP_METADATA = 0x0C
+OP_METADATA_INDEX = 0x0D
+OP_SUMMARY_OFFSET = 0x0E
+OP_DATA_END = 0x0F
+
+_REC = struct.Struct("<BQ")  # opcode, record length
+_MSG = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log time, publish time
+_U16 = struct.Struct("<H")
+_U32 = struct.Struct("<I")
+_U64 = struct.Struct("<Q")
+_FOOTER_LEN = 1 + 8 + 20 + len(MAGIC)
+_MAX_TIME = 2**63 - 1
+
+
+class BagError(Exception):
+    """A bag cannot be written or read: missing, not an MCAP, empty, unknown schema, ..."""
+
+
+# ---------------------------------------------------------------------------- QoS + YAML
+#: rmw's infinite duration as rosbag2 stores it (sec, nsec).
+DURATION_INFINITE = (9223372036, 854775807)
+_SAFE_SCALAR = re.compile(r"^[A-Za-z0-9_/.][A-Za-z0-9_/.\-]*$")
+
+
+@dataclass(frozen=True)
+class Qos:
+    """One offered QoS profile, as rosbag2 (metadata version 9) serialises it.
+
+    Policies are rmw's names (``keep_last``/``keep_all``/``system_default``/``unknown``,
+    ``reliable``/``best_effort``, ``volatile``/``transient_local``, ``automatic``/
+    ``manual_by_topic``); durations are (sec, nsec). The default is what rosbag2 records for
+    a reliable volatile publisher seen through the graph (history unknown, depth 0).
+    """
+
+    history: str = "unknown"
+    depth: int = 0
+    reliability: str = "reliable"
+    durability: str = "volatile"
+    deadline: tuple[int, int] = DURATION_INFINITE
+    lifespan: tuple[int, int] = DURATION_INFINITE
+    liveliness: str = "automatic"
+    liveliness_lease_duration: tuple[int, int] = DURATION_INFINITE
+    avoid_ros_namespace_conventions: bool = False
+
+    def yaml_lines(self, indent: str = "") -> list[str]:
+        """The profile as one YAML sequence item (yaml-cpp block style)."""
+        pad = indent + "  "
+        lines = [f"{indent}- history: {self.history}", f"{pad}depth: {self.depth}"]
+        lines += [f"{pad}reliability: {self.reliability}", f"{pad}durability: {self.durability}"]
+        for name in ("deadline", "lifespan"):
+            sec, nsec = getattr(self, name)
+            lines += [f"{pad}{name}:", f"{pad}  sec: {sec}", f"{pad}  nsec: {nsec}"]
+        sec, nsec = self.liveliness_lease_duration
+        lines += [f"{pad}liveliness: {self.liveliness}", f"{pad}liveliness_lease_duration:"]
+        lines += [f"{pad}  sec: {sec}", f"{pad}  nsec: {nsec}"]
+        avoid = "true" if self.avoid_ros_namespace_conventions else "false"
+        lines.append(f"{pad}avoid_ros_namespace_conventions: {avoid}")
+        return lines
+
+
+def qos_profiles_yaml(profiles: Sequence[Qos]) -> str:
+    """The ``offered_qos_profiles`` channel metadata string (no trailing newline)."""
+    if not profiles:
+        return "[]"
+    return "\n".join(line for q in profiles for line in q.yaml_lines())
+
+
+def _yaml_str(s: str) -> str:
+    if _SAFE_SCALAR.match(s) and s.lower() not in ("null", "true", "false", "yes", "no", "~"):
+        return s
+    escaped = s.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n")
+    return f'"{escaped}"'
+
+
+# ---------------------------------------------------------------------------- record helpers
+def _string(s: str) -> bytes:
+    raw = s.encode("utf-8")
+    return _U32.pack(len(raw)) + raw
+
+
+def _str_map(d: dict[str, str]) -> bytes:
+    body = b"".join(_string(k) + _string(v) for k, v in d.items())
+    return _U32.pack(len(body)) + body
+
+
+def _record(op: int, body: bytes) -> bytes:
+    return _REC.pack(op, len(body)) + body
+
+
+def _compressor(compression: str, level: int | None) -> Callable[[bytes], bytes]:
+    if compression == "zstd":
+        import zstandard
+
+        c = zstandard.ZstdCompressor(level=1 if level is None else level)
+        return c.compress
+    if compression == "lz4":
+        import lz4.frame
+
+        lvl = 0 if level is None else level
+        return lambda data: lz4.frame.compress(data, compression_level=lvl)
+    if compression == "":
+        return bytes
+    raise BagError(f"compression must be one of {COMPRESSIONS}, got {compression!r}")
+
+
+def _decompress(compression: str, data: bytes | memoryview, size: int) -> bytes:
+    if compression == "":
+        return bytes(data)
+    if compression == "zstd":
+        import zstandard
+
+        return zstandard.ZstdDecompressor().decompress(bytes(data), max_output_size=size)
+    if compression == "lz4":
+        import lz4.frame
+
+        return bytes(lz4.frame.decompress(bytes(data)))
+    raise BagError(f"unsupported chunk compression {compression!r}")
+
+
+def _decompress_partial(compression: str, data: bytes | memoryview) -> bytes | None:
+    """Whatever prefix of a torn chunk's records can be decompressed (None if not)."""
+    try:
+        if compression == "":
+            return bytes(data)
+        if compression == "zstd":
+            import zstandard
+
+            return bytes(zstandard.ZstdDecompressor().decompressobj().decompress(bytes(data)))
+        if compression == "lz4":
+            import lz4.frame
+
+            return bytes(lz4.frame.LZ4FrameDecompressor().decompress(bytes(data)))
+    except Exception:
+        return None
+    return None
+
+
+# ---------------------------------------------------------------------------- writer
+@dataclass
+class _Channel:
+    id: int
+    topic: str
+    type_name: str
+    qos_yaml: str
+    type_hash: str
+    count: int = 0
+
+
+class BagWriter:
+    """Write one rosbag2-compatible ``.mcap`` file; refuses to overwrite an existing path.
+
+    ``compression`` "zstd" (default), "lz4" or "" (none); ``chunk_size`` bytes of records
+    and ``chunk_duration_ns`` of log time bound each chunk; ``fsync`` also forces each
+    closed chunk to disk (survives power loss, not only a process kill).
+    Use as a context manager or call :meth:`close`; the file is finalised on exceptions too.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        compression: str = "zstd",
+        compression_level: int | None = None,
+        chunk_size: int = DEFAULT_CHUNK_SIZE,
+        chunk_duration_ns: int = DEFAULT_CHUNK_DURATION_NS,
+        fsync: bool = False,
+        ros_distro: str | None = None,
+        custom_data: dict[str, str] | None = None,
+    ) -> None:
+        if chunk_size <= 0 or chunk_duration_ns <= 0:
+            raise BagError("chunk_size and chunk_duration_ns must be > 0")
+        self.path = Path(path)
+        self._compress = _compressor(compression, compression_level)
+        self.compression = compression
+        self.chunk_size = chunk_size
+        self.chunk_duration_ns = chunk_duration_ns
+        self.fsync = fsync
+        self.ros_distro = ros_distro if ros_distro is not None else _default_distro()
+        self.custom_data = dict(custom_data or {})
+        if self.path.exists() or self.path.is_symlink():
+            raise BagError(f"refusing to overwrite existing bag {str(self.path)!r}")
+        try:
+            self._f: BinaryIO = open(self.path, "xb")  # noqa: SIM115 (closed in close())
+        except FileExistsError:
+            raise BagError(f"refusing to overwrite existing bag {str(self.path)!r}") from None
+        except OSError as exc:
+            raise BagError(f"cannot create bag {str(self.path)!r}: {exc.strerror}") from exc
+        self._pos = 0
+        self._closed = False
+        self._schemas: dict[str, int] = {}  # type name -> schema id
+        self._schema_records: list[bytes] = []
+        self._channels: dict[str, _Channel] = {}  # topic -> channel
+        self._channel_records: list[bytes] = []
+        self._chunk_indexes: list[bytes] = []
+        self._metadata_indexes: list[bytes] = []
+        self.message_count = 0
+        self.chunk_count = 0
+        self._start = _MAX_TIME
+        self._end = 0
+        self._by_id: list[_Channel] = []
+        self._cbuf = bytearray()
+        self._cindex: dict[int, list[tuple[int, int]]] = {}
+        self._cmin: int = _MAX_TIME
+        self._cmax: int = 0
+        self._emit(MAGIC + _record(OP_HEADER, _string(PROFILE) + _string(LIBRARY)))
+        self._write_metadata()
+        self._sync()
+
+    # -- topics
+    def add_topic(
+        self,
+        topic: str,
+        type_name: str,
+        qos: Qos | Sequence[Qos] | str | None = None,
+        *,
+        definition: str | None = None,
+        type_hash: str | None = None,
+    ) -> int:
+        """Declare ``topic`` of ``type_name`` (written now); returns its channel id.
+
+        ``qos`` is the offered profile(s) (default :class:`Qos`) or a ready YAML string;
+        ``definition`` overrides :func:`msgdefs.full_text`. Re-adding a topic with the same
+        type returns its id; with another type raises :class:`BagError`.
+        """
+        self._check_open()
+        type_name = cdr.normalize_type_name(type_name)
+        if topic in self._channels:
+            ch = self._channels[topic]
+            if ch.type_name != type_name:
+                raise BagError(f"topic {topic} already has type {ch.type_name}, not {type_name}")
+            return ch.id
+        out = b""
+        if type_name not in self._schemas:
+            if definition is None:
+                try:
+                    definition = msgdefs.full_text(type_name)
+                except msgdefs.DefinitionNotFound as exc:
+                    raise BagError(f"no message definition for {type_name}: {exc}") from exc
+            sid = len(self._schemas) + 1
+            body = (
+                _U16.pack(sid)
+                + _string(type_name)
+                + _string("ros2msg")
+                + _U32.pack(len(definition.encode("utf-8")))
+                + definition.encode("utf-8")
+            )
+            rec = _record(OP_SCHEMA, body)
+            self._schemas[type_name] = sid
+            self._schema_records.append(rec)
+            out += rec
+        if qos is None:
+            qos = Qos()
+        qos_yaml = qos if isinstance(qos, str) else qos_profiles_yaml(_as_list(qos))
+        if type_hash is None:
+            type_hash = msgdefs.type_hash(type_name)
+        cid = len(self._channels) + 1
+        ch = _Channel(cid, topic, type_name, qos_yaml, type_hash)
+        meta = {"offered_qos_profiles": qos_yaml, "topic_type_hash": type_hash}
+        body = (
+            _U16.pack(cid)
+            + _U16.pack(self._schemas[type_name])
+            + _string(topic)
+            + _string("cdr")
+            + _str_map(meta)
+        )
+        rec = _record(OP_CHANNEL, body)
+        self._channels[topic] = ch
+        self._by_id.append(ch)
+        self._channel_records.append(rec)
+        self._emit(out + rec)
+        self._sync()
+        return cid
+
+    @property
+    def topics(self) -> dict[str, str]:
+        """Topic -> type name of every topic added."""
+        return {t: c.type_name for t, c in self._channels.items()}
+
+    # -- messages
+    def write(
+        self,
+        topic: str | int,
+        data: bytes | bytearray | memoryview,
+        log_time_ns: int,
+        publish_time_ns: int | None = None,
+        sequence: int = 0,
+    ) -> None:
+        """Append one CDR message (exact bytes) to ``topic`` (name or channel id)."""
+        if self._closed:
+            raise BagError("bag is closed")
+        try:
+            ch = self._channels[topic] if isinstance(topic, str) else self._by_id[topic - 1]
+        except (KeyError, IndexError):
+            raise BagError(f"unknown topic {topic!r}: call add_topic first") from None
+        if publish_time_ns is None:
+            publish_time_ns = log_time_ns
+        if log_time_ns < 0 or publish_time_ns < 0:
+            raise BagError("log and publish times must be >= 0 ns")
+        lo = self._cmin if self._cmin < log_time_ns else log_time_ns
+        hi = self._cmax if self._cmax > log_time_ns else log_time_ns
+        if self._cbuf and hi - lo >= self.chunk_duration_ns:
+            self._close_chunk()
+            lo = hi = log_time_ns
+        buf = self._cbuf
+        offset = len(buf)
+        buf += _MSG.pack(OP_MESSAGE, 22 + len(data), ch.id, sequence, log_time_ns, publish_time_ns)
+        buf += data
+        idx = self._cindex.get(ch.id)
+        if idx is None:
+            self._cindex[ch.id] = idx = []
+        idx.append((log_time_ns, offset))
+        self._cmin, self._cmax = lo, hi
+        ch.count += 1
+        self.message_count += 1
+        if len(buf) >= self.chunk_size:
+            self._close_chunk()
+
+    def write_message(
+        self,
+        topic: str,
+        msg: object,
+        log_time_ns: int,
+        publish_time_ns: int | None = None,
+        sequence: int = 0,
+    ) -> None:
+        """Serialise a :mod:`cdr` dataclass and write it (adds the topic if new)."""
+        if topic not in self._channels:
+            self.add_topic(topic, cdr.type_name_of(msg))
+        self.write(topic, cdr.serialize(msg), log_time_ns, publish_time_ns, sequence)
+
+    def flush(self) -> None:
+        """Close the open chunk (if any) and hand everything to the OS."""
+        self._check_open()
+        if self._cbuf:
+            self._close_chunk()
+
+    def flush_due(self, now_ns: int) -> bool:
+        """Close the open chunk if its oldest message is ``chunk_duration_ns`` old at
+        ``now_ns`` (log-time clock); call periodically when messages may stop. True if
+        a chunk was written."""
+        if self._closed or not self._cbuf or now_ns - self._cmin < self.chunk_duration_ns:
+            return False
+        self._close_chunk()
+        return True
+
+    def close(self) -> None:
+        """Write the last chunk, the final ``rosbag2`` metadata, the summary and footer."""
+        if self._closed:
+            return
+        try:
+            if self._cbuf:
+                self._close_chunk()
+            self._write_metadata()
+            self._emit(_record(OP_DATA_END, _U32.pack(0)))
+            self._write_summary()
+            self._f.flush()
+            if self.fsync:
+                os.fsync(self._f.fileno())
+        finally:
+            self._closed = True
+            self._f.close()
+
+    @property
+    def closed(self) -> bool:
+        """True once :meth:`close` ran."""
+        return self._closed
+
+    @property
+    def bytes_written(self) -> int:
+        """Bytes written to the file so far."""
+        return self._pos
+
+    def __enter__(self) -> BagWriter:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    # -- internals
+    def _check_open(self) -> None:
+        if self._closed:
+            raise BagError("bag is closed")
+
+    def _emit(self, data: bytes) -> None:
+        self._f.write(data)
+        self._pos += len(data)
+
+    def _sync(self) -> None:
+        self._f.flush()
+        if self.fsync:
+            os.fsync(self._f.fileno())
+
+    def _new_chunk(self) -> None:
+        self._cbuf = bytearray()
+        self._cindex = {}
+        self._cmin = _MAX_TIME
+        self._cmax = 0
+
+    def _close_chunk(self) -> None:
+        records = bytes(self._cbuf)
+        compressed = self._compress(records)
+        head = struct.pack("<QQQI", self._cmin, self._cmax, len(records), zlib.crc32(records))
+        body = head + _string(self.compression) + _U64.pack(len(compressed))
+        chunk = _REC.pack(OP_CHUNK, len(body) + len(compressed)) + body
+        chunk_start = self._pos
+        chunk_len = len(chunk) + len(compressed)
+        index_offsets: dict[int, int] = {}
+        indexes = []
+        pos = chunk_start + chunk_len
+        for cid in sorted(self._cindex):
+            entries = sorted(self._cindex[cid])
+            flat = [v for e in entries for v in e]
+            arr = struct.pack(f"<{len(flat)}Q", *flat)
+            rec = _record(OP_MESSAGE_INDEX, _U16.pack(cid) + _U32.pack(len(arr)) + arr)
+            index_offsets[cid] = pos
+            pos += len(rec)
+            indexes.append(rec)
+        index_blob = b"".join(indexes)
+        self._f.write(chunk)
+        self._f.write(compressed)
+        self._f.write(index_blob)
+        self._pos = pos
+        self._sync()
+        offs = b"".join(_U16.pack(k) + _U64.pack(v) for k, v in index_offsets.items())
+        ci = (
+            struct.pack("<QQQQ", self._cmin, self._cmax, chunk_start, chunk_len)
+            + _U32.pack(len(offs))
+            + offs
+            + _U64.pack(len(index_blob))
+            + _string(self.compression)
+            + struct.pack("<QQ", len(compressed), len(records))
+        )
+        self._chunk_indexes.append(_record(OP_CHUNK_INDEX, ci))
+        self.chunk_count += 1
+        self._start = min(self._start, self._cmin)
+        self._end = max(self._end, self._cmax)
+        self._new_chunk()
+
+    def _write_metadata(self) -> None:
+        text = self._serialized_metadata()
+        body = _string("rosbag2") + _str_map({"serialized_metadata": text})
+        rec = _record(OP_METADATA, body)
+        offset = self._pos
+        self._emit(rec)
+        self._metadata_indexes.append(
+            _record(OP_METADATA_INDEX, struct.pack("<QQ", offset, len(rec)) + _string("rosbag2"))
+        )
+
+    def _serialized_metadata(self) -> str:
+        """rosbag2 BagMetadata (version 9) YAML, as rosbag2_storage_mcap stores it."""
+        start = self._start if self.message_count else _MAX_TIME
+        duration = self._end - self._start if self.message_count else 0
+        name = _yaml_str(self.path.name)
+        lines = [
+            f"version: {METADATA_VERSION}",
+            "storage_identifier: mcap",
+            "duration:",
+            f"  nanoseconds: {duration}",
+            "starting_time:",
+            f"  nanoseconds_since_epoch: {start}",
+            f"message_count: {self.message_count}",
+            "topics_with_message_count:",
+        ]
+        if not self._channels:
+            lines.append("  []")
+        for ch in self._channels.values():
+            lines += [
+                "  - topic_metadata:",
+                f"      name: {_yaml_str(ch.topic)}",
+                f"      type: {_yaml_str(ch.type_name)}",
+                "      serialization_format: cdr",
+                "      offered_qos_profiles:",
+            ]
+            qos_lines = ch.qos_yaml.splitlines()
+            lines += [("        " + q) for q in qos_lines] if qos_lines else ["        []"]
+            lines += [
+                f"      type_description_hash: {_yaml_str(ch.type_hash)}",
+                f"    message_count: {ch.count}",
+            ]
+        lines += [
+            'compression_format: ""',
+            'compression_mode: ""',
+            "relative_file_paths:",
+            f"  - {name}",
+            "files:",
+            f"  - path: {name}",
+            "    starting_time:",
+            f"      nanoseconds_since_epoch: {start}",
+            "    duration:",
+            f"      nanoseconds: {duration}",
+            f"    message_count: {self.message_count}",
+        ]
+        if self.custom_data:
+            lines.append("custom_data:")
+            lines += [f"  {_yaml_str(k)}: {_yaml_str(v)}" for k, v in self.custom_data.items()]
+        else:
+            lines.append("custom_data: ~")
+        lines.append(f"ros_distro: {_yaml_str(self.ros_distro)}")
+        return "\n".join(lines)
+
+    def _write_summary(self) -> None:
+        summary_start = self._pos
+        groups: list[tuple[int, list[bytes]]] = []
+        counts = [(c.id, c.count) for c in self._channels.values() if c.count]
+        cmap = b"".join(_U16.pack(k) + _U64.pack(v) for k, v in counts)
+        stats = struct.pack(
+            "<QHIIIIQQ",
+            self.message_count,
+            len(self._schemas),
+            len(self._channels),
+            0,
+            len(self._metadata_indexes),
+            self.chunk_count,
+            self._start if self.message_count else 0,
+            self._end if self.message_count else 0,
+        ) + (_U32.pack(len(cmap)) + cmap)
+        groups = [
+            (OP_SCHEMA, self._schema_records),
+            (OP_CHANNEL, self._channel_records),
+            (OP_STATISTICS, [_record(OP_STATISTICS, stats)]),
+            (OP_METADATA_INDEX, self._metadata_indexes),
+            (OP_CHUNK_INDEX, self._chunk_indexes),
+        ]
+        out = bytearray()
+        offsets = bytearray()
+        for op, recs in groups:
+            if not recs:
+                continue
+            start = summary_start + len(out)
+            for r in recs:
+                out += r
+            offsets += _record(
+                OP_SUMMARY_OFFSET, struct.pack("<BQQ", op, start, summary_start + len(out) - start)
+            )
+        summary_offset_start = summary_start + len(out)
+        out += offsets
+        footer_head = _REC.pack(OP_FOOTER, 20) + struct.pack(
+            "<QQ", summary_start if self._schema_records or out else 0, summary_offset_start
+        )
+        crc = zlib.crc32(bytes(out) + footer_head)
+        self._emit(bytes(out) + footer_head + _U32.pack(crc) + MAGIC)
+
+
+def _as_list(qos: Qos | Sequence[Qos]) -> list[Qos]:
+    return [qos] if isinstance(qos, Qos) else list(qos)
+
+
+def _default_distro() -> str:
+    return os.environ.get("ROS_DISTRO") or "jazzy"
+
+
+# ---------------------------------------------------------------------------- reader
+#: (log time, channel id, publish time, data) of one message record.
+_Rec = tuple[int, int, int, bytes]
+
+
+class BagMessage(NamedTuple):
+    """One message in log-time order; ``message`` is a cdr.py dataclass, or bytes if raw."""
+
+    topic: str
+    type_name: str
+    log_time_ns: int
+    publish_time_ns: int
+    message: Any
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """A topic of a bag: type, message count, offered QoS YAML, and whether cdr.py decodes it."""
+
+    name: str
+    type_name: str
+    message_count: int
+    offered_qos_profiles: str
+    type_hash: str
+    message_encoding: str
+    schema_encoding: str
+    definition: str
+    decodable: bool
+
+
+@dataclass(frozen=True)
+class Truncation:
+    """What a crash-truncated file lost: bytes after the last complete record, and the
+    complete messages found in the torn chunk's decompressible prefix (a lower bound on
+    the messages lost; None if it could not be decompressed)."""
+
+    file_size: int
+    intact_bytes: int
+    lost_bytes: int
+    torn_chunk_messages: int | None
+    reason: str
+
+
+@dataclass
+class _Chunk:
+    file: int
+    start: int
+    end: int
+    offset: int  # of the chunk record in its file
+    compression: str
+    data_offset: int
+    compressed_size: int
+    uncompressed_size: int
+    crc: int
+    channels: set[int] | None = None  # None: unknown (scan)
+    index_offsets: dict[int, int] = field(default_factory=dict)
+
+
+@dataclass
+class _File:
+    path: Path
+    buf: Any  # mmap or bytes
+    size: int
+    profile: str = ""
+    library: str = ""
+    schemas: dict[int, tuple[str, str, str]] = field(default_factory=dict)  # name, enc, data
+    channels: dict[int, tuple[int, str, str, dict[str, str]]] = field(default_factory=dict)
+    counts: dict[int, int] = field(default_factory=dict)
+    chunks: list[_Chunk] = field(default_factory=list)
+    loose: list[tuple[int, int]] = field(default_factory=list)  # (log time, offset)
+    metadata_yaml: str = ""
+    start: int = _MAX_TIME
+    end: int = 0
+    truncated: Truncation | None = None
+    has_summary: bool = False
+
+
+def _read_string(buf: Any, pos: int) -> tuple[str, int]:
+    (n,) = _U32.unpack_from(buf, pos)
+    return bytes(buf[pos + 4 : pos + 4 + n]).decode("utf-8"), pos + 4 + n
+
+
+def _read_map(buf: Any, pos: int) -> tuple[dict[str, str], int]:
+    (n,) = _U32.unpack_from(buf, pos)
+    end = pos + 4 + n
+    pos += 4
+    out = {}
+    while pos < end:
+        k, pos = _read_string(buf, pos)
+        v, pos = _read_string(buf, pos)
+        out[k] = v
+    return out, end
+
+
+def _parse_schema(f: _File, buf: Any, pos: int) -> None:
+    (sid,) = _U16.unpack_from(buf, pos)
+    name, p = _read_string(buf, pos + 2)
+    enc, p = _read_string(buf, p)
+    (n,) = _U32.unpack_from(buf, p)
+    f.schemas[sid] = (name, enc, bytes(buf[p + 4 : p + 4 + n]).decode("utf-8", "replace"))
+
+
+def _parse_channel(f: _File, buf: Any, pos: int) -> None:
+    cid, sid = struct.unpack_from("<HH", buf, pos)
+    topic, p = _read_string(buf, pos + 4)
+    enc, p = _read_string(buf, p)
+    meta, p = _read_map(buf, p)
+    f.channels[cid] = (sid, topic, enc, meta)
+
+
+def _parse_chunk_header(fi: int, buf: Any, pos: int, length: int) -> _Chunk:
+    start, end, usize, crc = struct.unpack_from("<QQQI", buf, pos)
+    comp, p = _read_string(buf, pos + 28)
+    (csize,) = _U64.unpack_from(buf, p)
+    if p + 8 + csize > pos + length:
+        raise BagError("chunk data exceeds its record")
+    return _Chunk(fi, start, end, pos - 9, comp, p + 8, csize, usize, crc)
+
+
+def _iter_records(data: Any, start: int, end: int) -> Iterator[tuple[int, int, int]]:
+    """(opcode, body offset, body length) of the complete records in data[start:end]."""
+    pos = start
+    while pos + 9 <= end:
+        op, length = _REC.unpack_from(data, pos)
+        if pos + 9 + length > end:
+            return
+        yield op, pos + 9, length
+        pos += 9 + length
+
+
+class BagReader:
+    """Read a bag: our ``.mcap`` files, bare ``.mcap`` files from ``ros2 bag record -s mcap``,
+    a rosbag2 bag folder (metadata.yaml + .mcap files), and crash-truncated files.
+
+    Attributes: ``paths`` (the .mcap files), ``topics`` (name -> :class:`TopicInfo`),
+    ``message_count``, ``start_ns``/``end_ns`` (log times of the first and last message),
+    ``duration_ns``, ``truncated`` (a :class:`Truncation` or None), ``profile``, ``library``,
+    ``metadata_yaml`` (the last ``rosbag2`` serialized_metadata, "" if none).
+    Raises :class:`BagError` for a missing path, a file that is not an MCAP, and an empty
+    bag (unless ``allow_empty``).
+    """
+
+    def __init__(self, path: str | os.PathLike[str], *, allow_empty: bool = False) -> None:
+        self.path = Path(path)
+        self.paths = _resolve_paths(self.path)
+        self._files: list[_File] = []
+        try:
+            for i, p in enumerate(self.paths):
+                self._files.append(_open_file(i, p))
+        except BaseException:
+            self.close()
+            raise
+        self._build_topics()
+        if not allow_empty and self.message_count == 0:
+            self.close()
+            raise BagError(f"bag {str(self.path)!r} has no messages")
+
+    # -- info
+    def _build_topics(self) -> None:
+        self._chan: dict[tuple[int, int], tuple[str, str, bool]] = {}
+        topics: dict[str, TopicInfo] = {}
+        counts: dict[str, int] = {}
+        for fi, f in enumerate(self._files):
+            for cid, (sid, topic, enc, meta) in f.channels.items():
+                sname, senc, sdata = f.schemas.get(sid, ("", "", ""))
+                type_name = cdr.normalize_type_name(sname) if sname else ""
+                decodable = enc == "cdr" and cdr.is_known(type_name)
+                self._chan[(fi, cid)] = (topic, type_name, decodable)
+                counts[topic] = counts.get(topic, 0) + f.counts.get(cid, 0)
+                if topic not in topics:
+                    topics[topic] = TopicInfo(
+                        topic,
+                        type_name,
+                        0,
+                        meta.get("offered_qos_profiles", ""),
+                        meta.get("topic_type_hash", ""),
+                        enc,
+                        senc,
+                        sdata,
+                        decodable,
+                    )
+        self.topics: dict[str, TopicInfo] = {
+            t: TopicInfo(**{**info.__dict__, "message_count": counts[t]})
+            for t, info in sorted(topics.items())
+        }
+        self.message_count = sum(counts.values())
+        self.start_ns = min((f.start for f in self._files), default=0)
+        self.end_ns = max((f.end for f in self._files), default=0)
+        if not self.message_count:
+            self.start_ns = self.end_ns = 0
+        self.duration_ns = self.end_ns - self.start_ns
+        self.profile = self._files[0].profile if self._files else ""
+        self.library = self._files[0].library if self._files else ""
+        self.metadata_yaml = self._files[-1].metadata_yaml if self._files else ""
+        cuts = [f.truncated for f in self._files if f.truncated is not None]
+        self.truncated: Truncation | None = None
+        if cuts:
+            torn = [c.torn_chunk_messages for c in cuts]
+            self.truncated = Truncation(
+                sum(c.file_size for c in cuts),
+                sum(c.intact_bytes for c in cuts),
+                sum(c.lost_bytes for c in cuts),
+                None if None in torn else sum(t for t in torn if t is not None),
+                "; ".join(c.reason for c in cuts),
+            )
+
+    def info(self) -> str:
+        """A ``ros2 bag info``-like summary."""
+        size = sum(f.size for f in self._files)
+        lines = [
+            f"Files:             {', '.join(p.name for p in self.paths)}",
+            f"Bag size:          {size} B",
+            "Storage id:        mcap",
+            f"Duration:          {self.duration_ns / 1e9:.9f}s",
+            f"Start:             {self.start_ns} ns",
+            f"End:               {self.end_ns} ns",
+            f"Messages:          {self.message_count}",
+        ]
+        if self.truncated is not None:
+            t = self.truncated
+            lines.append(f"Truncated:         {t.lost_bytes} B lost ({t.reason})")
+        for i, info in enumerate(self.topics.values()):
+            label = "Topic information: " if i == 0 else " " * 19
+            lines.append(
+                f"{label}Topic: {info.name} | Type: {info.type_name} | "
+                f"Count: {info.message_count} | Serialization Format: {info.message_encoding}"
+            )
+        return "\n".join(lines)
+
+    # -- messages
+    def messages(
+        self,
+        topics: Iterable[str] | str | None = None,
+        *,
+        raw: bool = False,
+        start_ns: int | None = None,
+        end_ns: int | None = None,
+    ) -> Iterator[BagMessage]:
+        """Messages in log-time order (ties: file order), optionally only ``topics`` and
+        log times in [start_ns, end_ns). Without ``topics``: every topic if ``raw``, else
+        every decodable topic. A named topic that is unknown, or not decodable when not
+        ``raw``, raises :class:`BagError` ("unknown schema")."""
+        wanted = self._select(topics, raw)
+        lo = 0 if start_ns is None else start_ns
+        hi = _MAX_TIME if end_ns is None else end_ns
+        decoders: dict[str, Callable[[bytes], Any]] = {}
+        for key, (_topic, type_name, _dec) in self._chan.items():
+            if key in wanted and not raw and type_name not in decoders:
+                decoders[type_name] = _decoder(type_name)
+        for fi, cid, log, pub, data in self._merged(wanted, lo, hi):
+            topic, type_name, _ = self._chan[(fi, cid)]
+            msg = data if raw else decoders[type_name](data)
+            yield BagMessage(topic, type_name, log, pub, msg)
+
+    def topic_messages(self, topic: str, *, raw: bool = False) -> Iterator[BagMessage]:
+        """Fast path for one topic: skips chunks without it (per the chunk index)."""
+        return self.messages([topic], raw=raw)
+
+    def _select(self, topics: Iterable[str] | str | None, raw: bool) -> set[tuple[int, int]]:
+        if topics is None:
+            return {k for k, (_t, _ty, dec) in self._chan.items() if raw or dec}
+        names = {topics} if isinstance(topics, str) else set(topics)
+        for name in names:
+            info = self.topics.get(name)
+            if info is None:
+                raise BagError(f"no topic {name!r} in {str(self.path)!r}")
+            if not raw and not info.decodable:
+                raise BagError(
+                    f"unknown schema {info.type_name!r} ({info.message_encoding}) on {name}: "
+                    f"cdr.py decodes {', '.join(sorted(cdr.MESSAGE_TYPES))}; use raw=True"
+                )
+        return {k for k, (t, _ty, _d) in self._chan.items() if t in names}
+
+    def _merged(
+        self, wanted: set[tuple[int, int]], lo: int, hi: int
+    ) -> Iterator[tuple[int, int, int, int, bytes]]:
+        """(file, channel, log time, publish time, data) of ``wanted`` in log-time order."""
+        sources: list[tuple[int, int, int, Callable[[], list[_Rec]]]] = []
+        for fi, f in enumerate(self._files):
+            chans = {cid for (ffi, cid) in wanted if ffi == fi}
+            if not chans:
+                continue
+            for c in f.chunks:
+                if c.end < lo or c.start >= hi:
+                    continue
+                if c.channels is not None and not (c.channels & chans):
+                    continue
+                sources.append((c.start, fi, c.offset, _chunk_loader(f, c, chans, lo, hi)))
+            if f.loose:
+                start = min(t for t, _ in f.loose)
+                sources.append((start, fi, -1, _loose_loader(f, chans, lo, hi)))
+        sources.sort(key=lambda s: (s[0], s[1], s[2]))
+        # Sources are sorted by first log time and each is loaded sorted; one is opened only
+        # when the merge reaches its first log time, so non-overlapping chunks (the normal
+        # case) stream one at a time. Ties keep source order, then record order.
+        heap: list[tuple[int, int, int, int, Iterator[_Rec], _Rec]] = []
+        i, n = 0, len(sources)
+        while i < n or heap:
+            if not heap:
+                fi, recs = sources[i][1], sources[i][3]()
+                i += 1
+                if not recs:
+                    continue
+                if i == n or recs[-1][0] <= sources[i][0]:
+                    for log, cid, pub, data in recs:
+                        yield fi, cid, log, pub, data
+                    continue
+                it = iter(recs)
+                first = next(it)
+                heap.append((first[0], i - 1, 0, fi, it, first))
+            while i < n and sources[i][0] <= heap[0][0]:
+                fi, recs = sources[i][1], sources[i][3]()
+                if recs:
+                    it = iter(recs)
+                    first = next(it)
+                    heapq.heappush(heap, (first[0], i, 0, fi, it, first))
+                i += 1
+            log, si, k, fi, it, rec = heap[0]
+            nxt = next(it, None)
+            if nxt is None:
+                heapq.heappop(heap)
+            else:
+                heapq.heapreplace(heap, (nxt[0], si, k + 1, fi, it, nxt))
+            yield fi, rec[1], log, rec[2], rec[3]
+
+    def close(self) -> None:
+        """Release the files."""
+        for f in getattr(self, "_files", []):
+            if isinstance(f.buf, mmap.mmap):
+                f.buf.close()
+        self._files = []
+
+    def __enter__(self) -> BagReader:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+def read_bag(path: str | os.PathLike[str], *, allow_empty: bool = False) -> BagReader:
+    """Open a bag (file, folder, or truncated file) for reading; see :class:`BagReader`."""
+    return BagReader(path, allow_empty=allow_empty)
+
+
+def _decoder(type_name: str) -> Callable[[bytes], Any]:
+    def decode(data: bytes) -> Any:
+        try:
+            return cdr.deserialize(type_name, data)
+        except cdr.CdrError as exc:
+            raise BagError(f"cannot decode a {type_name} message: {exc}") from exc
+
+    return decode
+
+
+def _chunk_records(f: _File, c: _Chunk) -> bytes:
+    if c.data_offset + c.compressed_size > f.size:
+        raise BagError(f"chunk at offset {c.offset} of {f.path.name} exceeds the file")
+    data = f.buf[c.data_offset : c.data_offset + c.compressed_size]
+    try:
+        records = _decompress(c.compression, data, c.uncompressed_size)
+    except BagError:
+        raise
+    except Exception as exc:
+        raise BagError(f"cannot decompress chunk at offset {c.offset}: {exc}") from exc
+    if len(records) != c.uncompressed_size:
+        raise BagError(f"chunk at offset {c.offset}: size mismatch after decompression")
+    if c.crc and zlib.crc32(records) != c.crc:
+        raise BagError(f"chunk at offset {c.offset}: CRC mismatch")
+    return records
+
+
+def _chunk_loader(
+    f: _File, c: _Chunk, chans: set[int], lo: int, hi: int
+) -> Callable[[], list[_Rec]]:
+    def load() -> list[_Rec]:
+        records = _chunk_records(f, c)
+        out: list[_Rec] = []
+        unpack = _MSG.unpack_from
+        if c.index_offsets and c.channels is not None:
+            # Message indexes give the offsets of the wanted channels directly.
+            offsets: list[tuple[int, int]] = []
+            for cid in chans & c.channels:
+                pos = c.index_offsets[cid]
+                _op, _len, _cid, n = struct.unpack_from("<BQHI", f.buf, pos)
+                flat = struct.unpack_from(f"<{n // 8}Q", f.buf, pos + 15)
+                offsets += zip(flat[0::2], flat[1::2], strict=True)
+            offsets.sort()
+            for _t, off in offsets:
+                _op, length, cid, _seq, log, pub = unpack(records, off)
+                if lo <= log < hi:
+                    out.append((log, cid, pub, records[off + 31 : off + 9 + length]))
+            return out
+        for op, body, length in _iter_records(records, 0, len(records)):
+            if op == OP_MESSAGE:
+                _o, _l, cid, _seq, log, pub = unpack(records, body - 9)
+                if cid in chans and lo <= log < hi:
+                    out.append((log, cid, pub, records[body + 22 : body + length]))
+        if any(out[k][0] > out[k + 1][0] for k in range(len(out) - 1)):
+            out.sort(key=lambda r: r[0])  # stable: ties keep record order
+        return out
+
+    return load
+
+
+def _loose_loader(f: _File, chans: set[int], lo: int, hi: int) -> Callable[[], list[_Rec]]:
+    def load() -> list[_Rec]:
+        out: list[_Rec] = []
+        for _t, pos in f.loose:
+            _op, length, cid, _seq, log, pub = _MSG.unpack_from(f.buf, pos)
+            if cid in chans and lo <= log < hi:
+                out.append((log, cid, pub, bytes(f.buf[pos + 31 : pos + 9 + length])))
+        out.sort(key=lambda r: r[0])
+        return out
+
+    return load
+
+
+def _relative_file_paths(text: str) -> list[str]:
+    """``relative_file_paths`` of a rosbag2 metadata.yaml (block list), without a YAML lib."""
+    out: list[str] = []
+    key_indent: int | None = None
+    for line in text.splitlines():
+        stripped = line.strip()
+        indent = len(line) - len(line.lstrip())
+        if key_indent is None:
+            if stripped.startswith("relative_file_paths:"):
+                key_indent = indent
+                rest = stripped[len("relative_file_paths:") :].strip()
+                if rest.startswith("["):
+                    return [x.strip().strip("\"'") for x in rest.strip("[]").split(",") if x]
+            continue
+        if not stripped:
+            continue
+        if indent < key_indent or (indent == key_indent and not stripped.startswith("- ")):
+            break
+        if stripped.startswith("- "):
+            out.append(stripped[2:].strip().strip("\"'"))
+    return out
+
+
+def _resolve_paths(path: Path) -> list[Path]:
+    if not path.exists():
+        raise BagError(f"no such bag: {str(path)!r}")
+    if not path.is_dir():
+        return [path]
+    names: list[str] = []
+    meta = path / "metadata.yaml"
+    if meta.is_file():
+        names = _relative_file_paths(meta.read_text(encoding="utf-8", errors="replace"))
+    files = [path / n for n in names if (path / n).is_file() and n.endswith(".mcap")]
+    if not files:
+        files = sorted(path.glob("*.mcap"))
+    if not files:
+        raise BagError(f"no .mcap file in bag folder {str(path)!r}")
+    return files
+
+
+def _open_file(fi: int, path: Path) -> _File:
+    try:
+        with open(path, "rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
+            if size < len(MAGIC):
+                raise BagError(f"{str(path)!r} is not an MCAP file ({size} bytes)")
+            buf: Any = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+    except OSError as exc:
+        raise BagError(f"cannot open bag {str(path)!r}: {exc.strerror}") from exc
+    f = _File(path, buf, size)
+    try:
+        if buf[:8] != MAGIC:
+            raise BagError(f"{str(path)!r} is not an MCAP file (bad magic)")
+        if size < 17:
+            _torn(f, 8, "file ends inside the header")
+            return f
+        op, length = _REC.unpack_from(buf, 8)
+        if op != OP_HEADER:
+            raise BagError(f"{str(path)!r} is not an MCAP file (no header record)")
+        data_start = 17 + length
+        if data_start > size:
+            _torn(f, 8, "file ends inside the header")
+            return f
+        f.profile, p = _read_string(buf, 17)
+        f.library, _ = _read_string(buf, p)
+        footer = size - _FOOTER_LEN
+        if (
+            footer >= data_start
+            and buf[size - 8 :] == MAGIC
+            and _REC.unpack_from(buf, footer) == (OP_FOOTER, 20)
+        ):
+            summary_start, _sos, crc = struct.unpack_from("<QQI", buf, footer + 9)
+            if data_start <= summary_start <= footer and _read_summary(
+                f, summary_start, footer, crc
+            ):
+                return f
+            _scan(f, data_start, footer, crashed=False)
+            return f
+        _scan(f, data_start, size, crashed=True)
+        return f
+    except BaseException:
+        buf.close()
+        raise
+
+
+def _read_summary(f: _File, start: int, footer: int, crc: int) -> bool:
+    """Read the summary section; False if it is unusable (then the file is scanned)."""
+    buf = f.buf
+    if crc and zlib.crc32(buf[start : footer + 25]) != crc:
+        return False
+    stats = None
+    chunk_indexes = []
+    meta_offsets = []
+    for op, body, _length in _iter_records(buf, start, footer):
+        if op == OP_SCHEMA:
+            _parse_schema(f, buf, body)
+        elif op == OP_CHANNEL:
+            _parse_channel(f, buf, body)
+        elif op == OP_STATISTICS:
+            stats = struct.unpack_from("<QHIIIIQQ", buf, body)
+            counts, _ = _read_u16_u64_map(buf, body + 42)
+            f.counts = counts
+        elif op == OP_CHUNK_INDEX:
+            chunk_indexes.append(body)
+        elif op == OP_METADATA_INDEX:
+            offset, _len = struct.unpack_from("<QQ", buf, body)
+            name, _ = _read_string(buf, body + 16)
+            if name == "rosbag2":
+                meta_offsets.append(offset)
+    if stats is None:
+        return False
+    message_count, _sc, _cc, _ac, _mc, chunk_count, t0, t1 = stats
+    if message_count and (not f.channels or len(chunk_indexes) != chunk_count or not chunk_count):
+        return False  # unchunked messages or missing indexes: scan instead
+    for body in chunk_indexes:
+        _s, _e, chunk_start, _chunk_len = struct.unpack_from("<QQQQ", buf, body)
+        index_offsets, _p = _read_u16_u64_map(buf, body + 32)
+        op, length = _REC.unpack_from(buf, chunk_start)
+        if op != OP_CHUNK or chunk_start + 9 + length > footer:
+            return False
+        c = _parse_chunk_header(0, buf, chunk_start + 9, length)
+        c.index_offsets = index_offsets
+        c.channels = set(index_offsets) if index_offsets else None
+        f.chunks.append(c)
+    for offset in meta_offsets:
+        _read_metadata_record(f, offset + 9)
+    f.start, f.end = (t0, t1) if message_count else (_MAX_TIME, 0)
+    f.has_summary = True
+    return True
+
+
+def _read_u16_u64_map(buf: Any, pos: int) -> tuple[dict[int, int], int]:
+    (n,) = _U32.unpack_from(buf, pos)
+    flat = struct.unpack_from("<" + "HQ" * (n // 10), buf, pos + 4)
+    return dict(zip(flat[0::2], flat[1::2], strict=True)), pos + 4 + n
+
+
+def _read_metadata_record(f: _File, body: int) -> None:
+    name, p = _read_string(f.buf, body)
+    if name == "rosbag2":
+        meta, _ = _read_map(f.buf, p)
+        f.metadata_yaml = meta.get("serialized_metadata", f.metadata_yaml)
+
+
+def _note_message(f: _File, cid: int, log: int) -> None:
+    f.counts[cid] = f.counts.get(cid, 0) + 1
+    f.start = min(f.start, log)
+    f.end = max(f.end, log)
+
+
+def _scan(f: _File, start: int, end: int, *, crashed: bool) -> None:
+    """Read the data section record by record (no usable summary); a crashed file is read
+    up to its last complete record and what follows is reported in ``f.truncated``."""
+    buf = f.buf
+    pos = start
+    data_end = False
+    for op, body, length in _iter_records(buf, start, end):
+        pos = body + length
+        if op == OP_SCHEMA:
+            _parse_schema(f, buf, body)
+        elif op == OP_CHANNEL:
+            _parse_channel(f, buf, body)
+        elif op == OP_MESSAGE:
+            cid, _seq, log = struct.unpack_from("<HIQ", buf, body)
+            f.loose.append((log, body - 9))
+            _note_message(f, cid, log)
+        elif op == OP_CHUNK:
+            c = _parse_chunk_header(0, buf, body, length)
+            records = _chunk_records(f, c)
+            c.channels = set()
+            for rop, rbody, _rlen in _iter_records(records, 0, len(records)):
+                if rop == OP_MESSAGE:
+                    cid, _seq, log = struct.unpack_from("<HIQ", records, rbody)
+                    c.channels.add(cid)
+                    _note_message(f, cid, log)
+                elif rop == OP_SCHEMA:
+                    _parse_schema(f, records, rbody)
+                elif rop == OP_CHANNEL:
+                    _parse_channel(f, records, rbody)
+            f.chunks.append(c)
+        elif op == OP_METADATA:
+            _read_metadata_record(f, body)
+        elif op in (OP_DATA_END, OP_FOOTER):
+            data_end = True
+            break
+    if not crashed:
+        return
+    if data_end:
+        _torn(f, pos, "summary or footer missing after the data section", 0)
+        return
+    torn: int | None = 0
+    if pos + 9 <= end and buf[pos] == OP_CHUNK:
+        torn = _count_torn_chunk(buf, pos + 9, end)
+    _torn(f, pos, "writer did not finish the file (no footer)", torn)
+
+
+def _count_torn_chunk(buf: Any, body: int, end: int) -> int | None:
+    """Complete messages in the decompressible prefix of a torn chunk."""
+    try:
+        comp, p = _read_string(buf, body + 28)
+        records = _decompress_partial(comp, buf[p + 8 : end])
+    except (struct.error, UnicodeDecodeError):
+        return None
+    if records is None:
+        return None
+    return sum(1 for op, _b, _l in _iter_records(records, 0, len(records)) if op == OP_MESSAGE)
+
+
+def _torn(f: _File, intact: int, reason: str, torn: int | None = 0) -> None:
+    f.truncated = Truncation(f.size, intact, f.size - intact, torn, reason)
