@@ -306,12 +306,13 @@ def html_text(report: dict[str, Any]) -> str:
             for joint in JOINTS:
                 v = s["joints"][joint]
                 cells = "".join(f"<td>{_cell(v[k])}</td>" for k, _ in _HTML_COLS)
+                cells += f"<td>{_cell((v['true_error'] or {}).get('rmse'))}</td>"
                 span = f"{_cell(s['t_from'])}–{_cell(s['t_to'])}"
                 rows.append(
                     f"<tr><td>{esc(r['name'])}</td><td>{esc(s['law'].upper())}</td>"
                     f"<td>{s['index']}</td><td>{span}</td><td>{esc(joint)}</td>{cells}</tr>"
                 )
-    head = "".join(f"<th>{esc(h)}</th>" for _, h in _HTML_COLS)
+    head = "".join(f"<th>{esc(h)}</th>" for _, h in _HTML_COLS) + "<th>true RMSE (rad)</th>"
     timing_rows = []
     keys = ("period_p50", "period_p99", "latency_p50", "latency_p99", "late_fraction")
     for r in report["runs"]:
