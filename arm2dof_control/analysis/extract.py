@@ -141,24 +141,22 @@ def law_from_name(text: str) -> str | None:
     return found[-1] if found else None
 
 
-def _stamp_ns(msg: Any) -> int:
-    st = msg.header.stamp
-    return int(st.sec) * 1_000_000_000 + int(st.nanosec)
-
-
 class _JointStates:
     """Accumulates JointState messages reordered to the analysis joints."""
 
-    def __init__(self, joints: tuple[str, str], fields: tuple[str, ...]) -> None:
+    def __init__(self, joints: tuple[str, str], field_name: str) -> None:
         self.joints = joints
-        self.fields = fields
+        self.field = field_name
         self.stamp: list[int] = []
         self.log: list[int] = []
         self.pub: list[int] = []
-        self.values: dict[str, list[tuple[float, float]]] = {f: [] for f in fields}
+        self.a: list[float] = []
+        self.b: list[float] = []
         self.rejected = 0
         self.other_names: tuple[str, ...] | None = None
         self._order: dict[tuple[str, ...], tuple[int, int] | None] = {}
+        self._last_names: Any = None
+        self._last_idx: tuple[int, int] | None = None
 
     def _index(self, names: tuple[str, ...], size: int) -> tuple[int, int] | None:
         if names not in self._order:
@@ -177,28 +175,26 @@ class _JointStates:
         return self._order[names]
 
     def add(self, log_ns: int, pub_ns: int, msg: Any) -> None:
-        names = tuple(msg.name)
-        first = getattr(msg, self.fields[0])
-        idx = self._index(names, len(first))
-        if idx is None:
+        """Append one message's two joint values (rejects wrong names, sizes, NaN/Inf)."""
+        seq = getattr(msg, self.field)
+        names = msg.name
+        if names != self._last_names:  # the same names message after message: one lookup
+            self._last_idx = self._index(tuple(names), len(seq))
+            self._last_names = names
+        idx = self._last_idx
+        if idx is None or len(seq) <= max(idx):
             self.rejected += 1
             return
-        vals: list[tuple[float, float]] = []
-        for f in self.fields:
-            seq = getattr(msg, f)
-            if len(seq) <= max(idx):
-                self.rejected += 1
-                return
-            a, b = float(seq[idx[0]]), float(seq[idx[1]])
-            if not (math.isfinite(a) and math.isfinite(b)):
-                self.rejected += 1
-                return
-            vals.append((a, b))
-        self.stamp.append(_stamp_ns(msg))
+        a, b = float(seq[idx[0]]), float(seq[idx[1]])
+        if not (math.isfinite(a) and math.isfinite(b)):
+            self.rejected += 1
+            return
+        st = msg.header.stamp
+        self.stamp.append(st.sec * 1_000_000_000 + st.nanosec)
         self.log.append(log_ns)
         self.pub.append(pub_ns)
-        for f, v in zip(self.fields, vals, strict=True):
-            self.values[f].append(v)
+        self.a.append(a)
+        self.b.append(b)
 
     def __len__(self) -> int:
         return len(self.stamp)
@@ -211,9 +207,7 @@ class _JointStates:
         keep = np.ones(st.size, dtype=np.bool_)
         keep[1:] = np.diff(st) > 0
         sel = order[keep]
-        vals = {
-            f: np.asarray(v, dtype=np.float64).reshape(-1, 2)[sel] for f, v in self.values.items()
-        }
+        vals = {self.field: np.column_stack([self.a, self.b]).astype(np.float64)[sel]}
         return (
             st[keep],
             np.asarray(self.log, dtype=np.int64)[sel],
@@ -284,13 +278,13 @@ def extract_run(
     topics: dict[str, str] = {}
     counts: Counter[str] = Counter()
     candidates: dict[str, _JointStates] = {}
-    ref = _JointStates(joints, ("position",))
-    cmd = _JointStates(joints, ("effort",))
-    true = _JointStates(joints, ("position",))
+    ref = _JointStates(joints, "position")
+    cmd = _JointStates(joints, "effort")
+    true = _JointStates(joints, "position")
     effort_log: list[int] = []
     effort_val: list[tuple[float, float]] = []
     state_log: list[int] = []
-    state_rows: list[list[float]] = []
+    state_rows: list[Sequence[float]] = []
     labels: tuple[str, ...] | None = None
     effort_order: tuple[int, int] | None = None
     notes: list[str] = []
@@ -326,14 +320,14 @@ def extract_run(
         elif topic == TOPIC_STATE:
             if labels is None:
                 labels = _state_labels(msg)
-            row = [float(x) for x in msg.data]
+            row = msg.data  # converted to float64 in one go after the loop
             if len(row) == len(labels):
                 state_log.append(log_ns)
                 state_rows.append(row)
         elif type_name == JOINT_STATE:
             js = candidates.get(topic)
             if js is None:
-                js = candidates[topic] = _JointStates(joints, ("position",))
+                js = candidates[topic] = _JointStates(joints, "position")
             js.add(log_ns, pub_ns, msg)
 
     if not counts:
