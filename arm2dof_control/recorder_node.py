@@ -1,0 +1,366 @@
+"""ROS 2 node ``arm2dof_recorder``: records topics to one rosbag2-compatible ``.mcap`` per run.
+
+Topics are found in the graph every ``discovery_period`` s (``topics`` list, ``regex``
+search, or ``all`` non-hidden topics) and subscribed with ``raw=True``, so the file holds the
+exact CDR bytes that were sent (trailing padding, if a publisher added any, is stripped for
+the types :mod:`cdr` knows, after checking that the message decodes). The subscription QoS
+is depth 1000, reliable and volatile unless some publisher offers best effort (then best
+effort) or all offer transient local (then transient local), as rosbag2 adapts it; the
+channel records the publishers' offered profiles. Log time = receive time on the node clock,
+publish time = the DDS source timestamp. File format and crash behaviour: :mod:`bag`.
+
+SIGINT and SIGTERM stop the spin loop at a message boundary and the file is finalised.
+``record_main(argv)`` is the ``arm2dof record`` front end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import importlib
+import json
+import os
+import re
+import signal
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+if not os.environ.get("AMENT_PREFIX_PATH") and (Path(sys.prefix) / "share/ament_index").is_dir():
+    # A plain venv with ROS from PyPI: the message packages live under sys.prefix.
+    os.environ["AMENT_PREFIX_PATH"] = sys.prefix
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from arm2dof_control import bag, cdr, msgdefs
+
+NODE_NAME = "arm2dof_recorder"
+#: Recorded by default: every arm2dof topic plus the joint states and effort commands.
+DEFAULT_TOPICS: tuple[str, ...] = (
+    "/joint_states",
+    "/effort_controller/commands",
+    "/arm2dof_controller/command",
+    "/arm2dof_controller/current_commands",
+    "/arm2dof_controller/reference",
+    "/arm2dof_controller/state",
+    "/diagnostics",
+    "/clock",
+    "/arm2dof_sim/true_joint_states",
+)
+DEPTH = 1000
+#: How often a chunk older than ``chunk_duration`` is closed when messages stop, s.
+FLUSH_PERIOD = 0.25
+
+
+class RecorderError(RuntimeError):
+    """The recorder cannot start (bad parameters, output exists, ...)."""
+
+
+def _duration_pair(d: Any) -> tuple[int, int]:
+    ns = int(d.nanoseconds)
+    sec, nsec = divmod(ns, 1_000_000_000)
+    return sec, nsec
+
+
+def offered_qos(profile: Any) -> bag.Qos:
+    """rclpy QoSProfile (from the graph) -> :class:`bag.Qos` (rosbag2's YAML names)."""
+    return bag.Qos(
+        history=profile.history.name.lower(),
+        depth=int(profile.depth),
+        reliability=profile.reliability.name.lower(),
+        durability=profile.durability.name.lower(),
+        deadline=_duration_pair(profile.deadline),
+        lifespan=_duration_pair(profile.lifespan),
+        liveliness=profile.liveliness.name.lower(),
+        liveliness_lease_duration=_duration_pair(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
+    )
+
+
+def subscription_qos(offers: Sequence[bag.Qos]) -> QoSProfile:
+    """Depth 1000; reliable unless an offer is best effort; transient local if all are."""
+    reliable = all(q.reliability != "best_effort" for q in offers)
+    latched = bool(offers) and all(q.durability == "transient_local" for q in offers)
+    return QoSProfile(
+        depth=DEPTH,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+
+
+def resolve_output(output: str, now: datetime.datetime | None = None) -> Path:
+    """The bag file for ``output``: a directory (existing, or ending in '/') gets
+    ``arm2dof_<YYYYmmdd-HHMMSS>.mcap`` (first free name); anything else is the file."""
+    path = Path(output or ".")
+    if output.endswith(("/", os.sep)) or path.is_dir():
+        stamp = (now or datetime.datetime.now()).strftime("%Y%m%d-%H%M%S")
+        candidate = path / f"arm2dof_{stamp}.mcap"
+        k = 1
+        while candidate.exists():
+            candidate = path / f"arm2dof_{stamp}_{k}.mcap"
+            k += 1
+        return candidate
+    return path
+
+
+def message_class(type_name: str) -> Any:
+    """The Python class of ``pkg/msg/Type`` (None if its package is not importable)."""
+    parts = type_name.split("/")
+    if len(parts) != 3:
+        return None
+    try:
+        return getattr(importlib.import_module(f"{parts[0]}.{parts[1]}"), parts[2])
+    except (ImportError, AttributeError):
+        return None
+
+
+class _Topic:
+    """One recorded topic: type, channel id once known, counters."""
+
+    def __init__(self, name: str, type_name: str) -> None:
+        self.name = name
+        self.type_name = type_name
+        self.channel: int | None = None
+        self.known = cdr.is_known(type_name)
+        self.count = 0
+        self.stripped = 0
+        self.undecodable = 0
+
+
+class Recorder(Node):
+    """The recorder node; ``close()`` finalises the file (also called by ``destroy_node``)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self.declare_parameter("output", "runs/")
+        self.declare_parameter("topics", list(DEFAULT_TOPICS))
+        self.declare_parameter("regex", "")
+        self.declare_parameter("all", False)
+        self.declare_parameter("discovery_period", 0.5)
+        self.declare_parameter("compression", "zstd")
+        self.declare_parameter("chunk_duration", 1.0)
+        self.declare_parameter("chunk_size", bag.DEFAULT_CHUNK_SIZE)
+        self.declare_parameter("verify_cdr", True)
+        p = {n: self.get_parameter(n).value for n in self._parameters}
+        self.wanted = {t for t in (p["topics"] or []) if t}
+        try:
+            self.regex = re.compile(p["regex"]) if p["regex"] else None
+        except re.error as exc:
+            raise RecorderError(f"regex {p['regex']!r} is invalid: {exc}") from None
+        self.record_all = bool(p["all"])
+        self.verify = bool(p["verify_cdr"])
+        period = float(p["discovery_period"])
+        chunk_duration = float(p["chunk_duration"])
+        if not period > 0.0 or not chunk_duration > 0.0 or int(p["chunk_size"]) <= 0:
+            raise RecorderError("discovery_period, chunk_duration and chunk_size must be > 0")
+        self.path = resolve_output(str(p["output"]))
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.writer = bag.BagWriter(
+                self.path,
+                compression=str(p["compression"]),
+                chunk_size=int(p["chunk_size"]),
+                chunk_duration_ns=int(chunk_duration * 1e9),
+            )
+        except (bag.BagError, OSError) as exc:
+            raise RecorderError(str(exc)) from None
+        self.topics: dict[str, _Topic] = {}
+        self._skipped: set[str] = set()
+        self.discover()
+        self._discovery = self.create_timer(period, self.discover)
+        self._flusher = self.create_timer(FLUSH_PERIOD, self._flush_due)
+        self.get_logger().info(f"recording to {self.path}")
+
+    # -- discovery
+    def selected(self, topic: str) -> bool:
+        """True if ``topic`` is to be recorded."""
+        if topic in self.wanted:
+            return True
+        if self.regex is not None and self.regex.search(topic):
+            return True
+        return self.record_all and not any(part.startswith("_") for part in topic.split("/"))
+
+    def discover(self) -> None:
+        """Subscribe to every newly visible selected topic."""
+        if self.writer.closed:
+            return
+        for name, types in self.get_topic_names_and_types():
+            if name in self.topics or name in self._skipped or not self.selected(name):
+                continue
+            if len(types) != 1:
+                self._skip(name, f"has {len(types)} types {types}")
+                continue
+            type_name = types[0]
+            cls = message_class(type_name)
+            if cls is None:
+                self._skip(name, f"type {type_name} is not importable")
+                continue
+            try:
+                msgdefs.full_text(type_name)
+            except msgdefs.DefinitionNotFound as exc:
+                self._skip(name, str(exc))
+                continue
+            offers = [offered_qos(i.qos_profile) for i in self.get_publishers_info_by_topic(name)]
+            topic = _Topic(name, type_name)
+            if offers:
+                self._add_channel(topic)
+            self.topics[name] = topic
+            self.create_subscription(
+                cls,
+                name,
+                self._callback(topic),
+                subscription_qos(offers),
+                raw=True,
+            )
+            self.get_logger().info(f"subscribed {name} ({type_name})")
+
+    def _callback(self, topic: _Topic) -> Any:
+        """A (raw bytes, message info) callback for ``topic`` (rclpy sees two parameters)."""
+
+        def on_message(raw: bytes, info: Any) -> None:
+            self._on_message(topic, raw, info)
+
+        return on_message
+
+    def _skip(self, name: str, why: str) -> None:
+        self._skipped.add(name)
+        self.get_logger().warning(f"not recording {name}: {why}")
+
+    def _add_channel(self, topic: _Topic) -> None:
+        infos = self.get_publishers_info_by_topic(topic.name)
+        offers = [offered_qos(i.qos_profile) for i in infos]
+        hashes = {str(i.topic_type_hash) for i in infos} - {"INVALID"}
+        type_hash = hashes.pop() if len(hashes) == 1 else msgdefs.type_hash(topic.type_name)
+        topic.channel = self.writer.add_topic(
+            topic.name, topic.type_name, offers, type_hash=type_hash
+        )
+
+    # -- messages
+    def _on_message(self, topic: _Topic, raw: bytes, info: Any) -> None:
+        if self.writer.closed:
+            return
+        log = self.get_clock().now().nanoseconds
+        pub = int(info.get("source_timestamp", 0)) if isinstance(info, dict) else 0
+        if topic.channel is None:
+            self._add_channel(topic)
+        data = raw
+        if topic.known and self.verify:
+            try:
+                n = cdr.exact_size(topic.type_name, raw)
+                if n < len(raw):
+                    data = raw[:n]
+                    topic.stripped += 1
+            except cdr.CdrError:
+                topic.undecodable += 1
+        seq = int(info.get("publication_sequence_number", 0)) & 0xFFFFFFFF if info else 0
+        assert topic.channel is not None
+        self.writer.write(topic.channel, data, log, pub if pub > 0 else log, seq)
+        topic.count += 1
+
+    def _flush_due(self) -> None:
+        self.writer.flush_due(self.get_clock().now().nanoseconds)
+
+    # -- shutdown
+    def summary(self) -> str:
+        """One line per topic: messages recorded (and padding stripped / undecodable)."""
+        lines = [f"{self.writer.message_count} messages in {self.path}"]
+        for t in sorted(self.topics.values(), key=lambda t: t.name):
+            extra = ""
+            if t.stripped or t.undecodable:
+                extra = f" ({t.stripped} padding stripped, {t.undecodable} undecodable)"
+            lines.append(f"  {t.name}: {t.count}{extra}")
+        return "\n".join(lines)
+
+    def close(self) -> None:
+        """Finalise the bag (idempotent)."""
+        if not self.writer.closed:
+            self.writer.close()
+
+    def destroy_node(self) -> None:
+        """Close the bag, then destroy the node."""
+        if hasattr(self, "writer"):
+            self.close()
+        super().destroy_node()
+
+
+_stop = False
+
+
+def _request_stop(signum: int, frame: FrameType | None) -> None:
+    global _stop
+    _stop = True
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``recorder_node`` (accepts ``--ros-args``); 2 on startup errors."""
+    global _stop
+    _stop = False
+    # rclpy's own handlers would interrupt a write; ours only ask the loop to stop.
+    rclpy.init(args=list(args) if args is not None else None,
+               signal_handler_options=SignalHandlerOptions.NO)  # fmt: skip
+    previous = {s: signal.signal(s, _request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    node: Recorder | None = None
+    try:
+        try:
+            node = Recorder()
+        except RecorderError as exc:
+            print(f"{NODE_NAME}: {' '.join(str(exc).split())}", file=sys.stderr)
+            return 2
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        try:
+            while not _stop and rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+        finally:
+            executor.remove_node(node)
+            executor.shutdown()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.close()
+            print(f"{NODE_NAME}: {node.summary()}", file=sys.stderr, flush=True)
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for s, h in previous.items():
+            signal.signal(s, h)
+    return 0
+
+
+def record_main(argv: Sequence[str]) -> int:
+    """``arm2dof record [-o OUT] [--regex R] [--all] [TOPIC ...] [--ros-args ...]``."""
+    argv = list(argv)
+    ros_args: list[str] = []
+    if "--ros-args" in argv:
+        i = argv.index("--ros-args")
+        argv, ros_args = argv[:i], argv[i + 1 :]
+    ap = argparse.ArgumentParser(
+        prog="arm2dof record",
+        description="Record topics to a rosbag2-compatible MCAP file (Ctrl-C to stop).",
+    )
+    ap.add_argument("topics", nargs="*", help="topics to record (default: the arm2dof topics)")
+    ap.add_argument("-o", "--output", default="runs/", help="file, or directory for auto names")
+    ap.add_argument("-e", "--regex", default="", help="also record topics matching REGEX")
+    ap.add_argument("-a", "--all", action="store_true", help="record every non-hidden topic")
+    ap.add_argument("--compression", choices=bag.COMPRESSIONS, default="zstd")
+    ns = ap.parse_args(argv)
+    params = ["-p", f"output:={json.dumps(ns.output)}", "-p", f"compression:={ns.compression!r}"]
+    if ns.topics:
+        params += ["-p", f"topics:={list(ns.topics)!r}"]
+    elif ns.regex or ns.all:
+        params += ["-p", "topics:=['']"]
+    if ns.regex:
+        params += ["-p", f"regex:={json.dumps(ns.regex)}"]
+    if ns.all:
+        params += ["-p", "all:=true"]
+    return main(["arm2dof record", "--ros-args", *params, *ros_args])
+
+
+if __name__ == "__main__":
+    sys.exit(main())

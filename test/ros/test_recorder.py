@@ -1,0 +1,228 @@
+"""recorder_node: real processes over DDS (loopback), read back with rosbags and our reader."""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from rosproc import Nodes, Probe, RosProcess, wait_until
+
+from arm2dof_control import bag, cdr
+
+pytestmark = pytest.mark.ros
+RECORDER = "arm2dof_control.recorder_node"
+
+
+def as_cdr(type_name: str, obj: Any) -> Any:
+    """The cdr.py dataclass with the contents of a ROS message object (rclpy, rosbags)."""
+    type_name = cdr.normalize_type_name(type_name)
+    values = []
+    for name, kind in cdr._LAYOUT[type_name]:
+        v = getattr(obj, name)
+        if kind in cdr.MESSAGE_TYPES:
+            v = as_cdr(kind, v)
+        elif kind.endswith("[]") and kind[:-2] in cdr.MESSAGE_TYPES:
+            v = tuple(as_cdr(kind[:-2], x) for x in v)
+        elif kind == "float64[]":
+            v = tuple(float(x) for x in v)
+        elif kind == "string[]":
+            v = tuple(v)
+        elif kind != "string":
+            v = int.from_bytes(v) if isinstance(v, bytes) else int(v)
+        values.append(v)
+    return cdr.MESSAGE_TYPES[type_name](*values)
+
+
+def _joint_state(k: int) -> Any:
+    from sensor_msgs.msg import JointState
+
+    m = JointState()
+    m.header.stamp.sec, m.header.stamp.nanosec = 1000 + k // 1000, (k % 1000) * 1_000_000
+    m.header.frame_id = "" if k % 2 else "base"
+    m.name = ["shoulder", "elbow"]
+    m.position = [0.001 * k, -0.5 * k]
+    m.velocity = [1.0 / (k + 1), 2.0]
+    m.effort = [] if k % 3 else [0.25, -k * 1e-6]
+    return m
+
+
+def _command(k: int) -> Any:
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+    m = Float64MultiArray()
+    m.layout.dim = [MultiArrayDimension(label="joints", size=2, stride=2)]
+    m.data = [float(k), -float(k) / 7.0]
+    return m
+
+
+def _diagnostics(k: int) -> Any:
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    m = DiagnosticArray()
+    m.status = [
+        DiagnosticStatus(
+            level=bytes([k % 3]),
+            name="arm2dof_controller",
+            message=f"tick {k}",
+            hardware_id="sim",
+            values=[KeyValue(key="k", value=str(k))],
+        )
+    ]
+    return m
+
+
+def _start_recorder(nodes: Nodes, out: Path, *params: str) -> RosProcess:
+    args: list[str] = ["-p", f"output:={out}", "-p", "discovery_period:=0.1", *params]
+    return nodes.start(RECORDER, *args, name="recorder")
+
+
+def _wait_subscribed(probe: Probe, pubs: list[Any], rec: RosProcess, timeout: float = 20) -> None:
+    ok = probe.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs), timeout)
+    assert ok, f"recorder did not subscribe:\n{rec.output()}"
+
+
+def test_records_exactly_what_was_published_and_finalises_on_sigint(
+    nodes: Nodes, probe: Probe, tmp_path: Path
+) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rosbags.highlevel import AnyReader
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray, String
+
+    out = tmp_path / "run.mcap"
+    rec = _start_recorder(nodes, out)
+    makers = {
+        "/joint_states": (JointState, _joint_state, 300),
+        "/effort_controller/commands": (Float64MultiArray, _command, 240),
+        "/diagnostics": (DiagnosticArray, _diagnostics, 5),
+    }
+    pubs = {t: probe.publisher(cls, t, depth=1000) for t, (cls, _m, _n) in makers.items()}
+    ignored = probe.publisher(String, "/not_recorded")
+    _wait_subscribed(probe, list(pubs.values()), rec)
+    sent: dict[str, list[Any]] = {t: [] for t in makers}
+    t_start = time.time_ns()
+    for k in range(max(n for _c, _m, n in makers.values())):
+        for topic, (_cls, make, n) in makers.items():
+            if k < n:
+                msg = make(k)
+                pubs[topic].publish(msg)
+                sent[topic].append(as_cdr(_type_of(topic), msg))
+        ignored.publish(String(data="x"))
+        if k % 50 == 0:
+            probe.spin_for(0.01)
+    probe.spin_for(1.0)  # let the reliable streams drain
+    assert rec.stop(timeout=10.0, sig=signal.SIGINT) == 0, rec.output()
+    t_end = time.time_ns()
+
+    with AnyReader([out]) as ar:
+        got: dict[str, list[Any]] = {t: [] for t in makers}
+        for conn, ts, raw in ar.messages():
+            got.setdefault(conn.topic, []).append(
+                as_cdr(conn.msgtype, ar.deserialize(raw, conn.msgtype))
+            )
+            assert t_start <= ts <= t_end
+    assert got == sent  # every message, in order, equal; /not_recorded absent
+
+    with bag.read_bag(out) as r:
+        assert r.truncated is None
+        assert set(r.topics) == set(makers)
+        for info in r.topics.values():
+            assert "reliability: reliable" in info.offered_qos_profiles
+            assert info.type_hash.startswith("RIHS01_")
+        msgs = list(r.messages())
+    assert {t: [m.message for m in msgs if m.topic == t] for t in makers} == sent
+    # publish time = send time (source timestamp) precedes the receive time on this host.
+    assert all(m.publish_time_ns <= m.log_time_ns for m in msgs)
+    assert all(msgs[i].log_time_ns <= msgs[i + 1].log_time_ns for i in range(len(msgs) - 1))
+
+
+def _type_of(topic: str) -> str:
+    return {
+        "/joint_states": "sensor_msgs/msg/JointState",
+        "/effort_controller/commands": "std_msgs/msg/Float64MultiArray",
+        "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    }[topic]
+
+
+def test_cli_front_end_and_sigterm(
+    nodes: Nodes, probe: Probe, tmp_path: Path, ros_env: dict[str, str]
+) -> None:
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    out_dir = tmp_path / "runs"
+    code = "import sys; from arm2dof_control.recorder_node import record_main; "
+    code += "sys.exit(record_main(sys.argv[1:]))"
+    argv = [sys.executable, "-c", code, "-o", f"{out_dir}/", "/clock", "--ros-args"]
+    argv += ["-p", "discovery_period:=0.1"]
+    rec = RosProcess(argv, ros_env, tmp_path / "logs", "record_cli")
+    nodes.procs.append(rec)
+    clock = probe.publisher(Clock, "/clock")
+    js = probe.publisher(JointState, "/joint_states")  # not in the CLI's topic list
+    _wait_subscribed(probe, [clock], rec)
+    for k in range(50):
+        clock.publish(Clock(clock=_joint_state(k).header.stamp))
+        js.publish(_joint_state(k))
+    probe.spin_for(0.5)
+    assert rec.stop(timeout=10.0, sig=signal.SIGTERM) == 0, rec.output()
+    files = list(out_dir.glob("arm2dof_*.mcap"))
+    assert len(files) == 1, rec.output()
+    with bag.read_bag(files[0]) as r:
+        assert r.truncated is None
+        assert list(r.topics) == ["/clock"]
+        stamps = [m.message.clock for m in r.messages()]
+    assert stamps == [
+        as_cdr("builtin_interfaces/msg/Time", _joint_state(k).header.stamp) for k in range(50)
+    ]
+
+
+def test_sigkill_mid_run_leaves_a_file_readable_up_to_the_last_chunk(
+    nodes: Nodes, probe: Probe, tmp_path: Path
+) -> None:
+    from sensor_msgs.msg import JointState
+
+    out = tmp_path / "killed.mcap"
+    rec = _start_recorder(
+        nodes, out, "-p", "chunk_duration:=0.2", "-p", "topics:=['/joint_states']"
+    )
+    pub = probe.publisher(JointState, "/joint_states", depth=1000)
+    _wait_subscribed(probe, [pub], rec)
+    sent_at: list[float] = []
+    t0 = time.monotonic()
+    k = 0
+    while time.monotonic() - t0 < 2.0:
+        pub.publish(_joint_state(k))
+        sent_at.append(time.monotonic())
+        k += 1
+        probe.spin_for(0.002)
+    killed_at = time.monotonic()
+    rec.kill()
+    assert rec.poll() == -signal.SIGKILL
+    with bag.read_bag(out) as r:
+        cut = r.truncated
+        got = [m.message for m in r.messages()]
+    assert cut is not None  # no footer: the writer never closed the file
+    expected = [as_cdr("sensor_msgs/msg/JointState", _joint_state(i)) for i in range(len(got))]
+    assert got == expected  # a gap-free prefix of what was published
+    # Chunks close after <= 0.2 s of log time (or 0.25 s without traffic); allow 1 s for
+    # delivery and scheduling on a loaded 2-core machine.
+    assert len(got) >= sum(1 for t in sent_at if t < killed_at - 1.0)
+    lost = k - len(got)
+    print(f"SIGKILL recorder: {lost} of {k} messages lost, {cut.lost_bytes} bytes torn")
+
+
+def test_refuses_to_overwrite(nodes: Nodes, tmp_path: Path) -> None:
+    out = tmp_path / "exists.mcap"
+    out.write_bytes(b"keep me")
+    rec = _start_recorder(nodes, out)
+    assert wait_until(lambda: rec.poll() is not None, 20.0), rec.output()
+    assert rec.poll() == 2
+    assert "refusing to overwrite" in rec.output()
+    assert out.read_bytes() == b"keep me"
