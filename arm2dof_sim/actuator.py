@@ -11,9 +11,10 @@ Current loop (paper Fig. 3 and Sec. "Experimental results"): a discrete controll
 omega0 3000 rad/s). The paper says "Proportional controller" in one place and "PI
 controller" in another; this is a PI ``V = kp e + ki int(e)`` with conditional-integration
 anti-windup, and ``ki = 0`` is the literal P-only reading (steady-state current
-``kp / (R + kp)`` of the set-point at standstill). The default gains (kp 0.45 V/A,
-ki 470 V/(A s), our choice) give a loop without overshoot whose step reaches 63% in about
-0.70 ms and 98% in about 1.75 ms (see docs/parameters.md and test_actuator.py).
+``kp / (R + kp)`` of the set-point at standstill). The default gains (kp 0.35 V/A,
+ki 420 V/(A s), our choice) give a loop without overshoot whose step reaches 63% at
+0.94 ms, stays within 2% from 2.45 ms and within 0.5% from 3.05 ms (at standstill; see
+docs/parameters.md and test_actuator.py).
 
 Limits: the set-point is clipped to ``current_limit``; the voltage to +-``supply_voltage``;
 and, as a drive's hardware current limit would, the voltage is further restricted so the
@@ -93,8 +94,8 @@ class CurrentLoopParams:
     ``hard_limit``: the drive keeps the unfiltered current within the limit.
     """
 
-    kp: float = 0.45
-    ki: float = 470.0
+    kp: float = 0.35
+    ki: float = 420.0
     period_ns: int = 50_000
     feedback_zeta: float = 0.9
     feedback_omega0: float = 3000.0

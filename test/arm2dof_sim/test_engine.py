@@ -1,0 +1,203 @@
+"""The offline engine: the loop contract, determinism, convergence, sub-step independence."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from arm2dof_control.controller import STATE_LABELS, Controller, ControllerConfig
+from arm2dof_control.laws import LAW_IDS, SwitchFunction, Switching
+from arm2dof_control.reference import Hold
+from arm2dof_sim.engine import (
+    RunResult,
+    Scenario,
+    ScenarioError,
+    compare,
+    default_law_config,
+    default_scenario,
+    format_table,
+    main,
+    metrics,
+    run,
+)
+from arm2dof_sim.plant import DisturbanceParams, FrictionParams, PlantParams, default_arm
+from arm2dof_sim.sensors import SensorParams, hall_step
+from arm2dof_sim.simulator import SimConfig, Simulator
+
+HALL = hall_step(100.0)
+IDEAL = SensorParams(quantise=False, filter_velocity=False)
+
+
+def test_run_follows_the_documented_loop_exactly() -> None:
+    # The ROS lockstep mode replicates this loop; any change of arithmetic shows up here.
+    sc = default_scenario("hnismc", duration=0.1)
+    res = run(sc)
+    sim, ctrl = Simulator(sc.sim), Controller(sc.controller)
+    taus = []
+    for j in range(sc.n_ticks):
+        t_ns = j * sc.control_period_ns
+        sim.advance_to(t_ns)
+        s = sim.latest_sample()
+        step = ctrl.step((s.stamp_ns - 0) * 1e-9, s.q, s.qd)
+        sim.set_torque_command(step.tau, t_ns)
+        taus.append(step.tau)
+    assert np.array_equal(res.tau, np.array(taus))
+    assert res.t.shape == (81,) and res.state.shape == (81, len(STATE_LABELS))
+    assert np.array_equal(res.t, np.arange(81) * 1_250_000 * 1e-9)
+    # The law's time is the stamp of the latest 1 ms sample.
+    stamps_ns = (np.arange(81) * 1_250_000 // 1_000_000) * 1_000_000
+    assert np.array_equal(res.stamp, stamps_ns * 1e-9)
+    assert np.array_equal(res.state[:, STATE_LABELS.index("tau1")], res.tau[:, 0])
+
+
+def test_same_scenario_gives_identical_arrays() -> None:
+    sc = default_scenario("nismc", "b", duration=1.0)
+    a, b = run(sc), run(sc)
+    for name, arr in a.arrays().items():
+        assert np.array_equal(arr, b.arrays()[name]), name
+
+
+def _nominal(law: str, reading: str, sensors: SensorParams, duration: float) -> RunResult:
+    """Nominal plant (= the controller's model), no friction or disturbance, 0.1 rad off."""
+    plant = PlantParams(arm=default_arm(), friction=FrictionParams.none())
+    sim = SimConfig(plant=plant, sensors=sensors, q0=(0.1, -0.1))
+    sc = default_scenario(law, reading, duration=duration, sim=sim)
+    return run(replace(sc, controller=replace(sc.controller, reference=Hold((0.0, 0.0)))))
+
+
+@pytest.mark.parametrize(("law", "reading"), [("smc", "a"), ("nismc", "b"), ("hnismc", "b")])
+def test_closed_loop_converges_to_the_hall_resolution_on_the_nominal_plant(
+    law: str, reading: str
+) -> None:
+    res = _nominal(law, reading, SensorParams(), 3.0)
+    e = np.abs(res.error())
+    # From 0.1 rad to within 1.5 Hall steps (1.96 mrad): what the sensor can resolve.
+    assert e[-400:].max() < 1.5 * HALL
+    assert np.all(e <= 0.1 + 1e-3)  # no overshoot beyond the start
+
+
+@pytest.mark.parametrize("law", ["nismc", "hnismc"])
+def test_reading_a_converges_along_its_slow_sliding_dynamics(law: str) -> None:
+    # On the nominal plant reading (a) gives e'' + beta e' + alpha e + Gamma sw(e) = 0 with
+    # beta = 800: after a ~5 ms fast mode, beta e' = -(alpha e + Gamma), so from e0 = 0.1:
+    # |e|(t) = (|e0| + Gamma/alpha) exp(-alpha t / beta) - Gamma/alpha (paper-notes' tail).
+    res = _nominal(law, "a", IDEAL, 3.0)
+    alpha, beta, gamma = 50.0, 800.0, 10.0
+    predicted = (0.1 + gamma / alpha) * np.exp(-alpha * res.stamp / beta) - gamma / alpha
+    e = res.error()
+    late = res.stamp > 0.05
+    # 1 mrad: the current loop (~1 ms) and the 1.25 ms period lag the ideal sliding motion
+    # of speed ~0.02 rad/s by a few ms, i.e. by < 0.1 mrad; xi terms (HNISMC) shift Gamma by
+    # 0.5%, i.e. by < 0.2 mrad over 3 s.
+    assert np.abs(e[late, 0] + predicted[late]).max() < 1e-3  # e0 = -0.1 (q0 = 0.1)
+    assert np.abs(e[late, 1] - predicted[late]).max() < 1e-3
+
+
+def test_reading_a_stays_bounded_with_hall_sensing() -> None:
+    res = _nominal("nismc", "a", SensorParams(), 3.0)
+    e = np.abs(res.error())
+    assert np.all(np.isfinite(e)) and e.max() < 0.11
+    assert e[-400:].max() < 0.08  # still on its way down (slow pole), not diverging
+
+
+def test_law_switch_events_are_applied_at_the_right_tick() -> None:
+    sc = default_scenario("smc", duration=1.0)
+    other = ControllerConfig(
+        law=default_law_config("nismc", "b", sc.controller.law.model),
+        reference=sc.controller.reference,
+        drives=sc.controller.drives,
+    )
+    res = run(replace(sc, events=((0.5, other),)))
+    k = int(np.argmax(res.t >= 0.5))
+    assert np.all(res.law_id[:k] == LAW_IDS["smc"]) and np.all(res.law_id[k:] == LAW_IDS["nismc"])
+    switches = res.state[:, STATE_LABELS.index("switch_count")]
+    assert switches[k - 1] == 0 and switches[k] == 1
+    # Bumpless: the step across the switch is no larger than the usual tick-to-tick change.
+    jump = np.abs(res.tau[k] - res.tau[k - 1])
+    typical = np.percentile(np.abs(np.diff(res.tau[: k - 1], axis=0)), 99, axis=0)
+    assert np.all(jump <= typical + 1e-9)
+
+
+def _halved(sc: Scenario) -> tuple[RunResult, RunResult]:
+    return run(sc), run(replace(sc, sim=replace(sc.sim, substep_ns=25_000)))
+
+
+@pytest.mark.slow
+def test_halving_the_sub_step_leaves_a_smooth_closed_loop_unchanged() -> None:
+    # Ideal encoder and tanh switching make the closed loop a smooth function of the state,
+    # so the difference is integration error only: O(h) from holding speed (back-EMF) and
+    # torque over a sub-step (measured 7e-7 rad). Tolerance: 1% of one Hall step.
+    sc = default_scenario("smc")
+    law = replace(
+        sc.controller.law,
+        switching=Switching(function=SwitchFunction.TANH, boundary_layer=(0.01, 0.01)),
+    )
+    sc = replace(
+        sc,
+        controller=replace(sc.controller, law=law),
+        sim=replace(sc.sim, sensors=SensorParams(quantise=False)),
+    )
+    a, b = _halved(sc)
+    assert np.abs(a.q_true - b.q_true).max() < 0.01 * HALL
+
+
+@pytest.mark.slow
+def test_halving_the_sub_step_leaves_the_default_metrics_unchanged() -> None:
+    # With sign switching on Hall-quantised angles one Hall state's difference flips the
+    # reaching term, so trajectories decorrelate at the tick level and only statistics
+    # converge. Changing the disturbance seed alone moves the RMSE by 0.8% (joint 1) and
+    # 4.3% (joint 2) across seeds 1-4; the sub-step effect must stay within 10%, about twice
+    # that spread (measured: 0.4% and 3%).
+    a, b = _halved(default_scenario("smc"))
+    for ma, mb in zip(metrics(a), metrics(b), strict=True):
+        assert mb.rmse_true == pytest.approx(ma.rmse_true, rel=0.10)
+    assert np.abs(a.q_true - b.q_true).max() < 3 * HALL
+
+
+def test_compare_table_and_main(capsys: pytest.CaptureFixture[str]) -> None:
+    rows = compare(["smc", "nismc"], lambda law: default_scenario(law, duration=0.05))
+    assert [(r.law, r.joint) for r in rows] == [
+        ("smc", 1),
+        ("smc", 2),
+        ("nismc (a)", 1),
+        ("nismc (a)", 2),
+    ]
+    assert all(r.rmse_true <= r.max_true and math.isfinite(r.rmse_measured) for r in rows)
+    table = format_table(rows)
+    assert table.count("\n") == len(rows) + 1
+    assert main(["--duration", "0.05", "--laws", "smc,nismc,hnismc"]) == 0
+    out = capsys.readouterr().out
+    assert "hnismc (a)" in out and "RMSE true" in out
+
+
+def test_scenario_validation() -> None:
+    with pytest.raises(ScenarioError):
+        Scenario(duration=0.0)
+    with pytest.raises(ScenarioError):
+        Scenario(control_period_ns=1_260_000)  # not a multiple of the 50 us sub-step
+    with pytest.raises(ScenarioError):
+        default_scenario("pid")
+    assert Scenario(duration=10.0).n_ticks == 8001
+
+
+def test_default_scenario_is_the_documented_one() -> None:
+    sc = default_scenario("smc")
+    plant = sc.sim.plant
+    nominal = sc.controller.law.model
+    assert plant.arm.m1 == pytest.approx(1.2 * nominal.m1)
+    assert plant.arm.m2 == pytest.approx(1.2 * nominal.m2)
+    assert plant.arm.rotor_inertia == nominal.rotor_inertia == default_arm().rotor_inertia
+    assert plant.disturbance == DisturbanceParams(
+        sine_amplitude=(0.3, 0.2), sine_frequency=(0.7, 1.1), noise_std=(0.05, 0.05), seed=1
+    )
+    assert plant.friction == FrictionParams()
+    assert (sc.duration, sc.control_period_ns, sc.sim.q0, sc.sim.qd0) == (
+        10.0,
+        1_250_000,
+        (0.0, 0.0),
+        (0.0, 0.0),
+    )
+    assert sc.controller.drives == (sc.sim.drives[0].constants, sc.sim.drives[1].constants)
