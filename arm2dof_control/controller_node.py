@@ -35,7 +35,11 @@ from rcl_interfaces.msg import (
 )
 from rcl_interfaces.msg import ParameterType as RosParamType
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterException,
+)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -131,7 +135,21 @@ class ParamBinding:
         self._declaring = True
         # Registered BEFORE declaring, so bad values from params files are rejected too.
         node.add_on_set_parameters_callback(self._on_set)
-        node.declare_parameters("", [(s.name, self._ros_default(s), descriptor(s)) for s in specs])
+        self.last_reason = ""
+        try:
+            node.declare_parameters(
+                "", [(s.name, self._ros_default(s), descriptor(s)) for s in specs]
+            )
+        except InvalidParameterValueException as exc:
+            raise ParamError(self.last_reason or str(exc)) from exc
+        except InvalidParameterTypeException as exc:
+            text = str(exc.args[0]) if exc.args else str(exc)
+            name = text.rsplit(": ", 1)[-1]
+            want = self._specs[name].type.value if name in self._specs else "?"
+            raise ParamError(
+                f"{name}: wrong type, expected {want} ({text.rsplit(': ', 1)[0]}; write doubles "
+                "with a decimal point)"
+            ) from exc
         self._declaring = False
         unknown = unknown_overrides(node, specs)
         if unknown:
@@ -156,6 +174,7 @@ class ParamBinding:
             new_values.update({p.name: plain(p.value) for p in ours})
             cfg = self._build(new_values)
         except ParamError as exc:
+            self.last_reason = str(exc)
             return SetParametersResult(successful=False, reason=str(exc))
         names = [p.name for p in ours]
         self.values = new_values
@@ -248,9 +267,12 @@ class ControllerNode(Node):
         self.cfg = cfg
         if self.controller is not None and cfg.core != old.core:
             self.controller.reconfigure(cfg.core)
+            law = old.core.law.law
+            if cfg.core.law.law != law:
+                law = f"{law} -> {cfg.core.law.law}"
             self.get_logger().info(
-                f"reconfigure requested ({', '.join(names)}): law {old.core.law.law} -> "
-                f"{cfg.core.law.law}, applied bumplessly at the next step"
+                f"reconfigure requested ({', '.join(names)}), law {law}: applied bumplessly "
+                "at the next step"
             )
 
     # ---------------------------------------------------------------- input
@@ -447,16 +469,27 @@ def spin(node: Node, executor_name: str, until: Callable[[], bool] | None = None
         ex.shutdown()
 
 
-def fail(node_name: str, exc: BaseException) -> int:
+def fail(node_name: str, exc: BaseException, what: str = "parameters") -> int:
     """Print a one-line startup error and return the exit code (2)."""
     msg = " ".join(str(exc).split())
-    print(f"{node_name}: bad parameters: {msg}", file=sys.stderr)
+    print(f"{node_name}: bad {what}: {msg}", file=sys.stderr)
     return 2
+
+
+def init(node_name: str, args: list[str] | None) -> bool:
+    """``rclpy.init``; on bad ``--ros-args`` print one line and return False."""
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # rclpy raises RCLError subclasses for bad arguments
+        fail(node_name, exc, "arguments")
+        return False
+    return True
 
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``controller_node`` (accepts ``--ros-args``)."""
-    rclpy.init(args=args)
+    if not init(NODE_NAME, args):
+        return 2
     node: ControllerNode | None = None
     try:
         node = ControllerNode()

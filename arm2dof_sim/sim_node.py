@@ -2,7 +2,7 @@
 
 Publishes ``joint_states`` (joints ``shoulder``, ``elbow``; stamp = sample time),
 ``~/true_joint_states`` (true angles/velocities at that stamp, effort = motor torque at the
-joint), ``~/drive_state`` (set-points, currents, watchdog flag) and ``/diagnostics``; in
+joint), ``~/drive_state`` (set-points, currents, watchdog flag, sim time) and ``/diagnostics``; in
 lockstep also ``/clock``. Takes torque from ``effort_controller/commands`` or
 ``arm2dof_controller/command`` or current from ``arm2dof_controller/current_commands``
 (parameter ``command_input``).
@@ -51,6 +51,7 @@ from arm2dof_control.controller_node import (
     SUB_QOS,
     ParamBinding,
     fail,
+    init,
     make_executor,
     set_stamp,
     spin,
@@ -68,6 +69,7 @@ DRIVE_LABELS: tuple[str, ...] = (
     "current1",
     "current2",
     "watchdog_tripped",
+    "t",
 )
 _SETTLE_S = 0.3  # lockstep: let both discovery directions settle once the counts are met
 
@@ -224,7 +226,8 @@ class SimNode(Node):
     def _publish_drive(self) -> None:
         sp = self.sim.setpoints()
         cur = self.sim.currents()
-        msg = Float64MultiArray(data=[*sp, *cur, float(self.sim.watchdog_tripped)])
+        tripped = float(self.sim.watchdog_tripped)
+        msg = Float64MultiArray(data=[*sp, *cur, tripped, self.sim.t_ns * 1e-9])
         msg.layout.dim = [self._drive_dim]
         self.pub_drive.publish(msg)
 
@@ -371,7 +374,8 @@ class SimNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``sim_node`` (accepts ``--ros-args``)."""
-    rclpy.init(args=args)
+    if not init(NODE_NAME, args):
+        return 2
     node: SimNode | None = None
     code = 0
     try:

@@ -163,14 +163,20 @@ class Probe:
         finally:
             self.node.destroy_client(client)
 
-    def set_parameters(self, node: str, values: dict[str, Any], timeout: float = 5.0) -> Any:
-        """Call ``node``'s set_parameters (what ``ros2 param set`` does); returns results."""
-        from rcl_interfaces.srv import SetParameters
+    def set_parameters(
+        self, node: str, values: dict[str, Any], timeout: float = 5.0, atomic: bool = False
+    ) -> Any:
+        """Call ``node``'s set_parameters (what ``ros2 param set`` does) -> list of results;
+        with ``atomic``, set_parameters_atomically -> one result."""
+        from rcl_interfaces.srv import SetParameters, SetParametersAtomically
         from rclpy.parameter import Parameter
 
-        req = SetParameters.Request(
-            parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
-        )
+        msgs = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+        if atomic:
+            req = SetParametersAtomically.Request(parameters=msgs)
+            srv = f"{node}/set_parameters_atomically"
+            return self._call(SetParametersAtomically, srv, req, timeout).result
+        req = SetParameters.Request(parameters=msgs)
         return self._call(SetParameters, f"{node}/set_parameters", req, timeout).results
 
     def get_parameters(self, node: str, names: list[str], timeout: float = 5.0) -> list[Any]:

@@ -1,0 +1,336 @@
+"""The controller node as a process over DDS, driven by a test node playing the sim.
+
+Every output is checked against the pure core (Controller) replayed on the same samples,
+so the node adds nothing but transport: name matching, time base, rejects, switching.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from rosproc import Nodes, Probe
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from arm2dof_control import params
+from arm2dof_control.controller import STATE_LABELS, Controller
+from arm2dof_control.controller_node import descriptor
+from arm2dof_control.model import mass_matrix_terms
+from arm2dof_control.reference import Sine
+
+pytestmark = pytest.mark.ros
+
+NODE = "/arm2dof_controller"
+PERIOD_NS = 1_000_000
+IX = {name: i for i, name in enumerate(STATE_LABELS)}
+
+
+class FakeSim:
+    """Publishes joint states near the default sine reference and collects every output."""
+
+    def __init__(self, probe: Probe) -> None:
+        self.probe = probe
+        self.pub = probe.publisher(JointState, "/joint_states")
+        self.cmd = probe.collect(JointState, f"{NODE}/command")
+        self.eff = probe.collect(Float64MultiArray, "/effort_controller/commands")
+        self.cur = probe.collect(Float64MultiArray, f"{NODE}/current_commands")
+        self.ref = probe.collect(JointState, f"{NODE}/reference")
+        self.state = probe.collect(Float64MultiArray, f"{NODE}/state")
+        self.diag = probe.collect(DiagnosticArray, "/diagnostics")
+        self.sent: list[tuple[int, tuple[float, float], tuple[float, float]]] = []
+        self._ref = Sine()
+
+    def connect(self, timeout: float = 15.0) -> None:
+        """Wait until the controller subscribes and all its outputs reach us."""
+        ok = self.probe.spin_until(
+            lambda: (
+                self.pub.get_subscription_count() >= 1
+                and self.probe.node.count_publishers(f"{NODE}/state") >= 1
+            ),
+            timeout,
+        )
+        assert ok, "controller did not come up"
+        self.probe.spin_for(0.3)
+
+    def good(self, k: int) -> tuple[int, tuple[float, float], tuple[float, float]]:
+        """Sample k: 10 mrad below the reference, at its velocity (small, unsaturated)."""
+        t = k * PERIOD_NS * 1e-9
+        r = self._ref.sample(t)
+        q = (r.q[0] - 0.01, r.q[1] + 0.008)
+        return k * PERIOD_NS, q, r.qd
+
+    def publish(
+        self,
+        st_ns: int,
+        q: Any,
+        qd: Any,
+        names: tuple[str, ...] = ("elbow", "shoulder"),
+    ) -> None:
+        """Publish one JointState (default: joints in reverse order, to test name matching)."""
+        msg = JointState(name=list(names))
+        order = {"shoulder": 0, "elbow": 1}
+        msg.position = [float(q[order[n]]) if n in order else 0.0 for n in names]
+        msg.velocity = [float(qd[order[n]]) if n in order else 0.0 for n in names]
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(st_ns, 1_000_000_000)
+        self.pub.publish(msg)
+
+    def step(self, k: int, timeout: float = 5.0) -> None:
+        """Publish good sample k and wait for its command."""
+        st, q, qd = self.good(k)
+        self.sent.append((st, q, qd))
+        n = len(self.cmd)
+        self.publish(st, q, qd)
+        assert self.probe.spin_until(lambda: len(self.cmd) > n, timeout), f"no answer to {k}"
+
+    def settle(self) -> None:
+        """Wait until every output topic has as many messages as ~/command."""
+        n = len(self.cmd)
+        self.probe.spin_until(
+            lambda: min(len(self.eff), len(self.cur), len(self.ref), len(self.state)) >= n, 5.0
+        )
+
+    def diag_values(self, timeout: float = 3.0) -> dict[str, str]:
+        """Key/values of the next diagnostics message."""
+        n = len(self.diag)
+        assert self.probe.spin_until(lambda: len(self.diag) > n, timeout)
+        return {kv.key: kv.value for kv in self.diag[-1].status[0].values}
+
+
+def start(nodes: Nodes, *args: str) -> None:
+    """The controller stepping on each sample, never stale in these tests (see test_safety)."""
+    nodes.controller("-p", "rate_hz:=0.0", "-p", "input_timeout:=30.0", *args)
+
+
+def stamp(msg: Any) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def replay(values: dict[str, Any], sent: list, switch: tuple[int, dict] | None = None) -> list:
+    """The core's steps for ``sent`` (optionally reconfigured before step ``switch[0]``)."""
+    ctrl = Controller(params.controller_config(values).core)
+    out = []
+    origin = sent[0][0]
+    for i, (st, q, qd) in enumerate(sent):
+        if switch is not None and i == switch[0]:
+            ctrl.reconfigure(params.controller_config({**values, **switch[1]}).core)
+        out.append(ctrl.step((st - origin) * 1e-9, q, qd))
+    return out
+
+
+def test_descriptors_carry_type_range_and_read_only() -> None:
+    spec = {s.name: s for s in params.CONTROLLER_PARAMS}
+    d = descriptor(spec["input_timeout"])
+    assert d.floating_point_range[0].from_value == 0.0
+    assert math.isinf(d.floating_point_range[0].to_value)
+    assert "[s]" in d.description
+    assert descriptor(spec["rate_hz"]).read_only
+    assert not descriptor(spec["smc.lambda"]).floating_point_range  # arrays: checked by us
+
+
+def test_outputs_answer_each_sample_by_name_and_stamp(nodes: Nodes, probe: Probe) -> None:
+    start(nodes)
+    sim = FakeSim(probe)
+    sim.connect()
+    for k in range(30):
+        sim.step(k)
+    sim.settle()
+    expected = replay({"rate_hz": 0.0}, sim.sent)
+    assert [stamp(m) for m in sim.cmd] == [s[0] for s in sim.sent]
+    assert [stamp(m) for m in sim.ref] == [s[0] for s in sim.sent]
+    for i, step in enumerate(expected):
+        # Exact: the node runs the same core on the same numbers.
+        assert list(sim.cmd[i].effort) == list(step.tau)
+        assert list(sim.cmd[i].name) == ["shoulder", "elbow"]
+        assert list(sim.eff[i].data) == list(step.tau)
+        assert list(sim.cur[i].data) == list(step.current)
+        assert list(sim.ref[i].position) == list(step.ref.q)
+        assert list(sim.ref[i].velocity) == list(step.ref.qd)
+        assert list(sim.state[i].data) == step.state_vector()
+    assert sim.state[0].layout.dim[0].label == ",".join(STATE_LABELS)
+    assert sim.state[0].layout.dim[0].size == len(STATE_LABELS)
+    assert sim.state[-1].data[IX["t"]] == pytest.approx(29 * PERIOD_NS * 1e-9, abs=1e-15)
+
+
+def test_timer_mode_uses_each_sample_at_most_once(nodes: Nodes, probe: Probe) -> None:
+    nodes.controller("-p", "input_timeout:=30.0")  # rate_hz 800
+    sim = FakeSim(probe)
+    sim.connect()
+    stamps = []
+    for k in range(15):
+        st, q, qd = sim.good(k)
+        stamps.append(st)
+        sim.publish(st, q, qd)
+        probe.spin_for(0.02)  # 16 timer periods between samples
+    probe.spin_for(0.1)
+    got = [stamp(m) for m in sim.cmd]
+    assert got, "no command in timer mode"
+    assert len(got) == len(set(got)), "a sample was answered twice"
+    assert set(got) <= set(stamps)
+    assert got == sorted(got)
+
+
+def test_bad_samples_are_rejected_counted_and_never_reach_outputs(
+    nodes: Nodes, probe: Probe
+) -> None:
+    start(nodes)
+    sim = FakeSim(probe)
+    sim.connect()
+    sim.step(0)
+    sim.step(1)
+    st, q, qd = sim.good(2)
+    bad = [
+        (st, (math.nan, q[1]), qd, ("shoulder", "elbow")),
+        (st, q, (qd[0], math.inf), ("shoulder", "elbow")),
+        (st, q, qd, ("shoulder", "wrist")),
+        (st, q, qd, ("shoulder", "shoulder")),
+        (sim.sent[1][0], q, qd, ("shoulder", "elbow")),  # same stamp as the previous
+        (sim.sent[0][0], q, qd, ("shoulder", "elbow")),  # older stamp
+    ]
+    for b in bad:
+        sim.publish(*b)
+    wrong_size = JointState(name=["shoulder", "elbow"], position=[0.1], velocity=[0.0, 0.0])
+    wrong_size.header.stamp.nanosec = st
+    sim.pub.publish(wrong_size)
+    no_velocity = JointState(name=["shoulder", "elbow"], position=[0.1, 0.2])
+    no_velocity.header.stamp.nanosec = st
+    sim.pub.publish(no_velocity)
+    probe.spin_for(0.5)
+    assert len(sim.cmd) == 2
+    sim.step(2)  # the controller still works, and its time base is intact
+    sim.step(3)
+    sim.settle()
+    vals = sim.diag_values()
+    assert vals["rejected_nonfinite"] == "2"
+    assert vals["rejected_names"] == "2"
+    assert vals["rejected_stamp"] == "2"
+    assert vals["rejected_size"] == "2"
+    assert vals["rejected"] == "8"
+    assert vals["steps"] == "4"
+    expected = replay({"rate_hz": 0.0}, sim.sent)
+    assert [list(m.effort) for m in sim.cmd] == [list(s.tau) for s in expected]
+    for topic in (sim.eff, sim.cur, sim.state):
+        assert all(math.isfinite(x) for m in topic for x in m.data)
+
+
+def test_set_parameters_switches_or_rejects_with_reason(nodes: Nodes, probe: Probe) -> None:
+    start(nodes)
+    sim = FakeSim(probe)
+    sim.connect()
+    sim.step(0)
+    before = probe.get_parameters(NODE, ["controller", "smc.lambda", "nismc.beta"])
+    for change, reason in [
+        ({"smc.lambda": [60.0]}, "smc.lambda: expected 2 elements"),
+        ({"nismc.beta": [800.0, -1.0]}, "nismc.beta: must be > 0"),
+        ({"controller": "pid"}, "controller: 'pid' is not one of"),
+        ({"rate_hz": 100.0}, "read-only"),
+        ({"smc.lambda": [60, 60]}, "Wrong parameter type"),  # integers: ROS type check
+    ]:
+        (res,) = probe.set_parameters(NODE, change)
+        assert not res.successful, change
+        assert reason in res.reason, res.reason
+    (res,) = probe.set_parameters(NODE, {"no.such": 1.0})
+    assert not res.successful
+    assert probe.get_parameters(NODE, ["controller", "smc.lambda", "nismc.beta"]) == before
+    sim.step(1)
+    assert sim.state[-1].data[IX["law_id"]] == 1.0
+    assert sim.state[-1].data[IX["switch_count"]] == 0.0
+    res = probe.set_parameters(
+        NODE, {"controller": "hnismc", "nismc.alpha": [800.0, 800.0]}, atomic=True
+    )
+    assert res.successful, res.reason
+    assert probe.get_parameters(NODE, ["controller", "nismc.alpha"]) == [
+        "hnismc",
+        [800.0, 800.0],
+    ]
+    sim.step(2)
+    sim.settle()
+    assert sim.state[-1].data[IX["law_id"]] == 3.0
+    assert sim.state[-1].data[IX["switch_count"]] == 1.0
+    assert sim.diag_values()["law"] == "hnismc"
+
+
+@pytest.mark.parametrize(
+    ("old", "new"),
+    [
+        ("smc", {"controller": "nismc"}),
+        ("nismc", {"controller": "hnismc"}),
+        ("hnismc", {"controller": "smc", "smc.gamma": [12.0, 8.0]}),
+    ],
+)
+def test_switch_is_bumpless(nodes: Nodes, probe: Probe, old: str, new: dict) -> None:
+    # docs/ros_interface.md, "The bumpless bound": at the switch step k,
+    # tau_new(k) - tau_old(k) = M(q_k) (u_r,new + u_h,new - u_r,old - u_h,old) exactly.
+    values = {"rate_hz": 0.0, "controller": old}
+    start(nodes, "-p", f"controller:={old}")
+    sim = FakeSim(probe)
+    sim.connect()
+    k = 12
+    for i in range(k):
+        sim.step(i)
+    res = probe.set_parameters(NODE, new, atomic=True)
+    assert res.successful, res.reason
+    for i in range(k, k + 10):
+        sim.step(i)
+    sim.settle()
+    old_run = replay(values, sim.sent)
+    new_run = replay(values, sim.sent, switch=(k, new))
+    got = [list(m.effort) for m in sim.cmd]
+    assert got == [list(s.tau) for s in new_run]  # the node did exactly the core's switch
+    s_new, s_old = new_run[k], old_run[k]
+    assert s_new.switch_count == 1 and not any(s_new.saturated) and not any(s_old.saturated)
+    model = params.controller_config(values).core.law.model
+    m11, m12, m22 = mass_matrix_terms(model, sim.sent[k][1][1])
+    d = [
+        s_new.law.u_r[j] + s_new.law.u_h[j] - s_old.law.u_r[j] - s_old.law.u_h[j] for j in range(2)
+    ]
+    jump = (m11 * d[0] + m12 * d[1], m12 * d[0] + m22 * d[1])
+    for j in range(2):
+        assert got[k][j] - s_old.tau[j] == pytest.approx(jump[j], abs=1e-9)
+    state = sim.state[k].data
+    assert state[IX["law_id"]] == {"smc": 1, "nismc": 2, "hnismc": 3}[new.get("controller", old)]
+    assert state[IX["t"]] == pytest.approx(k * PERIOD_NS * 1e-9, abs=1e-15)
+
+
+@pytest.mark.parametrize(
+    ("yaml_body", "fragment"),
+    [
+        ("smc.lambda: [50.0]", "smc.lambda: expected 2 elements"),
+        ("smc.lamda: [50.0, 50.0]", "unknown parameter(s): smc.lamda"),
+        ("controller: fuzzy", "controller: 'fuzzy' is not one of"),
+        ("smc.gamma: [10, 10]", "smc.gamma"),  # integer array: ROS type check
+        ("input_timeout: -0.5", "input_timeout"),
+    ],
+)
+def test_bad_startup_parameters_exit_nonzero_with_one_line(
+    nodes: Nodes, tmp_path: Path, yaml_body: str, fragment: str
+) -> None:
+    f = tmp_path / "bad.yaml"
+    f.write_text(f"arm2dof_controller:\n  ros__parameters:\n    {yaml_body}\n")
+    proc = nodes.controller("--params-file", str(f))
+    assert proc.wait(timeout=20.0) == 2
+    lines = [ln for ln in proc.output().splitlines() if "bad parameters" in ln]
+    assert len(lines) == 1, proc.output()
+    assert lines[0].startswith("arm2dof_controller: bad parameters:")
+    assert fragment in lines[0]
+
+
+def test_presets_and_scenario_file_load(nodes: Nodes, probe: Probe) -> None:
+    cfg = Path(__file__).resolve().parents[2] / "config"
+    nodes.controller(
+        "--params-file",
+        str(cfg / "sim_default.yaml"),
+        "--params-file",
+        str(cfg / "hnismc_b.yaml"),
+        "-p",
+        "rate_hz:=0.0",
+    )
+    names = ["controller", "nismc.alpha", "nismc.beta", "model.rotor_inertia", "torque_limit"]
+    assert probe.spin_until(lambda: probe.node.count_publishers(f"{NODE}/state") >= 1, 15.0)
+    got = probe.get_parameters(NODE, names)
+    assert got[:3] == ["hnismc", [800.0, 800.0], [50.0, 50.0]]
+    assert got[3] == pytest.approx([0.181, 0.181], rel=1e-12)
+    assert all(math.isinf(x) for x in got[4])

@@ -1,0 +1,156 @@
+"""The sim node as a process: realtime publishing, command inputs, watchdog, startup errors."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from pathlib import Path
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from rosproc import Nodes, Probe
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from arm2dof_control.actuation import DriveConstants
+from arm2dof_sim.sim_node import DRIVE_LABELS
+
+pytestmark = pytest.mark.ros
+
+D = {name: i for i, name in enumerate(DRIVE_LABELS)}
+TPA = DriveConstants().torque_per_amp  # the sim's default drive: 2.7675 N m/A
+
+
+def stamp(msg: JointState) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def wait_for(probe: Probe, box: list, n: int, timeout: float = 15.0) -> None:
+    assert probe.spin_until(lambda: len(box) >= n, timeout), f"{len(box)} < {n} messages"
+
+
+def test_realtime_publishes_samples_on_the_sensor_grid(nodes: Nodes, probe: Probe) -> None:
+    js = probe.collect(JointState, "/joint_states")
+    true = probe.collect(JointState, "/arm2dof_sim/true_joint_states")
+    drive = probe.collect(Float64MultiArray, "/arm2dof_sim/drive_state")
+    nodes.sim("-p", "initial.q:=[0.3, -0.2]", "-p", "command_timeout:=.inf")
+    wait_for(probe, js, 200)
+    wait_for(probe, drive, 5)
+    assert all(list(m.name) == ["shoulder", "elbow"] for m in js)
+    stamps = [stamp(m) for m in js]
+    assert all(b > a for a, b in itertools.pairwise(stamps))
+    # Every stamp is t_start + a whole number of 1 ms sensor periods.
+    assert all((s - stamps[0]) % 1_000_000 == 0 for s in stamps)
+    assert {stamp(m) for m in true[: len(js)]} <= set(stamps)
+    assert drive[0].layout.dim[0].label == ",".join(DRIVE_LABELS)
+    # No command yet: zero set-points; the unactuated arm falls under gravity from q0.
+    assert all(m.data[D["setpoint1"]] == 0.0 for m in drive)
+    # (q0 = 0.3 rad from the upward vertical: gravity beats Coulomb friction, q1 grows.)
+    q1 = [m.position[0] for m in true]
+    assert 0.3 <= q1[0] < q1[-1] < 0.6
+    assert all(b >= a for a, b in itertools.pairwise(q1))
+    hall_step = 2 * math.pi / (48 * 100)
+    k = js[0].position[0] / hall_step
+    assert k == pytest.approx(round(k), abs=1e-6)  # Hall-quantised angle
+
+
+@pytest.mark.parametrize(
+    ("command_input", "topic"),
+    [
+        ("effort", "/effort_controller/commands"),
+        ("command", "/arm2dof_controller/command"),
+        ("current", "/arm2dof_controller/current_commands"),
+    ],
+)
+def test_command_inputs_set_the_drive_and_the_watchdog_clears_them(
+    nodes: Nodes, probe: Probe, command_input: str, topic: str
+) -> None:
+    drive = probe.collect(Float64MultiArray, "/arm2dof_sim/drive_state")
+    nodes.sim("-p", f"command_input:={command_input}", "-p", "command_timeout:=0.2")
+    msg_type = JointState if command_input == "command" else Float64MultiArray
+    pub = probe.publisher(msg_type, topic)
+    assert probe.spin_until(lambda: pub.get_subscription_count() >= 1 and len(drive) > 0, 15.0)
+    value = [1.0, -0.5]  # N m, or A for current
+    for _ in range(15):  # 15 commands 10 ms apart: well inside the 0.2 s watchdog
+        if msg_type is JointState:
+            pub.publish(JointState(name=["elbow", "shoulder"], effort=value[::-1]))
+        else:
+            pub.publish(Float64MultiArray(data=value))
+        probe.spin_for(0.01)
+    t_sent = drive[-1].data[D["t"]]  # sim time when the last command was sent
+    expected = value if command_input == "current" else [v / TPA for v in value]
+    active = [m for m in drive if m.data[D["setpoint1"]] != 0.0]
+    assert active, "commands never reached the drive"
+    assert active[-1].data[D["setpoint1"]] == pytest.approx(expected[0], rel=1e-12)
+    assert active[-1].data[D["setpoint2"]] == pytest.approx(expected[1], rel=1e-12)
+    assert all(m.data[D["watchdog_tripped"]] == 0.0 for m in active)
+    # Silence: the drive's watchdog zeroes the set-points command_timeout (0.2 s) of sim
+    # time after the last command; +-50 ms for delivery and the probe's view of "now".
+    assert probe.spin_until(lambda: drive[-1].data[D["watchdog_tripped"]] == 1.0, 5.0)
+    after = drive[drive.index(active[-1]) :]
+    tripped = next(m for m in after if m.data[D["watchdog_tripped"]] == 1.0)
+    assert tripped.data[D["setpoint1"]] == 0.0 and tripped.data[D["setpoint2"]] == 0.0
+    assert 0.15 <= tripped.data[D["t"]] - t_sent <= 0.25
+
+
+def test_bad_commands_are_rejected_and_counted(nodes: Nodes, probe: Probe) -> None:
+    drive = probe.collect(Float64MultiArray, "/arm2dof_sim/drive_state")
+    diag = probe.collect(DiagnosticArray, "/diagnostics")
+    nodes.sim("-p", "command_timeout:=.inf")
+    pub = probe.publisher(Float64MultiArray, "/effort_controller/commands")
+    assert probe.spin_until(lambda: pub.get_subscription_count() >= 1 and len(drive) > 0, 15.0)
+    pub.publish(Float64MultiArray(data=[2.0, 1.0]))
+    assert probe.spin_until(lambda: drive[-1].data[D["setpoint1"]] != 0.0, 5.0)
+    for bad in ([math.nan, 1.0], [1.0, math.inf], [1.0], [1.0, 2.0, 3.0]):
+        pub.publish(Float64MultiArray(data=bad))
+    probe.spin_for(0.3)
+    assert drive[-1].data[D["setpoint1"]] == pytest.approx(2.0 / TPA, rel=1e-12)
+    assert all(math.isfinite(x) for m in drive for x in m.data)
+    n = len(diag)
+    assert probe.spin_until(lambda: len(diag) > n, 3.0)
+    vals = {kv.key: kv.value for kv in diag[-1].status[-1].values}
+    assert vals["rejected_commands"] == "4"
+    assert vals["commands"] == "1"
+
+
+def test_realtime_duration_ends_the_node(nodes: Nodes) -> None:
+    proc = nodes.sim("-p", "duration:=0.3")
+    assert proc.wait(timeout=20.0) == 0
+
+
+def test_lockstep_without_a_controller_gives_up_after_start_timeout(nodes: Nodes) -> None:
+    proc = nodes.sim("-p", "mode:=lockstep", "-p", "start_timeout:=0.5")
+    assert proc.wait(timeout=20.0) == 1
+    assert "no controller/subscribers" in proc.output()
+
+
+def test_sigterm_and_sigint_shut_down_cleanly(nodes: Nodes, probe: Probe) -> None:
+    import signal
+
+    js = probe.collect(JointState, "/joint_states")
+    a = nodes.sim()
+    wait_for(probe, js, 10)
+    assert a.stop(sig=signal.SIGTERM) == 0
+    b = nodes.controller()
+    probe.spin_for(0.5)
+    assert b.stop(sig=signal.SIGINT) == 0
+    assert "Traceback" not in a.output() + b.output()
+
+
+@pytest.mark.parametrize(
+    ("arg", "fragment"),
+    [
+        ("mode:=turbo", "mode: 'turbo' is not one of realtime, lockstep"),
+        ("sensor_rate_hz:=3.0", "sensor_rate_hz"),
+        ("friction.viscous:=[0.1, -0.1]", "friction.viscous: must be >= 0"),
+        ("plant.mass:=1.0", "unknown parameter(s): plant.mass"),
+    ],
+)
+def test_bad_startup_parameters_exit_nonzero(
+    nodes: Nodes, tmp_path: Path, arg: str, fragment: str
+) -> None:
+    proc = nodes.sim("-p", arg)
+    assert proc.wait(timeout=20.0) == 2
+    lines = [ln for ln in proc.output().splitlines() if "bad parameters" in ln]
+    assert len(lines) == 1 and lines[0].startswith("arm2dof_sim: bad parameters:")
+    assert fragment in lines[0]
