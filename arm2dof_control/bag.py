@@ -905,6 +905,10 @@ class BagReader:
         # Sources are sorted by first log time and each is loaded sorted; one is opened only
         # when the merge reaches its first log time, so non-overlapping chunks (the normal
         # case) stream one at a time. Ties keep source order, then record order.
+        # Ties between sources go by file position (file, chunk offset), then record order.
+        rank = [0] * len(sources)
+        for r, j in enumerate(sorted(range(len(sources)), key=lambda j: sources[j][1:3])):
+            rank[j] = r
         heap: list[tuple[int, int, int, int, Iterator[_Rec], _Rec]] = []
         i, n = 0, len(sources)
         while i < n or heap:
@@ -913,19 +917,19 @@ class BagReader:
                 i += 1
                 if not recs:
                     continue
-                if i == n or recs[-1][0] <= sources[i][0]:
+                if i == n or recs[-1][0] < sources[i][0]:
                     for log, cid, pub, data in recs:
                         yield fi, cid, log, pub, data
                     continue
                 it = iter(recs)
                 first = next(it)
-                heap.append((first[0], i - 1, 0, fi, it, first))
+                heap.append((first[0], rank[i - 1], 0, fi, it, first))
             while i < n and sources[i][0] <= heap[0][0]:
                 fi, recs = sources[i][1], sources[i][3]()
                 if recs:
                     it = iter(recs)
                     first = next(it)
-                    heapq.heappush(heap, (first[0], i, 0, fi, it, first))
+                    heapq.heappush(heap, (first[0], rank[i], 0, fi, it, first))
                 i += 1
             log, si, k, fi, it, rec = heap[0]
             nxt = next(it, None)

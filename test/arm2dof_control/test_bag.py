@@ -470,3 +470,23 @@ def test_single_topic_fast_path_equals_filtered_full_read(tmp_path: Path) -> Non
             assert list(r.topic_messages(topic)) == [m for m in every if m.topic == topic]
         window = list(r.messages(start_ns=T0 + 500_000_000, end_ns=T0 + 900_000_000))
     assert window == [m for m in every if T0 + 500_000_000 <= m.log_time_ns < T0 + 900_000_000]
+
+
+def test_overlapping_chunks_merge_in_log_time_then_file_order(tmp_path: Path) -> None:
+    path = tmp_path / "o.mcap"
+    rows = []
+    with bag.BagWriter(path, chunk_size=2048) as w:
+        # Topic A first, then topic B over the same time span (every chunk of B overlaps
+        # chunks of A), with equal log times at every 10th message.
+        for topic, shift in (("/a", 0), ("/b", 500_000)):
+            for k in range(400):
+                t = T0 + k * 1_000_000 + (0 if k % 10 == 0 else shift)
+                w.write_message(topic, cdr.Clock(cdr.Time.from_ns(t + k)), t)
+                rows.append((topic, t, k))
+        assert w.chunk_count > 4
+    expected = sorted(rows, key=lambda r: r[1])  # stable: file order breaks ties
+    with bag.read_bag(path) as r:
+        got = [
+            (m.topic, m.log_time_ns, m.message.clock.to_ns() - m.log_time_ns) for m in r.messages()
+        ]
+    assert got == expected
