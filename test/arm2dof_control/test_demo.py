@@ -1,0 +1,69 @@
+"""`arm2dof demo --mode offline`: three bags, a report, a fresh run directory every time."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from arm2dof_control.demo import DemoError, _laws
+
+
+def run_demo(out: Path, *extra: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "arm2dof_control.cli",
+            "demo",
+            "--mode",
+            "offline",
+            "--duration",
+            "0.5",
+            "--out",
+            str(out),
+            *extra,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+
+
+def test_offline_demo_writes_three_bags_and_a_report(tmp_path: Path) -> None:
+    res = run_demo(tmp_path)
+    assert res.returncode == 0, res.stderr
+    run_dir = (tmp_path / "latest").resolve()
+    bags = sorted(p.name for p in (run_dir / "bags").glob("*.mcap"))
+    assert bags == ["hnismc.mcap", "nismc.mcap", "smc.mcap"]
+    report = run_dir / "report"
+    for name in (
+        "metrics.json",
+        "metrics.csv",
+        "position.png",
+        "error.png",
+        "input.png",
+        "index.html",
+    ):
+        assert (report / name).is_file(), name
+    metrics = json.loads((report / "metrics.json").read_text())
+    assert sorted(r["law"] for r in metrics["runs"]) == ["hnismc", "nismc", "smc"]
+    assert "rmse" in res.stdout and "index.html" in res.stdout
+    # A second run never touches the first one's files.
+    before = {p: p.stat().st_mtime_ns for p in run_dir.rglob("*") if p.is_file()}
+    again = run_demo(tmp_path, "--laws", "smc")
+    assert again.returncode == 0, again.stderr
+    assert (tmp_path / "latest").resolve() != run_dir
+    assert before == {p: p.stat().st_mtime_ns for p in run_dir.rglob("*") if p.is_file()}
+
+
+def test_bad_options_fail_with_a_clear_message(tmp_path: Path) -> None:
+    res = run_demo(tmp_path, "--laws", "smc,pid")
+    assert res.returncode == 1 and "pid" in res.stderr
+    assert not list(tmp_path.glob("*/bags/*.mcap"))
+    with pytest.raises(DemoError):
+        _laws("")
