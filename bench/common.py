@@ -287,7 +287,18 @@ def percentile(xs: Sequence[float], p: float) -> float:
 
 
 #: ROS domain ids reserved for the benchmarks (100-119), one range per bench.
-DOMAINS: dict[str, int] = {"lockstep": 100, "realtime": 104, "recorder": 108, "smoke": 112}
+#: ``--quick`` runs (the CI smoke test) use their own ids, so they can run beside a full run.
+DOMAINS: dict[str, int] = {"lockstep": 100, "realtime": 105, "recorder": 110}
+QUICK_DOMAINS: dict[str, int] = {"lockstep": 112, "realtime": 115, "recorder": 117}
+
+
+def domain_base(bench: str, quick: bool, override: int | None) -> int:
+    """First ROS domain id of ``bench`` (``--domain`` overrides)."""
+    if override is not None:
+        return override
+    return (QUICK_DOMAINS if quick else DOMAINS)[bench]
+
+
 CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
 
 
@@ -345,6 +356,8 @@ class Proc:
     log: Path
     cwd: Path = REPO
     popen: subprocess.Popen[bytes] | None = field(default=None, repr=False)
+    cpu_seen: float = math.nan
+    cpu_trace: list[tuple[int, float]] = field(default_factory=list, repr=False)
 
     def start(self) -> Proc:
         """Start the process, stdout+stderr to ``log``."""
@@ -375,6 +388,40 @@ class Proc:
     def cpu(self) -> float:
         """CPU seconds used so far (NaN once reaped)."""
         return cpu_seconds(self.pid) if self.alive() else math.nan
+
+    def wait_tracking_cpu(self, timeout: float, others: Sequence[Proc] = ()) -> int | None:
+        """Wait at most ``timeout`` s, sampling CPU of self and ``others`` every 0.1 s.
+
+        The last samples are left in :attr:`cpu_seen` (by name), so a child that exits on
+        its own still has its CPU time (up to the last 0.1 s).
+        """
+        deadline = time.monotonic() + timeout
+        while True:
+            for p in (self, *others):
+                p.sample_cpu()
+            code = self.wait(0.1)
+            if code is not None or time.monotonic() > deadline:
+                return code
+
+    def sample_cpu(self) -> float:
+        """Append ``(time.time_ns(), cpu seconds)`` to :attr:`cpu_trace`; return the CPU."""
+        c = self.cpu()
+        if math.isfinite(c):
+            self.cpu_seen = c
+            self.cpu_trace.append((time.time_ns(), c))
+        return c
+
+    def cpu_between(self, t0_ns: int, t1_ns: int) -> float:
+        """CPU seconds used between two wall times, interpolated in :attr:`cpu_trace`."""
+        if len(self.cpu_trace) < 2:
+            return math.nan
+        ts = [float(t) for t, _ in self.cpu_trace]
+        cs = [c for _, c in self.cpu_trace]
+        if t0_ns < ts[0] or t1_ns > ts[-1]:
+            return math.nan
+        import numpy
+
+        return float(numpy.interp(t1_ns, ts, cs) - numpy.interp(t0_ns, ts, cs))
 
     def wait(self, timeout: float) -> int | None:
         """Wait at most ``timeout`` s; return the exit code or None if still running."""
