@@ -160,7 +160,7 @@ def test_cli_front_end_and_sigterm(
     out_dir = tmp_path / "runs"
     code = "import sys; from arm2dof_control.recorder_node import record_main; "
     code += "sys.exit(record_main(sys.argv[1:]))"
-    argv = [sys.executable, "-c", code, "-o", f"{out_dir}/", "/clock", "--ros-args"]
+    argv = [sys.executable, "-c", code, "-o", f"{out_dir}/", "-e", "^/cl[o]ck$", "--ros-args"]
     argv += ["-p", "discovery_period:=0.1"]
     rec = RosProcess(argv, ros_env, tmp_path / "logs", "record_cli")
     nodes.procs.append(rec)
@@ -226,3 +226,29 @@ def test_refuses_to_overwrite(nodes: Nodes, tmp_path: Path) -> None:
     assert rec.poll() == 2
     assert "refusing to overwrite" in rec.output()
     assert out.read_bytes() == b"keep me"
+
+
+def test_output_names_and_qos_adaptation(tmp_path: Path) -> None:
+    import datetime
+
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    from arm2dof_control import recorder_node as rn
+
+    now = datetime.datetime(2026, 1, 2, 3, 4, 5)
+    assert rn.resolve_output(str(tmp_path), now) == tmp_path / "arm2dof_20260102-030405.mcap"
+    (tmp_path / "arm2dof_20260102-030405.mcap").touch()
+    assert rn.resolve_output(str(tmp_path), now).name == "arm2dof_20260102-030405_1.mcap"
+    assert rn.resolve_output(f"{tmp_path}/new/", now).parent == tmp_path / "new"
+    assert rn.resolve_output(str(tmp_path / "x.mcap"), now) == tmp_path / "x.mcap"
+    reliable, best = bag.Qos(), bag.Qos(reliability="best_effort")
+    latched = bag.Qos(durability="transient_local")
+    q = rn.subscription_qos([])
+    assert (q.reliability, q.durability, q.depth) == (
+        ReliabilityPolicy.RELIABLE,
+        DurabilityPolicy.VOLATILE,
+        1000,
+    )
+    assert rn.subscription_qos([reliable, best]).reliability == ReliabilityPolicy.BEST_EFFORT
+    assert rn.subscription_qos([latched]).durability == DurabilityPolicy.TRANSIENT_LOCAL
+    assert rn.subscription_qos([latched, reliable]).durability == DurabilityPolicy.VOLATILE
