@@ -32,6 +32,11 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "main",
         "run the offline engine (no ROS) and print the comparison table",
     ),
+    "param": (
+        "arm2dof_control.param_cli",
+        "param_main",
+        "list/get/set/load a running node's parameters (no ros2cli needed)",
+    ),
     "presets": ("arm2dof_control.cli", "presets_main", "list the installed parameter files"),
 }
 
