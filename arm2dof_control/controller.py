@@ -26,6 +26,7 @@ from arm2dof_control.laws import (
     Pair,
     RefSample,
     SlidingModeLaw,
+    Vec,
     make_law,
 )
 from arm2dof_control.model import gravity_terms, mass_matrix_terms
@@ -120,7 +121,7 @@ class ControlStep(NamedTuple):
         ]
 
 
-def _finite_pair(name: str, x: Sequence[float]) -> Pair:
+def _finite_pair(name: str, x: Vec) -> Pair:
     if len(x) != 2:
         raise InputRejected(f"{name} has {len(x)} values, expected 2")
     a, b = float(x[0]), float(x[1])
@@ -174,7 +175,7 @@ class Controller:
         a2 = out.u_r[1] + out.u_h[1]
         return m11 * a1 + m12 * a2, m12 * a1 + m22 * a2
 
-    def step(self, t: float, q: Sequence[float], qd: Sequence[float]) -> ControlStep:
+    def step(self, t: float, q: Vec, qd: Vec) -> ControlStep:
         """Compute commands for the sample ``(q, qd)`` taken at ``t`` (s since start).
 
         Raises :class:`InputRejected` (and changes nothing) for a bad sample.

@@ -25,9 +25,14 @@ from dataclasses import dataclass, field, replace
 from enum import Enum
 from typing import NamedTuple
 
+import numpy as np
+from numpy.typing import NDArray
+
 from arm2dof_control.model import ArmParams, coriolis_terms, gravity_terms, mass_matrix_terms
 
 Pair = tuple[float, float]
+#: A joint vector: any 2-element sequence of floats or a numpy array.
+Vec = Sequence[float] | NDArray[np.float64]
 INF = math.inf
 
 
@@ -250,7 +255,7 @@ class SlidingModeLaw:
         """Return (c1, c2, sigma1, sigma2): the continuous part of U - q_d'' - M^-1(N+G)."""
         raise NotImplementedError
 
-    def step(self, t: float, q: Sequence[float], qd: Sequence[float], ref: RefSample) -> LawOutput:
+    def step(self, t: float, q: Vec, qd: Vec, ref: RefSample) -> LawOutput:
         """Compute the torque for the state ``(q, qd)`` sampled at ``t`` and reference ``ref``."""
         cfg = self.config
         p = cfg.model

@@ -19,9 +19,16 @@ def test_current_is_clipped_to_the_limit() -> None:
     assert d.max_torque == pytest.approx(2.0 * d.torque_per_amp)
 
 
-@pytest.mark.parametrize("kw", [{"torque_constant": 0.0}, {"gear_ratio": -1.0},
-                                {"efficiency": 1.5}, {"efficiency": 0.0},
-                                {"current_limit": float("nan")}])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"torque_constant": 0.0},
+        {"gear_ratio": -1.0},
+        {"efficiency": 1.5},
+        {"efficiency": 0.0},
+        {"current_limit": float("nan")},
+    ],
+)
 def test_bad_constants_are_rejected(kw: dict) -> None:
     with pytest.raises(ActuationError):
         DriveConstants(**kw)

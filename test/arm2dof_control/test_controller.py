@@ -50,13 +50,16 @@ def test_current_is_torque_over_torque_per_amp_and_both_limited() -> None:
         assert s.current[j] * drive.torque_per_amp == pytest.approx(s.tau[j])
 
 
-@pytest.mark.parametrize("q,qd,t", [
-    ((math.nan, 0.0), (0.0, 0.0), 1.0),
-    ((0.0, 0.0), (math.inf, 0.0), 1.0),
-    ((0.0,), (0.0, 0.0), 1.0),
-    ((0.0, 0.0), (0.0, 0.0), 0.5),  # not after the previous sample
-    ((0.0, 0.0), (0.0, 0.0), math.nan),
-])
+@pytest.mark.parametrize(
+    "q,qd,t",
+    [
+        ((math.nan, 0.0), (0.0, 0.0), 1.0),
+        ((0.0, 0.0), (math.inf, 0.0), 1.0),
+        ((0.0,), (0.0, 0.0), 1.0),
+        ((0.0, 0.0), (0.0, 0.0), 0.5),  # not after the previous sample
+        ((0.0, 0.0), (0.0, 0.0), math.nan),
+    ],
+)
 def test_rejected_input_changes_nothing(q: tuple, qd: tuple, t: float) -> None:
     c = Controller(CFG)
     run_steps(c, 1001)
@@ -70,9 +73,14 @@ def test_rejected_input_changes_nothing(q: tuple, qd: tuple, t: float) -> None:
     assert c.step(1.001, (0.1, 0.1), (0.0, 0.0)) == twin.step(1.001, (0.1, 0.1), (0.0, 0.0))
 
 
-@pytest.mark.parametrize("old,new", [("paper_smc", "paper_nismc_a"),
-                                     ("paper_nismc_a", "paper_hnismc_b"),
-                                     ("paper_hnismc_a", "paper_smc")])
+@pytest.mark.parametrize(
+    "old,new",
+    [
+        ("paper_smc", "paper_nismc_a"),
+        ("paper_nismc_a", "paper_hnismc_b"),
+        ("paper_hnismc_a", "paper_smc"),
+    ],
+)
 def test_switch_is_bumpless_up_to_the_switching_terms(old: str, new: str) -> None:
     c = Controller(dataclasses.replace(CFG, law=PRESETS[old]))
     twin = Controller(dataclasses.replace(CFG, law=PRESETS[old]))

@@ -50,8 +50,12 @@ def test_smc_matches_eqs_6_to_12(q: tuple, qd: tuple) -> None:
     ed = np.array(REF.qd) - qd
     np.testing.assert_allclose(out.sigma, ed + 50.0 * e, rtol=1e-12)
     np.testing.assert_allclose(out.u_r, 10.0 * sgn(e), rtol=0)
-    np.testing.assert_allclose(out.tau, hand_tau(np.array(q), np.array(qd), 50.0 * ed,
-                                                 10.0 * sgn(e)), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(
+        out.tau,
+        hand_tau(np.array(q), np.array(qd), 50.0 * ed, 10.0 * sgn(e)),
+        rtol=1e-12,
+        atol=1e-12,
+    )
     np.testing.assert_allclose(out.u_h, (0.0, 0.0))
 
 
@@ -66,8 +70,12 @@ def test_nismc_matches_eqs_19_to_25(gains: NismcGains, q: tuple, qd: tuple) -> N
     np.testing.assert_allclose(out0.sigma, ed, rtol=1e-12)  # integral starts at 0
     out1 = law.step(0.01, q, qd, REF)
     np.testing.assert_allclose(out1.sigma, ed + 0.01 * (a * e + b * ed), rtol=1e-12)
-    np.testing.assert_allclose(out1.tau, hand_tau(np.array(q), np.array(qd), a * e + b * ed,
-                                                  10.0 * sgn(e)), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(
+        out1.tau,
+        hand_tau(np.array(q), np.array(qd), a * e + b * ed, 10.0 * sgn(e)),
+        rtol=1e-12,
+        atol=1e-12,
+    )
 
 
 @pytest.mark.parametrize("q,qd", STATES)
@@ -86,8 +94,7 @@ def test_hnismc_adds_eq_32_to_nismc(q: tuple, qd: tuple) -> None:
 def test_u_is_the_sum_of_its_terms_and_tau_is_m_u() -> None:
     for name in PRESETS:
         out = make_law(PRESETS[name]).step(0.0, (0.5, 0.3), (0.1, -0.2), REF)
-        np.testing.assert_allclose(np.add(np.add(out.u_eq, out.u_r), out.u_h), out.U,
-                                   rtol=1e-12)
+        np.testing.assert_allclose(np.add(np.add(out.u_eq, out.u_r), out.u_h), out.U, rtol=1e-12)
         m = model.mass_matrix(P, (0.5, 0.3))
         np.testing.assert_allclose(m @ np.array(out.U), out.tau_raw, rtol=1e-12, atol=1e-12)
 
@@ -120,14 +127,17 @@ def test_torque_limit_clips_and_reports_saturation() -> None:
     assert out.saturated == (True, False)
 
 
-@pytest.mark.parametrize("kwargs,match", [
-    ({"law": "pid"}, "unknown law"),
-    ({"smc": {"lam": (50.0,)}}, "smc.lambda"),
-    ({"smc": {"lam": (0.0, 1.0)}}, "smc.lambda"),
-    ({"smc": {"gamma": (-1.0, 1.0)}}, "smc.gamma"),
-    ({"nismc": {"beta": (math.nan, 1.0)}}, "nismc.beta"),
-    ({"torque_limit": (0.0, 1.0)}, "torque_limit"),
-])
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        ({"law": "pid"}, "unknown law"),
+        ({"smc": {"lam": (50.0,)}}, "smc.lambda"),
+        ({"smc": {"lam": (0.0, 1.0)}}, "smc.lambda"),
+        ({"smc": {"gamma": (-1.0, 1.0)}}, "smc.gamma"),
+        ({"nismc": {"beta": (math.nan, 1.0)}}, "nismc.beta"),
+        ({"torque_limit": (0.0, 1.0)}, "torque_limit"),
+    ],
+)
 def test_bad_configs_are_rejected_with_the_parameter_name(kwargs: dict, match: str) -> None:
     def build() -> LawConfig:
         kw = dict(kwargs)
@@ -166,22 +176,25 @@ def test_initialise_makes_sigma_continuous() -> None:
 # --- closed loop on the nominal plant (ideal sensing, ZOH torque, RK4) --------------------
 
 
-def closed_loop(cfg: LawConfig, t_end: float = 3.0, dt: float = 1.25e-3, sub: int = 5,
-                q0: tuple = (0.6, -0.3)) -> tuple[np.ndarray, np.ndarray]:
+def closed_loop(
+    cfg: LawConfig, t_end: float = 3.0, dt: float = 1.25e-3, sub: int = 5, q0: tuple = (0.6, -0.3)
+) -> tuple[np.ndarray, np.ndarray]:
     """Simulate the law on the nominal plant to a hold reference; return e(t), sigma(t)."""
     law = make_law(cfg)
     ref = RefSample((0.5, 0.2), (0.0, 0.0), (0.0, 0.0))
     q, qd = np.array(q0), np.zeros(2)
     es, ss = [], []
     h = dt / sub
-    for k in range(int(round(t_end / dt))):
+    for k in range(round(t_end / dt)):
         out = law.step(k * dt, q, qd, ref)
         es.append(out.e)
         ss.append(out.sigma)
         tau = np.array(out.tau)
         for _ in range(sub):
-            def f(x: np.ndarray) -> np.ndarray:
+
+            def f(x: np.ndarray, tau: np.ndarray = tau) -> np.ndarray:
                 return np.concatenate([x[2:], model.forward_dynamics(P, x[:2], x[2:], tau)])
+
             x = np.concatenate([q, qd])
             k1 = f(x)
             k2 = f(x + 0.5 * h * k1)
@@ -212,11 +225,12 @@ def test_each_law_converges_on_the_nominal_plant(preset: str) -> None:
 
 
 def test_textbook_sigma_reaches_zero_and_stays_there() -> None:
-    bl = Switching(surface=Surface.SIGMA, function=SwitchFunction.SAT,
-                   boundary_layer=(0.005, 0.005))
+    bl = Switching(
+        surface=Surface.SIGMA, function=SwitchFunction.SAT, boundary_layer=(0.005, 0.005)
+    )
     e, s = closed_loop(LawConfig(law="smc", switching=bl), t_end=3.0)
     # |sigma| shrinks at least at the reaching rate Gamma: t_reach <= |sigma0| / Gamma.
     s0 = np.abs(s[0]).max()
-    k_reach = int(math.ceil(s0 / 10.0 / 1.25e-3)) + 40
+    k_reach = math.ceil(s0 / 10.0 / 1.25e-3) + 40
     assert np.abs(s[k_reach:]).max() < 0.01
     assert np.abs(e[-1]).max() < 1e-3

@@ -32,8 +32,9 @@ def test_mass_matrix_matches_appendix_a_by_hand() -> None:
     m1, m2, l1, l2 = P.m1, P.m2, P.l1, P.l2
     m11 = (m1 + m2) * l1**2 + m2 * l2**2 + 2 * m2 * l1 * l2 * math.cos(q2)
     m12 = m2 * l2**2 + m2 * l1 * l2 * math.cos(q2)
-    np.testing.assert_allclose(model.mass_matrix(P, (0.3, q2)), [[m11, m12], [m12, m2 * l2**2]],
-                               rtol=1e-15)
+    np.testing.assert_allclose(
+        model.mass_matrix(P, (0.3, q2)), [[m11, m12], [m12, m2 * l2**2]], rtol=1e-15
+    )
 
 
 def test_rotor_inertia_adds_to_the_diagonal_only() -> None:
@@ -49,8 +50,9 @@ def test_mdot_minus_2c_is_skew_symmetric(seed: int) -> None:
     s = model.mass_matrix_dot(P, q, qd) - 2.0 * model.coriolis_matrix(P, q, qd)
     np.testing.assert_allclose(s, -s.T, atol=1e-14)
     # C qd is the Coriolis vector N of Appendix A (corrected).
-    np.testing.assert_allclose(model.coriolis_matrix(P, q, qd) @ qd, model.coriolis(P, q, qd),
-                               atol=1e-13)
+    np.testing.assert_allclose(
+        model.coriolis_matrix(P, q, qd) @ qd, model.coriolis(P, q, qd), atol=1e-13
+    )
 
 
 def test_mass_matrix_dot_is_the_time_derivative_of_m() -> None:
@@ -63,8 +65,11 @@ def test_gravity_is_the_gradient_of_the_potential() -> None:
     h = 1e-6
     for q in [(0.3, 0.2), (2.5, 0.7), (-1.0, 2.0)]:
         qa = np.array(q)
-        grad = [(model.potential_energy(P, qa + h * e) - model.potential_energy(P, qa - h * e))
-                / (2 * h) for e in np.eye(2)]
+        grad = [
+            (model.potential_energy(P, qa + h * e) - model.potential_energy(P, qa - h * e))
+            / (2 * h)
+            for e in np.eye(2)
+        ]
         np.testing.assert_allclose(model.gravity(P, qa), grad, atol=1e-7)
 
 
@@ -80,11 +85,10 @@ def test_forward_dynamics_inverts_inverse_dynamics(seed: int) -> None:
     rng = np.random.default_rng(seed)
     q, qd, qdd = rng.uniform(-3, 3, 2), rng.uniform(-4, 4, 2), rng.uniform(-20, 20, 2)
     tau = model.inverse_dynamics(P, q, qd, qdd)
-    np.testing.assert_allclose(model.forward_dynamics(P, q, qd, tau), qdd, rtol=1e-10,
-                               atol=1e-10)
+    np.testing.assert_allclose(model.forward_dynamics(P, q, qd, tau), qdd, rtol=1e-10, atol=1e-10)
 
 
-def test_lagrangian_identity_dE_dt_equals_power() -> None:
+def test_lagrangian_identity_energy_rate_equals_power() -> None:
     # dE/dt = qd . tau for the frictionless arm: finite difference along a short trajectory.
     q, qd, tau = np.array([0.5, 0.9]), np.array([1.2, -0.7]), np.array([0.3, -0.2])
     qdd = model.forward_dynamics(P, q, qd, tau)
@@ -104,11 +108,12 @@ def test_paper_literal_coriolis_row_differs_only_in_row_two() -> None:
     assert b[1] == pytest.approx(-h * 1.5 * -0.4)
 
 
-@pytest.mark.parametrize("field,value", [("l1", 0.0), ("m2", -1.0), ("g", math.nan),
-                                         ("l2", math.inf)])
+@pytest.mark.parametrize(
+    "field,value", [("l1", 0.0), ("m2", -1.0), ("g", math.nan), ("l2", math.inf)]
+)
 def test_bad_params_are_rejected(field: str, value: float) -> None:
     with pytest.raises(ValueError, match=field):
-        ArmParams(**{field: value})
+        ArmParams(**{field: value})  # type: ignore[arg-type]
 
 
 def test_bad_rotor_inertia_is_rejected() -> None:

@@ -54,13 +54,16 @@ def test_smooth_step_reaches_goal_after_rise_time() -> None:
     assert st.sample(0.71).q == (0.3, 0.3)
 
 
-@pytest.mark.parametrize("make", [
-    lambda: Sine(frequency=(0.0, 1.0)),
-    lambda: Sine(amplitude=(math.nan, 0.0)),
-    lambda: Hold((1.0,)),  # type: ignore[arg-type]
-    lambda: MinimumJerk(duration=0.0),
-    lambda: SmoothStep(rise=-1.0),
-])
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: Sine(frequency=(0.0, 1.0)),
+        lambda: Sine(amplitude=(math.nan, 0.0)),
+        lambda: Hold((1.0,)),  # type: ignore[arg-type]
+        lambda: MinimumJerk(duration=0.0),
+        lambda: SmoothStep(rise=-1.0),
+    ],
+)
 def test_bad_parameters_are_rejected(make: object) -> None:
     with pytest.raises(ReferenceError):
         make()  # type: ignore[operator]

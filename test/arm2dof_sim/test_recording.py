@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -25,13 +26,13 @@ def test_every_topic_has_one_message_per_tick(short_run: engine.RunResult, tmp_p
     with AnyReader([path]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         assert counts == dict.fromkeys(recording.TOPICS, n)
-        js = [
+        js: list[Any] = [
             reader.deserialize(raw, c.msgtype)
             for c, _, raw in reader.messages(
                 [c for c in reader.connections if c.topic == "/joint_states"]
             )
         ]
-        tau = [
+        tau: list[Any] = [
             reader.deserialize(raw, c.msgtype)
             for c, _, raw in reader.messages(
                 [c for c in reader.connections if c.topic == "/effort_controller/commands"]
