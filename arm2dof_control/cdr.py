@@ -417,6 +417,95 @@ def _build(type_name: str) -> tuple[_Enc, _Dec]:
 for _t in _LAYOUT:
     _build(_t)
 
+
+# --------------------------------------------------------------------------- size walk
+# A walker returns the end offset of one value starting at ``pos`` without building it
+# (raises IndexError/struct.error on truncated data); :func:`exact_size` uses these.
+_Walk = Callable[[bytes, int], int]
+
+
+def _w_fixed(size: int) -> _Walk:
+    def w(data: bytes, pos: int) -> int:
+        pos += -(pos - 4) % size + size
+        if pos > len(data):
+            raise CdrError("truncated CDR data")
+        return pos
+
+    return w
+
+
+def _w_string(data: bytes, pos: int) -> int:
+    pos += -(pos - 4) % 4
+    (n,) = _U32.unpack_from(data, pos)
+    end = pos + 4 + n
+    if n == 0 or end > len(data) or data[end - 1] != 0:
+        raise CdrError("invalid CDR string (length or missing NUL)")
+    return end
+
+
+def _w_float64_seq(data: bytes, pos: int) -> int:
+    pos += -(pos - 4) % 4
+    (n,) = _U32.unpack_from(data, pos)
+    pos += 4
+    if n:
+        pos += -(pos - 4) % 8 + 8 * n
+        if pos > len(data):
+            raise CdrError("truncated CDR float64 sequence")
+    return pos
+
+
+def _w_seq(walk: _Walk) -> _Walk:
+    def w(data: bytes, pos: int) -> int:
+        pos += -(pos - 4) % 4
+        (n,) = _U32.unpack_from(data, pos)
+        pos += 4
+        if n > len(data) - pos:
+            raise CdrError("CDR sequence count exceeds the data")
+        for _ in range(n):
+            pos = walk(data, pos)
+        return pos
+
+    return w
+
+
+def _w_struct(walks: tuple[_Walk, ...]) -> _Walk:
+    def w(data: bytes, pos: int) -> int:
+        for walk in walks:
+            pos = walk(data, pos)
+        return pos
+
+    return w
+
+
+_PRIM_WALK: dict[str, _Walk] = {
+    "uint8": _w_fixed(1),
+    "int32": _w_fixed(4),
+    "uint32": _w_fixed(4),
+    "float64": _w_fixed(8),
+    "string": _w_string,
+    "float64[]": _w_float64_seq,
+    "string[]": _w_seq(_w_string),
+}
+_WALKERS: dict[str, _Walk] = {}
+
+
+def _build_walk(type_name: str) -> _Walk:
+    if type_name not in _WALKERS:
+        walks = []
+        for _name, kind in _LAYOUT[type_name]:
+            if kind in _PRIM_WALK:
+                walks.append(_PRIM_WALK[kind])
+            elif kind.endswith("[]"):
+                walks.append(_w_seq(_build_walk(kind[:-2])))
+            else:
+                walks.append(_build_walk(kind))
+        _WALKERS[type_name] = _w_struct(tuple(walks))
+    return _WALKERS[type_name]
+
+
+for _t in _LAYOUT:
+    _build_walk(_t)
+
 _ZERO_PAD = b"\x00" * 8
 
 
@@ -485,5 +574,16 @@ def deserialize(
 
 
 def exact_size(type_name: str, data: bytes | bytearray | memoryview) -> int:
-    """Length of the exact encoding at the start of ``data`` (strips trailing padding)."""
-    return deserialize_prefix(type_name, data)[1]
+    """Length of the exact encoding at the start of ``data`` (so ``data[:n]`` strips any
+    trailing padding); checks lengths, alignment room and string NULs, not UTF-8."""
+    walk = _WALKERS.get(normalize_type_name(type_name))
+    if walk is None:
+        raise CdrError(f"unknown message type {type_name!r}")
+    if not isinstance(data, bytes):
+        data = bytes(data)
+    if len(data) < 4 or data[:2] != b"\x00\x01":
+        raise CdrError("CDR data without a little-endian encapsulation header")
+    try:
+        return walk(data, 4)
+    except struct.error as exc:
+        raise CdrError(f"truncated CDR data for {type_name}: {exc}") from exc

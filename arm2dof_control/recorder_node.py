@@ -171,6 +171,7 @@ class Recorder(Node):
         except (bag.BagError, OSError) as exc:
             raise RecorderError(str(exc)) from None
         self.topics: dict[str, _Topic] = {}
+        self._subs: list[tuple[Any, _Topic]] = []
         self._skipped: set[str] = set()
         self.discover()
         self._discovery = self.create_timer(period, self.discover)
@@ -211,13 +212,14 @@ class Recorder(Node):
             if offers:
                 self._add_channel(topic)
             self.topics[name] = topic
-            self.create_subscription(
+            sub = self.create_subscription(
                 cls,
                 name,
                 self._callback(topic),
                 subscription_qos(offers),
                 raw=True,
             )
+            self._subs.append((sub, topic))
             self.get_logger().info(f"subscribed {name} ({type_name})")
 
     def _callback(self, topic: _Topic) -> Any:
@@ -262,6 +264,23 @@ class Recorder(Node):
         assert topic.channel is not None
         self.writer.write(topic.channel, data, log, pub if pub > 0 else log, seq)
         topic.count += 1
+
+    def drain(self, limit: int = 1000) -> int:
+        """Take every message already queued on the subscriptions (up to ``limit`` per
+        topic) without going through the executor; returns how many were recorded.
+
+        The executor costs a wait-set rebuild and a task per message; after it wakes up
+        for one message, the main loop calls this to record the rest of the backlog."""
+        n = 0
+        for sub, topic in self._subs:
+            for _ in range(limit):
+                with sub.handle:
+                    taken = sub.handle.take_message(sub.msg_type, True)
+                if taken is None:
+                    break
+                self._on_message(topic, taken[0], taken[1])
+                n += 1
+        return n
 
     def _flush_due(self) -> None:
         self.writer.flush_due(self.get_clock().now().nanoseconds)
@@ -312,11 +331,15 @@ def main(args: Sequence[str] | None = None) -> int:
         except RecorderError as exc:
             print(f"{NODE_NAME}: {' '.join(str(exc).split())}", file=sys.stderr)
             return 2
+        # rclpy 7.1's experimental EventsExecutor fails on raw subscriptions
+        # ("SystemError: null argument to internal routine"), so: the single-threaded one.
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         try:
             while not _stop and rclpy.ok():
                 executor.spin_once(timeout_sec=0.1)
+                node.drain()
+            node.drain()
         finally:
             executor.remove_node(node)
             executor.shutdown()

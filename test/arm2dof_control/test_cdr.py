@@ -133,6 +133,7 @@ def test_bytes_equal_rosbags_serializer_and_round_trip(type_name: str) -> None:
         theirs = bytes(TYPESTORE.serialize_cdr(to_rosbags(msg), type_name))
         assert ours == theirs
         assert ours[:4] == cdr.ENCAPSULATION
+        assert cdr.exact_size(type_name, ours + b"\x00" * 7) == len(ours)
         back = cdr.deserialize(type_name, ours, strict=True)
         assert back == msg or same(back, msg)
         decoded = TYPESTORE.deserialize_cdr(ours, type_name)
@@ -182,6 +183,8 @@ def test_every_truncation_is_rejected(type_name: str) -> None:
     for cut in range(len(data)):
         with pytest.raises(cdr.CdrError):
             cdr.deserialize(type_name, data[:cut])
+        with pytest.raises(cdr.CdrError):
+            cdr.exact_size(type_name, data[:cut])
 
 
 def test_errors() -> None:
