@@ -228,6 +228,8 @@ def _ros_run(
             str(preset),
             "-p",
             f"rate_hz:={0.0 if lockstep else 800.0}",
+            "-p",
+            f"use_sim_time:={str(lockstep).lower()}",
         ],
         env,
         logs / f"{law}-controller.log",
