@@ -596,7 +596,7 @@ class BagWriter:
         summary_offset_start = summary_start + len(out)
         out += offsets
         footer_head = _REC.pack(OP_FOOTER, 20) + struct.pack(
-            "<QQ", summary_start if self._schema_records or out else 0, summary_offset_start
+            "<QQ", summary_start, summary_offset_start
         )
         crc = zlib.crc32(bytes(out) + footer_head)
         self._emit(bytes(out) + footer_head + _U32.pack(crc) + MAGIC)
@@ -655,7 +655,6 @@ class Truncation:
 
 @dataclass
 class _Chunk:
-    file: int
     start: int
     end: int
     offset: int  # of the chunk record in its file
@@ -720,13 +719,13 @@ def _parse_channel(f: _File, buf: Any, pos: int) -> None:
     f.channels[cid] = (sid, topic, enc, meta)
 
 
-def _parse_chunk_header(fi: int, buf: Any, pos: int, length: int) -> _Chunk:
+def _parse_chunk_header(buf: Any, pos: int, length: int) -> _Chunk:
     start, end, usize, crc = struct.unpack_from("<QQQI", buf, pos)
     comp, p = _read_string(buf, pos + 28)
     (csize,) = _U64.unpack_from(buf, p)
     if p + 8 + csize > pos + length:
         raise BagError("chunk data exceeds its record")
-    return _Chunk(fi, start, end, pos - 9, comp, p + 8, csize, usize, crc)
+    return _Chunk(start, end, pos - 9, comp, p + 8, csize, usize, crc)
 
 
 def _iter_records(data: Any, start: int, end: int) -> Iterator[tuple[int, int, int]]:
@@ -1156,7 +1155,7 @@ def _read_summary(f: _File, start: int, footer: int, crc: int) -> bool:
         op, length = _REC.unpack_from(buf, chunk_start)
         if op != OP_CHUNK or chunk_start + 9 + length > footer:
             return False
-        c = _parse_chunk_header(0, buf, chunk_start + 9, length)
+        c = _parse_chunk_header(buf, chunk_start + 9, length)
         c.index_offsets = index_offsets
         c.channels = set(index_offsets) if index_offsets else None
         f.chunks.append(c)
@@ -1203,7 +1202,7 @@ def _scan(f: _File, start: int, end: int, *, crashed: bool) -> None:
             f.loose.append((log, body - 9))
             _note_message(f, cid, log)
         elif op == OP_CHUNK:
-            c = _parse_chunk_header(0, buf, body, length)
+            c = _parse_chunk_header(buf, body, length)
             records = _chunk_records(f, c)
             c.channels = set()
             for rop, rbody, _rlen in _iter_records(records, 0, len(records)):

@@ -11,6 +11,7 @@ import struct
 import subprocess
 import sys
 import time
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -182,6 +183,14 @@ def test_rosbag2_layout_metadata_and_info(tmp_path: Path) -> None:
         assert profiles[0]["deadline"] == {"sec": 9223372036, "nsec": 854775807}
         assert ch.metadata["topic_type_hash"].startswith("RIHS01_")
     assert len(metas) == 2  # at open and at close, as rosbag2 writes them
+    from mcap.stream_reader import StreamReader
+
+    with path.open("rb") as fh:  # every record parses and every chunk CRC checks
+        kinds = [type(r).__name__ for r in StreamReader(fh, validate_crcs=True).records]
+    assert kinds[0] == "Header" and kinds[-1] == "Footer" and "DataEnd" in kinds
+    raw = path.read_bytes()
+    summary_start, _offsets, crc = struct.unpack_from("<QQI", raw, len(raw) - 37 + 9)
+    assert crc == zlib.crc32(raw[summary_start : len(raw) - 12])
     final = yaml.safe_load(metas[-1].metadata["serialized_metadata"])
     counts: dict[str, int] = {}
     for topic, *_ in stream:
