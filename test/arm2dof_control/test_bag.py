@@ -125,11 +125,12 @@ def test_round_trip_through_ours_rosbags_and_mcap(tmp_path: Path, compression: s
         [(t, log, m) for t, m, log, _ in stream], key=lambda x: (x[1], x[0])
     )
 
+    ch_types = {t: cdr.type_name_of(m) for t, m, _l, _p in stream}
     with path.open("rb") as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
         mc = [
-            (ch.topic, m.log_time, m.publish_time, from_object(sc.name, dec))
-            for sc, ch, m, dec in reader.iter_decoded_messages(log_time_order=True)
+            (ch.topic, m.log_time, m.publish_time, from_object(ch_types[ch.topic], dec))
+            for _sc, ch, m, dec in reader.iter_decoded_messages(log_time_order=True)
         ]
     assert sorted(mc, key=lambda x: (x[1], x[0])) == sorted(
         [(t, log, pub, m) for t, m, log, pub in stream], key=lambda x: (x[1], x[0])
