@@ -206,6 +206,17 @@ def table(figures: Sequence[Figure], title: str = "") -> str:
     return "\n".join(lines)
 
 
+def json_safe(obj: Any) -> Any:
+    """``obj`` with non-finite floats replaced by None (strict JSON), recursively."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_safe(v) for v in obj]
+    return obj
+
+
 def write_results(
     bench: str,
     figures: Sequence[Figure],
@@ -222,7 +233,7 @@ def write_results(
         "quick": quick,
         "machine": machine_info(),
         "figures": [f.record() for f in figures],
-        "extra": extra or {},
+        "extra": json_safe(extra or {}),
     }
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")

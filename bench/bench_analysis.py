@@ -1,0 +1,205 @@
+"""Analysis throughput on a generated 1-hour-equivalent bag, against bare mcap iteration.
+
+The bag: an offline-engine run of the default scenario (SMC, 12 s = three periods of the
+0.25 Hz reference, so tiles join without a jump in the reference) written by
+:func:`arm2dof_sim.recording.write_run` (8 topics at the 800 Hz control rate, the topics
+and types of a ROS run), then tiled to one hour (``--quick``: one minute) with every stamp,
+log/publish time and the ``~/state`` law time shifted per tile, written raw through
+:class:`arm2dof_control.bag.BagWriter` (zstd chunks). Analysis = ``load_run`` (decode +
+stamp matching + segments) + ``build_report`` (all metrics), no figures. Baseline: iterating
+every message of the same file with ``mcap.reader.make_reader(...).iter_messages()``
+(decompression, no decoding). Each phase runs in its own process after a warm-up read of the
+file, so the timings exclude imports and include the OS cache equally; peak RSS per phase.
+"""
+
+from __future__ import annotations
+
+import json
+import resource
+import struct
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import common
+
+BENCH = "analysis"
+TILE_S = 12
+PERIOD_NS = 1_250_000
+_STAMP = struct.Struct("<iI")
+_DOUBLE = struct.Struct("<d")
+STAMPED = {
+    "/clock",
+    "/joint_states",
+    "/arm2dof_sim/true_joint_states",
+    "/arm2dof_controller/command",
+    "/arm2dof_controller/reference",
+}
+
+
+def _shift_stamp(data: bytes, offset_ns: int) -> bytes:
+    """A CDR message whose first field is a Time (header.stamp or clock), shifted."""
+    sec, nsec = _STAMP.unpack_from(data, 4)
+    sec, nsec = divmod(sec * 1_000_000_000 + nsec + offset_ns, 1_000_000_000)
+    return data[:4] + _STAMP.pack(sec, nsec) + data[12:]
+
+
+def _shift_law_time(data: bytes, offset_s: float) -> bytes:
+    """A ``~/state`` Float64MultiArray whose last value (law time ``t``) is shifted."""
+    (t,) = _DOUBLE.unpack_from(data, len(data) - 8)
+    return data[:-8] + _DOUBLE.pack(t + offset_s)
+
+
+def generate(path: Path, seconds: float, tmp: Path) -> dict[str, int | float]:
+    """Write the tiled bag to ``path``; return its message count, size and the time taken."""
+    from arm2dof_control.bag import BagReader, BagWriter
+    from arm2dof_sim import engine
+    from arm2dof_sim.recording import TOPICS, write_run
+
+    t0 = time.perf_counter()
+    result = engine.run(engine.default_scenario("smc", duration=float(TILE_S)))
+    tile = tmp / "tile.mcap"
+    write_run(result, tile)
+    tile_ns = TILE_S * 1_000_000_000
+    reader = BagReader(tile)
+    msgs = [
+        (m.topic, m.log_time_ns, m.publish_time_ns, bytes(m.message))
+        for m in reader.messages(raw=True)
+        if m.log_time_ns < tile_ns  # the tick at t = 12 s starts the next tile
+    ]
+    reader.close()
+    reps = max(1, round(seconds / TILE_S))
+    n = 0
+    with BagWriter(path) as bag:
+        chan = {topic: bag.add_topic(topic, type_name) for topic, type_name in TOPICS.items()}
+        for rep in range(reps):
+            off = rep * tile_ns
+            off_s = rep * float(TILE_S)
+            for topic, log, pub, raw in msgs:
+                data = raw
+                if rep:
+                    if topic in STAMPED:
+                        data = _shift_stamp(raw, off)
+                    elif topic == "/arm2dof_controller/state":
+                        data = _shift_law_time(raw, off_s)
+                bag.write(chan[topic], data, log + off, pub + off, n & 0xFFFFFFFF)
+                n += 1
+    return {
+        "messages": n,
+        "bytes": path.stat().st_size,
+        "tiles": reps,
+        "seconds_generated": reps * TILE_S,
+        "generate_wall_s": time.perf_counter() - t0,
+    }
+
+
+def _warm(path: Path) -> None:
+    with path.open("rb") as f:
+        while f.read(1 << 24):
+            pass
+
+
+def phase(name: str, path: Path) -> dict[str, float | int]:
+    """Run one timed phase in this process: ``bare`` or ``analyze``."""
+    _warm(path)
+    if name == "bare":
+        from mcap.reader import make_reader
+
+        t0 = time.perf_counter()
+        n = 0
+        with path.open("rb") as f:
+            for _schema, _channel, _message in make_reader(f).iter_messages():
+                n += 1
+        wall = time.perf_counter() - t0
+        out: dict[str, float | int] = {"messages": n, "seconds": wall}
+    else:
+        from arm2dof_control.analysis.extract import load_run
+        from arm2dof_control.analysis.report import build_report
+
+        t0 = time.perf_counter()
+        run = load_run(path)
+        t1 = time.perf_counter()
+        report = build_report([run])
+        t2 = time.perf_counter()
+        seg = report["runs"][0]
+        out = {
+            "samples": int(run.t.size),
+            "seconds": t2 - t0,
+            "load_s": t1 - t0,
+            "metrics_s": t2 - t1,
+            "rmse_joint1": float(_first_rmse(seg)),
+        }
+    out["maxrss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return out
+
+
+def _first_rmse(entry: dict) -> float:
+    """RMSE of the shoulder in the first segment of a report run entry (a sanity value)."""
+    try:
+        return float(entry["segments"][0]["joints"]["shoulder"]["rmse"])
+    except (KeyError, IndexError, TypeError):
+        return float("nan")
+
+
+def run_phase(name: str, path: Path, timeout: float) -> dict[str, float | int]:
+    """Run :func:`phase` in a child process (bounded) and return its result."""
+    proc = subprocess.run(
+        [sys.executable, __file__, "--phase", name, str(path)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+        cwd=common.REPO,
+    )
+    if proc.returncode != 0:
+        raise RuntimeError(f"phase {name} failed:\n{proc.stderr[-3000:]}")
+    return dict(json.loads(proc.stdout.strip().splitlines()[-1]))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark; write bench/results/analysis.json."""
+    if argv is None:
+        argv = sys.argv[1:]
+    if argv[:1] == ["--phase"]:
+        print(json.dumps(phase(argv[1], Path(argv[2]))))
+        return 0
+    ap = common.parser(__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=None, help="bag length to generate")
+    args = ap.parse_args(argv)
+    seconds = args.seconds or (60.0 if args.quick else 3600.0)
+    timeout = 600.0 if args.quick else 3600.0
+    with common.temp_dir("bench_analysis_") as tmp:
+        path = tmp / "hour.mcap"
+        gen = generate(path, seconds, tmp)
+        bare = run_phase("bare", path, timeout)
+        ana = run_phase("analyze", path, timeout)
+    n = int(gen["messages"])
+    if int(bare["messages"]) != n:
+        raise AssertionError(f"mcap reader saw {bare['messages']} of {n} messages")
+    rate = n / float(ana["seconds"])
+    rate_bare = n / float(bare["seconds"])
+    figures = [
+        common.Figure(
+            f"analysis throughput ({gen['seconds_generated']} s bag)",
+            rate,
+            "messages/s",
+            rate_bare,
+            common.goal("ratio >= 0.5"),
+            note="load_run + build_report; baseline: mcap iter_messages over the same file",
+        ),
+        common.Figure("analysis wall time", float(ana["seconds"]), "s", float(bare["seconds"])),
+        common.Figure("  of which load_run (decode + extract)", float(ana["load_s"]), "s", None),
+        common.Figure("  of which build_report (metrics)", float(ana["metrics_s"]), "s", None),
+        common.Figure(
+            "analysis peak RSS", float(ana["maxrss_mb"]), "MB", float(bare["maxrss_mb"])
+        ),
+        common.Figure("bag size", int(gen["bytes"]) / 1e6, "MB", None, note=f"{n} messages"),
+    ]
+    extra = {"generate": gen, "bare": bare, "analyze": ana}
+    common.write_results(BENCH, figures, args.out, quick=args.quick, extra=extra)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
