@@ -123,8 +123,18 @@ def main(argv: list[str] | None = None) -> int:
             tmp,
         )
         reader = BagReader(bag_path)
-        topics = json.loads((tmp / "recorder" / "flood.json").read_text())["topics"]
-        rec.received = sum(reader.topics[t].message_count for t in topics if t in reader.topics)
+        flood_info = json.loads((tmp / "recorder" / "flood.json").read_text())
+        topics = flood_info["topics"]
+        per_topic = {
+            t: [n, reader.topics[t].message_count if t in reader.topics else 0]
+            for t, n in zip(topics, flood_info["published"], strict=True)
+        }
+        rec.received = sum(got for _, got in per_topic.values())
+        lag = [
+            (m.log_time_ns - (m.message.header.stamp.sec * 10**9 + m.message.header.stamp.nanosec))
+            * 1e-9
+            for m in reader.messages("/joint_states")
+        ]
         reader.close()
         rec.bag_bytes = bag_path.stat().st_size
         runs["recorder"] = rec
@@ -174,6 +184,13 @@ def main(argv: list[str] | None = None) -> int:
             base_run.drain_s,
             note="time until the reader went idle (>= 0.5 s: one idle probe)",
         ),
+        common.Figure(
+            "recorder lag p99 (log time - stamp)",
+            common.percentile(lag, 99) * 1e3,
+            "ms",
+            None,
+            note="/joint_states; stamp = publish schedule",
+        ),
         common.Figure("publisher CPU (recorder run)", rec.publisher_cpu, "% core", None),
         common.Figure(
             "bag size per second",
@@ -199,7 +216,12 @@ def main(argv: list[str] | None = None) -> int:
                 "counter dropped, EventsExecutor", ev.published - ev.received, "messages", None
             )
         )
-    extra = {"rate_hz": rate, "seconds": duration, "runs": {k: vars(v) for k, v in runs.items()}}
+    extra = {
+        "rate_hz": rate,
+        "seconds": duration,
+        "published_recorded_per_topic": per_topic,
+        "runs": {k: vars(v) for k, v in runs.items()},
+    }
     common.write_results(BENCH, figures, args.out, quick=args.quick, extra=extra)
     return 0
 
