@@ -457,13 +457,30 @@ def make_executor(name: str) -> Any:
     return SingleThreadedExecutor()
 
 
+def spin_once(executor: Any, timeout: float) -> bool:
+    """One spin bounded by ``timeout`` s; False once the context is shut down.
+
+    A SIGINT/SIGTERM shuts the context down asynchronously, so a callback running at that
+    moment may fail to publish; that error is the shutdown, not a fault.
+    """
+    try:
+        executor.spin_once(timeout_sec=timeout)
+    except ExternalShutdownException:
+        return False
+    except Exception:
+        if rclpy.ok():
+            raise
+        return False
+    return rclpy.ok()
+
+
 def spin(node: Node, executor_name: str, until: Callable[[], bool] | None = None) -> None:
     """Spin ``node`` until shutdown (or ``until()``); every spin has a finite timeout."""
     ex = make_executor(executor_name)
     ex.add_node(node)
     try:
-        while rclpy.ok() and not (until is not None and until()):
-            ex.spin_once(timeout_sec=0.1)
+        while not (until is not None and until()) and spin_once(ex, 0.1):
+            pass
     finally:
         ex.remove_node(node)
         ex.shutdown()
@@ -498,6 +515,10 @@ def main(args: list[str] | None = None) -> int:
         return fail(NODE_NAME, exc)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # else: SIGINT/SIGTERM shut the context down under a publish; a clean stop.
     finally:
         if node is not None:
             node.destroy_node()

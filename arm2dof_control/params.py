@@ -205,7 +205,7 @@ class ControllerNodeConfig:
     rate_hz: float = 800.0
     input_timeout: float = 0.1
     on_timeout: str = "zero"
-    executor: str = "single"
+    executor: str = "events"
 
     def __post_init__(self) -> None:
         if len(self.joints) != 2 or len(set(self.joints)) != 2:
@@ -702,7 +702,7 @@ class SimNodeConfig:
     start_subscribers: int = 1
     start_timeout: float = 30.0
     lockstep_timeout: float = 5.0
-    executor: str = "single"
+    executor: str = "events"
 
     def __post_init__(self) -> None:
         if self.sim is None:
@@ -1013,7 +1013,7 @@ def _sim_specs() -> tuple[ParamSpec, ...]:
         integer(
             "start_subscribers",
             node.start_subscribers,
-            "lockstep: start once /joint_states has this many subscribers",
+            "start the clock once /joint_states has this many subscribers (0 = at once)",
             low=0.0,
         ),
         _double(

@@ -9,9 +9,10 @@ lockstep also ``/clock``. Takes torque from ``effort_controller/commands`` or
 
 Modes (parameter ``mode``):
 
-- ``realtime``: a wall-clock (steady) timer at ``sensor_rate_hz`` advances the sim to the
-  elapsed time and publishes each new sample, stamped ``t_start + sample time``; commands
-  take effect at the sim's current time.
+- ``realtime``: once ``joint_states`` has ``start_subscribers`` readers, a wall-clock
+  (steady) timer at ``sensor_rate_hz`` advances the sim to the elapsed time and publishes
+  each new sample, stamped ``t_start + sample time``; commands take effect at the sim's
+  current time.
 - ``lockstep``: for control tick ``j``, ``t_ns = j * control period``:
   ``sim.advance_to(t_ns)``; publish ``/clock`` = ``t_ns``; if the latest sample is new,
   publish it (stamp = sim time from 0) and wait (bounded) for the ``~/command`` whose stamp
@@ -55,6 +56,7 @@ from arm2dof_control.controller_node import (
     make_executor,
     set_stamp,
     spin,
+    spin_once,
     stamp_ns,
 )
 from arm2dof_control.params import ParamError, SimNodeConfig
@@ -130,12 +132,10 @@ class SimNode(Node):
         self._wall0 = time.monotonic()
         self.diag_timer = self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self.timer = None
+        self._started = False
         if not self.lockstep:
-            self._t0_ns = int(self.get_clock().now().nanoseconds)
-            self._start_ns = int(steady.now().nanoseconds)
             period = cfg.sim.sensor_period_ns * 1e-9
             self.timer = self.create_timer(period, self._on_realtime_tick, clock=steady)
-            self._publish_sample(self.sim.latest_sample())
         self.get_logger().info(
             f"{cfg.mode} mode, sensor {1e9 / cfg.sim.sensor_period_ns:g} Hz, "
             f"command input {inp}, duration {cfg.duration:g} s (0 = forever)"
@@ -235,7 +235,20 @@ class SimNode(Node):
         return round(self.cfg.duration * 1e9)
 
     # ---------------------------------------------------------------- realtime
+    def _start_realtime(self) -> bool:
+        """Start the clock once joint_states has ``start_subscribers`` readers."""
+        if self.pub_js.get_subscription_count() < self.cfg.start_subscribers:
+            return False
+        self._started = True
+        self._t0_ns = int(self.get_clock().now().nanoseconds)
+        self._start_ns = int(self._steady.now().nanoseconds)
+        self._publish_sample(self.sim.latest_sample())
+        self.get_logger().info(f"realtime clock started at {self._t0_ns} ns (ROS time)")
+        return True
+
     def _on_realtime_tick(self) -> None:
+        if not self._started and not self._start_realtime():
+            return
         period = self.cfg.sim.sensor_period_ns
         elapsed = int(self._steady.now().nanoseconds) - self._start_ns
         target = (elapsed // period) * period
@@ -266,19 +279,21 @@ class SimNode(Node):
             )
 
         deadline = time.monotonic() + self.cfg.start_timeout
-        while rclpy.ok() and not ready():
-            if time.monotonic() > deadline:
+        while not ready():
+            if time.monotonic() > deadline or not spin_once(executor, 0.05):
                 return False
-            executor.spin_once(timeout_sec=0.05)
         settle = time.monotonic() + _SETTLE_S
-        while rclpy.ok() and time.monotonic() < settle:
-            executor.spin_once(timeout_sec=0.05)
+        while time.monotonic() < settle:
+            if not spin_once(executor, 0.05):
+                return False
         return ready()
 
     def run_lockstep(self, executor: Any) -> int:
         """The lockstep loop (module docstring); returns the exit code."""
         cfg = self.cfg
         if not self.wait_for_peers(executor):
+            if not rclpy.ok():
+                return 0  # interrupted while waiting
             print(
                 f"{NODE_NAME}: lockstep: no controller/subscribers after {cfg.start_timeout:g} s"
                 f" (need {cfg.start_subscribers} on joint_states and a command publisher)",
@@ -293,6 +308,7 @@ class SimNode(Node):
         )
         assert self.pub_clock is not None
         clock = ClockMsg()
+        loop0 = time.monotonic()
         held: tuple[float, float] | None = None
         last_stamp: int | None = None
         j = 0
@@ -310,9 +326,11 @@ class SimNode(Node):
             self._publish_drive()
             j += 1
         self.finished = True
+        wall = time.monotonic() - loop0
         self.get_logger().info(
             f"lockstep done: {j} ticks, {self.lockstep_timeouts} timeouts, sim t = "
-            f"{self.sim.t_ns * 1e-9:.6f} s, wall {time.monotonic() - self._wall0:.2f} s"
+            f"{self.sim.t_ns * 1e-9:.6f} s, loop {wall:.3f} s wall ({j / max(wall, 1e-9):.0f} "
+            "ticks/s)"
         )
         return 0
 
@@ -339,7 +357,8 @@ class SimNode(Node):
                 )
                 self._awaited = None
                 return None
-            executor.spin_once(timeout_sec=min(left, 0.1))
+            if not spin_once(executor, min(left, 0.1)):
+                return None
         self._awaited = None
         return self._value
 
@@ -395,6 +414,10 @@ def main(args: list[str] | None = None) -> int:
         return fail(NODE_NAME, exc)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # else: SIGINT/SIGTERM shut the context down under a publish; a clean stop.
     finally:
         if node is not None:
             node.destroy_node()

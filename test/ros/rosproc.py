@@ -120,6 +120,7 @@ class Probe:
         self.node = rclpy.create_node(f"probe_{os.getpid()}", context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self.subscriptions: dict[str, Any] = {}
 
     def collect(self, msg_type: Any, topic: str, depth: int = 1000) -> list[Any]:
         """Subscribe (reliable) and return the list that fills with received messages."""
@@ -127,8 +128,13 @@ class Probe:
 
         box: list[Any] = []
         qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
-        self.node.create_subscription(msg_type, topic, box.append, qos)
+        self.subscriptions[topic] = self.node.create_subscription(msg_type, topic, box.append, qos)
         return box
+
+    def wait_matched(self, topics: list[str], timeout: float = 15.0) -> bool:
+        """Spin until each collected topic's subscription has matched a publisher."""
+        subs = [self.subscriptions[t] for t in topics]
+        return self.spin_until(lambda: all(s.get_publisher_count() >= 1 for s in subs), timeout)
 
     def publisher(self, msg_type: Any, topic: str, depth: int = 100) -> Any:
         """A reliable publisher."""

@@ -46,15 +46,10 @@ class FakeSim:
 
     def connect(self, timeout: float = 15.0) -> None:
         """Wait until the controller subscribes and all its outputs reach us."""
-        ok = self.probe.spin_until(
-            lambda: (
-                self.pub.get_subscription_count() >= 1
-                and self.probe.node.count_publishers(f"{NODE}/state") >= 1
-            ),
-            timeout,
-        )
-        assert ok, "controller did not come up"
-        self.probe.spin_for(0.3)
+        ok = self.probe.spin_until(lambda: self.pub.get_subscription_count() >= 1, timeout)
+        outputs = [f"{NODE}/{t}" for t in ("command", "current_commands", "reference", "state")]
+        outputs.append("/effort_controller/commands")
+        assert ok and self.probe.wait_matched(outputs, timeout), "controller did not come up"
 
     def good(self, k: int) -> tuple[int, tuple[float, float], tuple[float, float]]:
         """Sample k: 10 mrad below the reference, at its velocity (small, unsaturated)."""

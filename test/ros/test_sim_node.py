@@ -66,7 +66,10 @@ def test_command_inputs_set_the_drive_and_the_watchdog_clears_them(
     nodes: Nodes, probe: Probe, command_input: str, topic: str
 ) -> None:
     drive = probe.collect(Float64MultiArray, "/arm2dof_sim/drive_state")
-    nodes.sim("-p", f"command_input:={command_input}", "-p", "command_timeout:=0.2")
+    nodes.sim(
+        "-p", f"command_input:={command_input}", "-p", "command_timeout:=0.2",
+        "-p", "start_subscribers:=0",
+    )  # fmt: skip
     msg_type = JointState if command_input == "command" else Float64MultiArray
     pub = probe.publisher(msg_type, topic)
     assert probe.spin_until(lambda: pub.get_subscription_count() >= 1 and len(drive) > 0, 15.0)
@@ -96,7 +99,7 @@ def test_command_inputs_set_the_drive_and_the_watchdog_clears_them(
 def test_bad_commands_are_rejected_and_counted(nodes: Nodes, probe: Probe) -> None:
     drive = probe.collect(Float64MultiArray, "/arm2dof_sim/drive_state")
     diag = probe.collect(DiagnosticArray, "/diagnostics")
-    nodes.sim("-p", "command_timeout:=.inf")
+    nodes.sim("-p", "command_timeout:=.inf", "-p", "start_subscribers:=0")
     pub = probe.publisher(Float64MultiArray, "/effort_controller/commands")
     assert probe.spin_until(lambda: pub.get_subscription_count() >= 1 and len(drive) > 0, 15.0)
     pub.publish(Float64MultiArray(data=[2.0, 1.0]))
@@ -114,7 +117,7 @@ def test_bad_commands_are_rejected_and_counted(nodes: Nodes, probe: Probe) -> No
 
 
 def test_realtime_duration_ends_the_node(nodes: Nodes) -> None:
-    proc = nodes.sim("-p", "duration:=0.3")
+    proc = nodes.sim("-p", "duration:=0.3", "-p", "start_subscribers:=0")
     assert proc.wait(timeout=20.0) == 0
 
 
@@ -132,7 +135,7 @@ def test_sigterm_and_sigint_shut_down_cleanly(nodes: Nodes, probe: Probe) -> Non
     wait_for(probe, js, 10)
     assert a.stop(sig=signal.SIGTERM) == 0
     b = nodes.controller()
-    probe.spin_for(0.5)
+    assert probe.spin_until(lambda: probe.node.count_subscribers("/joint_states") >= 2, 15.0)
     assert b.stop(sig=signal.SIGINT) == 0
     assert "Traceback" not in a.output() + b.output()
 

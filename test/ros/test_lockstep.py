@@ -1,0 +1,139 @@
+"""Closed loop over DDS: lockstep == offline engine, convergence in lockstep and real time.
+
+The controller and the sim run as processes loading config/sim_default.yaml (the engine's
+default scenario) plus a law preset; this test process records the streams.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosproc import Nodes, Probe
+from sensor_msgs.msg import JointState
+
+from arm2dof_sim.engine import RunResult, default_scenario, run
+
+pytestmark = pytest.mark.ros
+
+CONFIG = Path(__file__).resolve().parents[2] / "config"
+SCENARIO = str(CONFIG / "sim_default.yaml")
+PRESETS = {"smc": ("smc", "a"), "nismc_a": ("nismc", "a"), "hnismc_a": ("hnismc", "a"),
+           "nismc_b": ("nismc", "b"), "hnismc_b": ("hnismc", "b")}  # fmt: skip
+
+
+def stamp(msg: JointState) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+class Streams:
+    """What a lockstep or realtime run published, as arrays."""
+
+    def __init__(self, probe: Probe) -> None:
+        self.js = probe.collect(JointState, "/joint_states", depth=5000)
+        self.true = probe.collect(JointState, "/arm2dof_sim/true_joint_states", depth=5000)
+        self.cmd = probe.collect(JointState, "/arm2dof_controller/command", depth=5000)
+        self.ref = probe.collect(JointState, "/arm2dof_controller/reference", depth=5000)
+
+    @staticmethod
+    def wait_controller(probe: Probe, log: Callable[[], str] = str) -> None:
+        """Until the controller's outputs reach this probe (discovery can take seconds)."""
+        topics = ["/arm2dof_controller/command", "/arm2dof_controller/reference"]
+        assert probe.wait_matched(topics, 20.0), log()
+
+    @staticmethod
+    def arr(msgs: list[JointState], field: str) -> np.ndarray:
+        return np.array([list(getattr(m, field)) for m in msgs], dtype=float)
+
+
+def run_lockstep(
+    nodes: Nodes, probe: Probe, preset: str, duration: float, *sim_args: str
+) -> Streams:
+    """One lockstep run of the default scenario with ``preset``; returns the streams."""
+    streams = Streams(probe)
+    nodes.controller(
+        "--params-file", SCENARIO, "--params-file", str(CONFIG / f"{preset}.yaml"),
+        "-p", "rate_hz:=0.0", "-p", "use_sim_time:=true",
+    )  # fmt: skip
+    streams.wait_controller(probe)
+    sim = nodes.sim(
+        "--params-file", SCENARIO, "-p", "mode:=lockstep", "-p", f"duration:={duration}",
+        "-p", "start_subscribers:=2", *sim_args,
+    )  # fmt: skip
+    probe.spin_until(lambda: sim.poll() is not None, 120.0)
+    assert sim.poll() == 0, sim.output()
+    n = round(duration * 800) + 1
+    probe.spin_until(lambda: min(len(streams.js), len(streams.cmd), len(streams.true)) >= n, 10)
+    assert "timeouts" in sim.output() and " 0 timeouts" in sim.output(), sim.output()
+    return streams
+
+
+def assert_equal_to_engine(s: Streams, r: RunResult) -> None:
+    """Every sample, true state, command and reference equals the engine's to 1e-9."""
+    n = len(r.t)
+    got = (len(s.js), len(s.cmd), len(s.true), len(s.ref))
+    assert got == (n, n, n, n), f"samples, commands, true states, references: {got} != {n}"
+    stamps = np.array([stamp(m) for m in s.js])
+    assert np.array_equal(stamps * 1e-9, r.stamp)  # sample time from 0, every tick a sample
+    assert [stamp(m) for m in s.cmd] == list(stamps)
+    np.testing.assert_allclose(Streams.arr(s.js, "position"), r.q, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(Streams.arr(s.js, "velocity"), r.qd, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(Streams.arr(s.true, "position"), r.q_true, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(Streams.arr(s.cmd, "effort"), r.tau, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(Streams.arr(s.ref, "position"), r.q_d, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("preset", ["smc", "nismc_a", "hnismc_a"])
+def test_lockstep_equals_the_offline_engine(nodes: Nodes, probe: Probe, preset: str) -> None:
+    s = run_lockstep(nodes, probe, preset, 0.5)  # torque via /effort_controller/commands
+    assert_equal_to_engine(s, run(default_scenario(*PRESETS[preset], duration=0.5)))
+
+
+@pytest.mark.parametrize("preset", ["smc", "nismc_b", "hnismc_b"])
+def test_lockstep_converges_from_an_offset(nodes: Nodes, probe: Probe, preset: str) -> None:
+    # Reading (b) of the NISMC gains: reading (a) leaves a tail of several seconds from an
+    # offset start (paper-notes), too long for a test. Engine: max |e| over the last 0.25 s
+    # is 1.7 mrad for all three; 5 mrad leaves room and still shows 20x convergence.
+    s = run_lockstep(
+        nodes, probe, preset, 1.0, "-p", "initial.q:=[0.1, -0.1]", "-p", "command_input:=command"
+    )
+    sc = default_scenario(*PRESETS[preset], duration=1.0)
+    sc = replace(sc, sim=replace(sc.sim, q0=(0.1, -0.1)))
+    assert_equal_to_engine(s, run(sc))
+    e = np.abs(Streams.arr(s.ref, "position") - Streams.arr(s.true, "position"))
+    assert e[0].max() == pytest.approx(0.1, abs=1e-3)
+    assert e[-200:].max() < 5e-3
+
+
+@pytest.mark.parametrize("preset", ["smc", "nismc_b", "hnismc_b"])
+def test_realtime_closed_loop_converges(nodes: Nodes, probe: Probe, preset: str) -> None:
+    s = Streams(probe)
+    # rate_hz 800 (default): the controller's own timer, latest sample.
+    # Timeouts of 0.5 s (not 0.1): a loaded 2-core machine must not trip the safety paths.
+    ctrl = nodes.controller(
+        "--params-file", SCENARIO, "--params-file", str(CONFIG / f"{preset}.yaml"),
+        "-p", "input_timeout:=0.5",
+    )  # fmt: skip
+    s.wait_controller(probe, ctrl.output)
+    # The sim's clock starts once the controller and this probe are matched.
+    sim = nodes.sim(
+        "--params-file", SCENARIO, "-p", "duration:=2.0", "-p", "initial.q:=[0.1, -0.1]",
+        "-p", "start_subscribers:=2", "-p", "command_timeout:=0.5",
+    )  # fmt: skip
+    probe.spin_until(lambda: sim.poll() is not None, 30.0)
+    assert sim.poll() == 0, sim.output()
+    probe.spin_for(0.2)
+    # Match the reference (stamped with the answered sample) to the true state at that stamp.
+    true_at = {stamp(m): m.position for m in s.true}
+    pairs = [(stamp(r), r.position, true_at[stamp(r)]) for r in s.ref if stamp(r) in true_at]
+    t_end = pairs[-1][0] if pairs else 0
+    late = [np.abs(np.subtract(qd, q)).max() for t, qd, q in pairs if t > t_end - 500_000_000]
+    # Enough steps to judge (not a speed check: a loaded machine gives fewer than 800/s).
+    assert len(late) >= 50, f"{len(pairs)} steps, {len(late)} in the last 0.5 s"
+    # Engine (same scenario, lockstep): about 1.7 mrad. Real time adds a sample or more of
+    # delay and timer jitter (more on a loaded machine); 20 mrad still shows convergence
+    # from the 100 mrad start.
+    assert max(late) < 2e-2, f"max |e| {max(late):.4f} rad over the last 0.5 s"
