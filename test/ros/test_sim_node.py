@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import importlib.util
 import itertools
 import math
+import py_compile
 from pathlib import Path
 
 import pytest
@@ -157,3 +159,36 @@ def test_bad_startup_parameters_exit_nonzero(
     lines = [ln for ln in proc.output().splitlines() if "bad parameters" in ln]
     assert len(lines) == 1 and lines[0].startswith("arm2dof_sim: bad parameters:")
     assert fragment in lines[0]
+
+
+LAUNCH = Path(__file__).resolve().parents[2] / "launch" / "sim.launch.py"
+
+
+def test_launch_file_compiles() -> None:
+    # launch/launch_ros are not on PyPI: CI can only check that the file is valid Python.
+    py_compile.compile(str(LAUNCH), doraise=True)
+
+
+def test_launch_file_describes_sim_controller_and_recorder() -> None:
+    pytest.importorskip("launch.actions")  # (the repo's launch/ dir is a namespace package)
+    pytest.importorskip("launch_ros")
+    from launch.actions import DeclareLaunchArgument, OpaqueFunction
+
+    from launch import LaunchContext
+
+    spec = importlib.util.spec_from_file_location("sim_launch", LAUNCH)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    ld = mod.generate_launch_description()
+    ctx = LaunchContext()
+    given = {"law": "hnismc", "reading": "b", "mode": "lockstep", "record": "true"}
+    for a in ld.entities:
+        if isinstance(a, DeclareLaunchArgument):
+            default = "".join(s.perform(ctx) for s in a.default_value)
+            ctx.launch_configurations[a.name] = given.get(a.name, default)
+    (fn,) = [a for a in ld.entities if isinstance(a, OpaqueFunction)]
+    names = [getattr(n, "node_executable", None) for n in fn.execute(ctx)]
+    assert {"controller_node", "sim_node", "recorder_node"} <= set(names)
+    assert mod.preset_name("hnismc", "b") == "hnismc_b"
+    assert mod.preset_name("smc", "b") == "smc"
