@@ -8,8 +8,10 @@ Conventions: ``q = (theta1, theta2)``, angles in rad measured from the upward ve
 ``V = (m1 + m2) g L1 cos(th1) + m2 g L2 cos(th1 + th2)``; the masses are point masses at
 the distal end of each link, as Appendix A's ``M(q)`` implies. SI units throughout.
 
-All functions take plain floats/sequences and return numpy arrays; the scalar-math core
-(``*_terms``) is shared by the vector API so both give identical numbers.
+All functions take plain floats/sequences and return numpy arrays. The scalar core
+(``*_scalar``: plain floats in, tuples out, only ``math``) holds every formula once; the
+``*_terms`` functions and the vector API call it, and :mod:`arm2dof_sim._fast` compiles the
+same code with numba, so all paths give identical numbers.
 """
 
 from __future__ import annotations
@@ -76,14 +78,86 @@ class ArmParams:
         )
 
 
+# --- scalar core: plain floats in, tuples out (also compiled by arm2dof_sim._fast) --------
+# ``j1``/``j2`` are the rotor inertias, ``paper`` selects CoriolisForm.PAPER. These functions
+# call only each other and ``math``, so numba can compile the very same code.
+
+
+def mass_matrix_scalar(
+    l1: float, l2: float, m1: float, m2: float, j1: float, j2: float, q2: float
+) -> tuple[float, float, float]:
+    """Entries ``(M11, M12, M22)`` of ``M(q)`` (Eq. 1, Appendix A) from plain floats."""
+    a = m2 * l2 * l2
+    b = m2 * l1 * l2 * math.cos(q2)
+    m11 = (m1 + m2) * l1 * l1 + a + 2.0 * b + j1
+    m12 = a + b
+    m22 = a + j2
+    return m11, m12, m22
+
+
+def coriolis_scalar(
+    l1: float, l2: float, m2: float, paper: bool, q2: float, qd1: float, qd2: float
+) -> tuple[float, float]:
+    """``N(q, qd)`` (Appendix A; row 2 corrected unless ``paper``) from plain floats."""
+    h = m2 * l1 * l2 * math.sin(q2)
+    n1 = -h * (2.0 * qd1 * qd2 + qd2 * qd2)
+    n2 = -h * qd1 * qd2 if paper else h * qd1 * qd1
+    return n1, n2
+
+
+def gravity_scalar(
+    l1: float, l2: float, m1: float, m2: float, g: float, q1: float, q2: float
+) -> tuple[float, float]:
+    """``G(q)`` (Appendix A), angles from the upward vertical, from plain floats."""
+    s12 = math.sin(q1 + q2)
+    g2 = -m2 * g * l2 * s12
+    g1 = -(m1 + m2) * g * l1 * math.sin(q1) + g2
+    return g1, g2
+
+
+def forward_dynamics_scalar(
+    l1: float,
+    l2: float,
+    m1: float,
+    m2: float,
+    g: float,
+    j1: float,
+    j2: float,
+    paper: bool,
+    q1: float,
+    q2: float,
+    qd1: float,
+    qd2: float,
+    tau1: float,
+    tau2: float,
+) -> tuple[float, float]:
+    """Joint accelerations ``qdd = M^-1 (tau - N - G)`` (Eq. 2) from plain floats."""
+    m11, m12, m22 = mass_matrix_scalar(l1, l2, m1, m2, j1, j2, q2)
+    n1, n2 = coriolis_scalar(l1, l2, m2, paper, q2, qd1, qd2)
+    g1, g2 = gravity_scalar(l1, l2, m1, m2, g, q1, q2)
+    r1 = tau1 - n1 - g1
+    r2 = tau2 - n2 - g2
+    det = m11 * m22 - m12 * m12
+    return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+
+
+#: ``(l1, l2, m1, m2, g, j1, j2, paper)``, the leading arguments of the scalar core.
+ArmArgs = tuple[float, float, float, float, float, float, float, bool]
+
+
+def scalar_args(p: ArmParams) -> ArmArgs:
+    """``(l1, l2, m1, m2, g, j1, j2, paper)``: the leading arguments of the scalar core."""
+    j1, j2 = p.rotor_inertia
+    return p.l1, p.l2, p.m1, p.m2, p.g, j1, j2, p.coriolis is CoriolisForm.PAPER
+
+
+# --- ArmParams API ---------------------------------------------------------------------------
+
+
 def mass_matrix_terms(p: ArmParams, q2: float) -> tuple[float, float, float]:
     """Entries ``(M11, M12, M22)`` of the symmetric inertia matrix ``M(q)`` (Appendix A)."""
-    a = p.m2 * p.l2 * p.l2
-    b = p.m2 * p.l1 * p.l2 * math.cos(q2)
-    m11 = (p.m1 + p.m2) * p.l1 * p.l1 + a + 2.0 * b + p.rotor_inertia[0]
-    m12 = a + b
-    m22 = a + p.rotor_inertia[1]
-    return m11, m12, m22
+    j = p.rotor_inertia
+    return mass_matrix_scalar(p.l1, p.l2, p.m1, p.m2, j[0], j[1], q2)
 
 
 def coriolis_terms(p: ArmParams, q2: float, qd1: float, qd2: float) -> tuple[float, float]:
@@ -92,18 +166,13 @@ def coriolis_terms(p: ArmParams, q2: float, qd1: float, qd2: float) -> tuple[flo
     The paper writes ``N(q, qd) qd`` in Eqs. 1-5, 10, 23; Appendix A already gives the 2x1
     vector, which is what this returns (``J qd = M^-1 N``).
     """
-    h = p.m2 * p.l1 * p.l2 * math.sin(q2)
-    n1 = -h * (2.0 * qd1 * qd2 + qd2 * qd2)
-    n2 = h * qd1 * qd1 if p.coriolis is CoriolisForm.CORRECTED else -h * qd1 * qd2
-    return n1, n2
+    paper = p.coriolis is CoriolisForm.PAPER
+    return coriolis_scalar(p.l1, p.l2, p.m2, paper, q2, qd1, qd2)
 
 
 def gravity_terms(p: ArmParams, q1: float, q2: float) -> tuple[float, float]:
     """Gravity torque vector ``G(q)`` (Appendix A), angles from the upward vertical."""
-    s12 = math.sin(q1 + q2)
-    g2 = -p.m2 * p.g * p.l2 * s12
-    g1 = -(p.m1 + p.m2) * p.g * p.l1 * math.sin(q1) + g2
-    return g1, g2
+    return gravity_scalar(p.l1, p.l2, p.m1, p.m2, p.g, q1, q2)
 
 
 def _vec(x: Sequence[float] | FloatArray) -> tuple[float, float]:
@@ -152,13 +221,7 @@ def forward_dynamics_terms(
     p: ArmParams, q1: float, q2: float, qd1: float, qd2: float, tau1: float, tau2: float
 ) -> tuple[float, float]:
     """Joint accelerations ``qdd = M^-1 (tau - N - G)`` (Eq. 2), scalar fast path."""
-    m11, m12, m22 = mass_matrix_terms(p, q2)
-    n1, n2 = coriolis_terms(p, q2, qd1, qd2)
-    g1, g2 = gravity_terms(p, q1, q2)
-    r1 = tau1 - n1 - g1
-    r2 = tau2 - n2 - g2
-    det = m11 * m22 - m12 * m12
-    return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+    return forward_dynamics_scalar(*scalar_args(p), q1, q2, qd1, qd2, tau1, tau2)
 
 
 def forward_dynamics(

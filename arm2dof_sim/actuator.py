@@ -30,6 +30,79 @@ from dataclasses import dataclass, field
 from arm2dof_control.actuation import DriveConstants
 from arm2dof_sim.sensors import SecondOrderLowPass
 
+#: ``(kp, ki, tc, ke, ratio, resistance, a_tc, current_limit, supply_voltage, hard_limit)``:
+#: the constant arguments of :func:`current_control` (``a_tc = exp(-tc R / L)``).
+ControlArgs = tuple[float, float, float, float, float, float, float, float, float, bool]
+#: ``(ke, ratio, resistance, a_sub, mean_sub, torque_per_amp)``: the constant arguments of
+#: :func:`electrical_step` (``a_sub = exp(-h R / L)``, ``mean_sub = (1 - a_sub) L / (R h)``).
+ElectricalArgs = tuple[float, float, float, float, float, float]
+
+
+def current_control(
+    setpoint: float,
+    feedback: float,
+    integral: float,
+    current: float,
+    joint_speed: float,
+    kp: float,
+    ki: float,
+    tc: float,
+    ke: float,
+    ratio: float,
+    resistance: float,
+    a_tc: float,
+    limit: float,
+    supply: float,
+    hard: bool,
+) -> tuple[float, float, bool]:
+    """One PI period with anti-windup and limits; return ``(V, new integral, saturated)``.
+
+    ``V = kp e + ki int(e)`` on ``e = setpoint - feedback``, clipped to +-``supply`` and, if
+    ``hard``, to the voltages keeping the current within +-``limit`` after one period ``tc``.
+    """
+    e = setpoint - feedback
+    z = integral + e * tc
+    v = kp * e + ki * z
+    emf = ke * ratio * joint_speed
+    hi, lo = supply, -supply
+    if hard:
+        # Voltages that keep the current within +-lim at the end of one period.
+        g = resistance / (1.0 - a_tc)
+        ia = current * a_tc
+        hi = min(hi, max(lo, g * (limit - ia) + emf))
+        lo = max(lo, min(hi, g * (-limit - ia) + emf))
+    if v > hi:
+        if e < 0.0:
+            integral = z
+        return hi, integral, True
+    if v < lo:
+        if e > 0.0:
+            integral = z
+        return lo, integral, True
+    return v, z, False
+
+
+def electrical_step(
+    voltage: float,
+    current: float,
+    joint_speed: float,
+    ke: float,
+    ratio: float,
+    resistance: float,
+    a_sub: float,
+    mean_sub: float,
+    torque_per_amp: float,
+) -> tuple[float, float]:
+    """Exact current over one sub-step at constant ``V`` and speed; ``(new i, joint torque)``.
+
+    ``L di/dt = V - R i - ke ratio qd`` relaxes to ``i_inf`` with factor ``a_sub``; the
+    torque is ``torque_per_amp`` times the sub-step's mean current.
+    """
+    i_inf = (voltage - ke * ratio * joint_speed) / resistance
+    d = current - i_inf
+    mean = i_inf + d * mean_sub
+    return i_inf + d * a_sub, torque_per_amp * mean
+
 
 class DriveError(ValueError):
     """Motor, drive or current-loop parameters are invalid."""
@@ -209,42 +282,82 @@ class Drive:
             raise DriveError(f"torque command is not finite: {tau!r}")
         return self.set_current(self.constants.current_for(tau))
 
+    @property
+    def control_args(self) -> ControlArgs:
+        """The constant arguments of :func:`current_control` for this drive."""
+        return (
+            self._kp,
+            self._ki,
+            self._tc,
+            self._ke,
+            self._ratio,
+            self._r,
+            self._a_tc,
+            self._lim,
+            self._vs,
+            self._hard,
+        )
+
+    @property
+    def electrical_args(self) -> ElectricalArgs:
+        """The constant arguments of :func:`electrical_step` for this drive."""
+        return self._ke, self._ratio, self._r, self._a_sub, self._mean_sub, self._tpa
+
+    @property
+    def feedback_filter(self) -> SecondOrderLowPass:
+        """The feedback low-pass (its state is part of the drive's state)."""
+        return self._filter
+
+    @property
+    def ticks(self) -> int:
+        """Controller periods run since :meth:`reset` (the feedback decimation counter)."""
+        return self._ticks
+
+    @ticks.setter
+    def ticks(self, value: int) -> None:
+        self._ticks = value
+
+    @property
+    def decimation(self) -> int:
+        """Controller periods per feedback-filter sample."""
+        return self._dec
+
     def control(self, joint_speed: float) -> float:
         """Run one current-controller period at joint speed ``joint_speed``; return ``V``."""
         if self._ticks % self._dec == 0:
             self.feedback = self._filter.update(self.current)
         self._ticks += 1
-        e = self.setpoint - self.feedback
-        z = self.integral + e * self._tc
-        v = self._kp * e + self._ki * z
-        emf = self._ke * self._ratio * joint_speed
-        vs = self._vs
-        hi, lo = vs, -vs
-        if self._hard:
-            # Voltages that keep the current within +-lim at the end of one period.
-            g = self._r / (1.0 - self._a_tc)
-            ia = self.current * self._a_tc
-            hi = min(hi, max(lo, g * (self._lim - ia) + emf))
-            lo = max(lo, min(hi, g * (-self._lim - ia) + emf))
-        if v > hi:
-            v, sat = hi, True
-            if e < 0.0:
-                self.integral = z
-        elif v < lo:
-            v, sat = lo, True
-            if e > 0.0:
-                self.integral = z
-        else:
-            sat = False
-            self.integral = z
+        v, self.integral, self.saturated = current_control(
+            self.setpoint,
+            self.feedback,
+            self.integral,
+            self.current,
+            joint_speed,
+            self._kp,
+            self._ki,
+            self._tc,
+            self._ke,
+            self._ratio,
+            self._r,
+            self._a_tc,
+            self._lim,
+            self._vs,
+            self._hard,
+        )
         self.voltage = v
-        self.saturated = sat
         return v
 
     def advance(self, joint_speed: float) -> float:
         """Advance the current exactly over one sub-step; return the joint torque (N m)."""
-        i_inf = (self.voltage - self._ke * self._ratio * joint_speed) / self._r
-        d = self.current - i_inf
-        mean = i_inf + d * self._mean_sub
-        self.current = i_inf + d * self._a_sub
-        return self._tpa * mean
+        self.current, tau = electrical_step(
+            self.voltage,
+            self.current,
+            joint_speed,
+            self._ke,
+            self._ratio,
+            self._r,
+            self._a_sub,
+            self._mean_sub,
+            self._tpa,
+        )
+        return tau

@@ -1,6 +1,6 @@
 """The true arm: rigid-body dynamics, joint friction, external disturbance, RK4 sub-steps.
 
-The dynamics are :func:`arm2dof_control.model.forward_dynamics_terms` (Eq. 2) with the
+The dynamics are :func:`arm2dof_control.model.forward_dynamics_scalar` (Eq. 2) with the
 plant's own :class:`~arm2dof_control.model.ArmParams` (so mass or length mismatch against the
 controller's nominal model is a parameter; the reflected rotor inertia ``ratio^2 J_rotor``
 is part of the true plant). The net joint torque is
@@ -10,6 +10,11 @@ is part of the true plant). The net joint torque is
 with friction ``f`` (Coulomb + viscous + optional Stribeck, smoothed by ``tanh(v / v_eps)``
 so RK4 stays accurate) and disturbance ``d`` (sinusoid + step + seeded noise; the paper's
 ``E(t)``, Eq. 4). The motor torque is held constant over a sub-step.
+
+The arithmetic is in module-level functions of plain floats (:func:`friction_torque`,
+:func:`held_torque`, :func:`sine_torque`, :func:`rk4_step`, :func:`plant_substep`) that the
+classes call and :mod:`arm2dof_sim._fast` compiles with numba, so both paths share every
+formula.
 """
 
 from __future__ import annotations
@@ -19,8 +24,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
 
-from arm2dof_control.model import ArmParams, forward_dynamics_terms, total_energy
+from arm2dof_control.model import (
+    ArmArgs,
+    ArmParams,
+    forward_dynamics_scalar,
+    scalar_args,
+    total_energy,
+)
 from arm2dof_sim.actuator import DriveParams
 
 Pair = tuple[float, float]
@@ -42,6 +54,140 @@ def _pair(name: str, value: Sequence[float], *, positive: bool = False) -> Pair:
 def _nonneg(name: str, value: Pair) -> None:
     if min(value) < 0.0:
         raise PlantError(f"{name} must be >= 0, got {value}")
+
+
+#: ``(coulomb1, coulomb2, viscous1, viscous2, stribeck1, stribeck2, stribeck_velocity1,
+#: stribeck_velocity2, smoothing_velocity)``: :func:`rk4_step`'s friction argument.
+FrictionArgs = tuple[float, float, float, float, float, float, float, float, float]
+#: ``(sine_amplitude1, sine_amplitude2, omega1, omega2, sine_phase1, sine_phase2,
+#: step_amplitude1, step_amplitude2, step_time, noise_std1, noise_std2)`` (omega in rad/s).
+DisturbanceArgs = tuple[
+    float, float, float, float, float, float, float, float, float, float, float
+]
+
+
+def friction_torque(
+    coulomb: float,
+    viscous: float,
+    stribeck: float,
+    stribeck_velocity: float,
+    smoothing_velocity: float,
+    v: float,
+) -> float:
+    """``(Fc + Fs exp(-(v/vs)^2)) tanh(v/v_eps) + Fv v`` at joint speed ``v``; opposes motion."""
+    fc = coulomb
+    if stribeck > 0.0:
+        x = v / stribeck_velocity
+        fc += stribeck * math.exp(-x * x)
+    return fc * math.tanh(v / smoothing_velocity) + viscous * v
+
+
+def held_torque(t: float, step_time: float, step: float, noise_std: float, noise: float) -> float:
+    """Step + noise part of one joint's ``d`` at ``t`` (s); ``noise`` is the cell's N(0, 1)."""
+    d = step if t >= step_time else 0.0
+    return d + noise_std * noise
+
+
+def sine_torque(amplitude: float, omega: float, phase: float, t: float) -> float:
+    """Sinusoidal part of one joint's ``d`` at ``t`` (s): ``a sin(omega t + phase)``."""
+    return amplitude * math.sin(omega * t + phase)
+
+
+def rk4_step(
+    arm: ArmArgs,
+    fr: FrictionArgs,
+    q1: float,
+    q2: float,
+    v1: float,
+    v2: float,
+    u1: float,
+    u2: float,
+    s0a: float,
+    s0b: float,
+    sma: float,
+    smb: float,
+    s1a: float,
+    s1b: float,
+    h: float,
+) -> tuple[float, float, float, float]:
+    """Classic RK4 over ``h`` s of Eq. 2 with ``tau = u + s - f(qd)``; return ``(q, qd)``.
+
+    ``arm`` is :func:`~arm2dof_control.model.scalar_args`; ``u`` is held over the step and
+    ``s`` is given at its start (``s0``), middle (``sm``) and end (``s1``).
+    """
+    fc1, fc2, fv1, fv2, fs1, fs2, vs1, vs2, ve = fr
+    # k1
+    f1 = friction_torque(fc1, fv1, fs1, vs1, ve, v1)
+    f2 = friction_torque(fc2, fv2, fs2, vs2, ve, v2)
+    a1, a2 = forward_dynamics_scalar(*arm, q1, q2, v1, v2, u1 + s0a - f1, u2 + s0b - f2)
+    hh = 0.5 * h
+    # k2
+    bq1, bq2 = q1 + hh * v1, q2 + hh * v2
+    bv1, bv2 = v1 + hh * a1, v2 + hh * a2
+    f1 = friction_torque(fc1, fv1, fs1, vs1, ve, bv1)
+    f2 = friction_torque(fc2, fv2, fs2, vs2, ve, bv2)
+    b1, b2 = forward_dynamics_scalar(*arm, bq1, bq2, bv1, bv2, u1 + sma - f1, u2 + smb - f2)
+    # k3
+    cq1, cq2 = q1 + hh * bv1, q2 + hh * bv2
+    cv1, cv2 = v1 + hh * b1, v2 + hh * b2
+    f1 = friction_torque(fc1, fv1, fs1, vs1, ve, cv1)
+    f2 = friction_torque(fc2, fv2, fs2, vs2, ve, cv2)
+    c1, c2 = forward_dynamics_scalar(*arm, cq1, cq2, cv1, cv2, u1 + sma - f1, u2 + smb - f2)
+    # k4
+    dq1, dq2 = q1 + h * cv1, q2 + h * cv2
+    dv1, dv2 = v1 + h * c1, v2 + h * c2
+    f1 = friction_torque(fc1, fv1, fs1, vs1, ve, dv1)
+    f2 = friction_torque(fc2, fv2, fs2, vs2, ve, dv2)
+    d1, d2 = forward_dynamics_scalar(*arm, dq1, dq2, dv1, dv2, u1 + s1a - f1, u2 + s1b - f2)
+    h6 = h / 6.0
+    return (
+        q1 + h6 * (v1 + 2.0 * (bv1 + cv1) + dv1),
+        q2 + h6 * (v2 + 2.0 * (bv2 + cv2) + dv2),
+        v1 + h6 * (a1 + 2.0 * (b1 + c1) + d1),
+        v2 + h6 * (a2 + 2.0 * (b2 + c2) + d2),
+    )
+
+
+def plant_substep(
+    arm: ArmArgs,
+    fr: FrictionArgs,
+    dist: DisturbanceArgs,
+    held: bool,
+    sine: bool,
+    q1: float,
+    q2: float,
+    v1: float,
+    v2: float,
+    tau1: float,
+    tau2: float,
+    noise1: float,
+    noise2: float,
+    t_ns: int,
+    h_ns: int,
+) -> tuple[float, float, float, float]:
+    """One sub-step ``[t_ns, t_ns + h_ns]``: disturbance (Eq. 4) + :func:`rk4_step`.
+
+    ``held``/``sine``: whether the step + noise / the sinusoid are non-zero; ``noise`` is
+    the standard normal pair of the noise cell containing ``t_ns``.
+    """
+    h = h_ns * 1e-9
+    u1, u2 = tau1, tau2
+    if held:
+        t = t_ns * 1e-9
+        u1 += held_torque(t, dist[8], dist[6], dist[9], noise1)
+        u2 += held_torque(t, dist[8], dist[7], dist[10], noise2)
+    s0a = s0b = sma = smb = s1a = s1b = 0.0
+    if sine:
+        t0 = t_ns * 1e-9
+        tm = t0 + 0.5 * h
+        te = t0 + h
+        s0a = sine_torque(dist[0], dist[2], dist[4], t0)
+        s0b = sine_torque(dist[1], dist[3], dist[5], t0)
+        sma = sine_torque(dist[0], dist[2], dist[4], tm)
+        smb = sine_torque(dist[1], dist[3], dist[5], tm)
+        s1a = sine_torque(dist[0], dist[2], dist[4], te)
+        s1b = sine_torque(dist[1], dist[3], dist[5], te)
+    return rk4_step(arm, fr, q1, q2, v1, v2, u1, u2, s0a, s0b, sma, smb, s1a, s1b, h)
 
 
 @dataclass(frozen=True)
@@ -77,12 +223,19 @@ class FrictionParams:
 
     def torque(self, joint: int, v: float) -> float:
         """Friction torque of ``joint`` (0 or 1) at joint speed ``v``; opposes motion."""
-        fc = self.coulomb[joint]
-        fs = self.stribeck[joint]
-        if fs > 0.0:
-            x = v / self.stribeck_velocity[joint]
-            fc += fs * math.exp(-x * x)
-        return fc * math.tanh(v / self.smoothing_velocity) + self.viscous[joint] * v
+        return friction_torque(
+            self.coulomb[joint],
+            self.viscous[joint],
+            self.stribeck[joint],
+            self.stribeck_velocity[joint],
+            self.smoothing_velocity,
+            v,
+        )
+
+    def args(self) -> FrictionArgs:
+        """The friction argument of :func:`rk4_step`."""
+        (c1, c2), (v1, v2), (s1, s2) = self.coulomb, self.viscous, self.stribeck
+        return c1, c2, v1, v2, s1, s2, *self.stribeck_velocity, self.smoothing_velocity
 
 
 @dataclass(frozen=True)
@@ -129,6 +282,25 @@ class DisturbanceParams:
         """True if the noise is non-zero."""
         return self.noise_std != (0.0, 0.0)
 
+    @property
+    def has_held(self) -> bool:
+        """True if the step or the noise is non-zero (held over each sub-step)."""
+        return self.has_noise or self.step_amplitude != (0.0, 0.0)
+
+    def args(self) -> DisturbanceArgs:
+        """The disturbance argument of :func:`plant_substep` (omega = 2 pi frequency)."""
+        w1 = 2.0 * math.pi * self.sine_frequency[0]
+        w2 = 2.0 * math.pi * self.sine_frequency[1]
+        return (
+            *self.sine_amplitude,
+            w1,
+            w2,
+            *self.sine_phase,
+            *self.step_amplitude,
+            self.step_time,
+            *self.noise_std,
+        )
+
 
 class NoiseSequence:
     """Standard normal pairs ``n(k)``, a pure function of ``(seed, k)`` (cached by chunk)."""
@@ -138,16 +310,24 @@ class NoiseSequence:
     def __init__(self, seed: int) -> None:
         self.seed = seed
         self._chunk_index = -1
+        self._draws = np.zeros((2, self.CHUNK))
         self._a: list[float] = []
         self._b: list[float] = []
+
+    def chunk(self, c: int) -> NDArray[np.float64]:
+        """Pairs of cells ``c CHUNK`` to ``(c + 1) CHUNK - 1`` as a (2, CHUNK) array."""
+        if c != self._chunk_index:
+            draws = np.random.default_rng([self.seed, c]).standard_normal((2, self.CHUNK))
+            self._draws = draws
+            self._a, self._b = draws[0].tolist(), draws[1].tolist()
+            self._chunk_index = c
+        return self._draws
 
     def value(self, k: int) -> Pair:
         """The pair for grid cell ``k`` >= 0."""
         c, r = divmod(k, self.CHUNK)
         if c != self._chunk_index:
-            draws = np.random.default_rng([self.seed, c]).standard_normal((2, self.CHUNK))
-            self._a, self._b = draws[0].tolist(), draws[1].tolist()
-            self._chunk_index = c
+            self.chunk(c)
         return self._a[r], self._b[r]
 
 
@@ -172,19 +352,14 @@ class Plant:
     def __init__(self, params: PlantParams, q0: Sequence[float], qd0: Sequence[float]) -> None:
         self.params = params
         self._arm = params.arm
-        fr = params.friction
-        self._fc = fr.coulomb
-        self._fv = fr.viscous
-        self._fs = fr.stribeck
-        self._vs = fr.stribeck_velocity
-        self._veps = fr.smoothing_velocity
-        self._stribeck = fr.stribeck != (0.0, 0.0)
-        self._friction = self._stribeck or fr.coulomb != (0.0, 0.0) or fr.viscous != (0.0, 0.0)
         d = params.disturbance
         self._dist = d
         self._noise = NoiseSequence(d.seed) if d.has_noise else None
-        self._held = d.has_noise or d.step_amplitude != (0.0, 0.0)
-        self._w = (2.0 * math.pi * d.sine_frequency[0], 2.0 * math.pi * d.sine_frequency[1])
+        self._held = d.has_held
+        self._sine = d.has_sine
+        self.arm_args = scalar_args(params.arm)
+        self.friction_args = params.friction.args()
+        self.disturbance_args = d.args()
         self.reset(q0, qd0)
 
     def reset(self, q0: Sequence[float], qd0: Sequence[float]) -> None:
@@ -208,40 +383,34 @@ class Plant:
 
     def friction(self, v1: float, v2: float) -> Pair:
         """Friction torques at joint speeds ``(v1, v2)``."""
-        if not self._friction:
-            return 0.0, 0.0
-        fc1, fc2 = self._fc
-        if self._stribeck:
-            x1 = v1 / self._vs[0]
-            x2 = v2 / self._vs[1]
-            fc1 += self._fs[0] * math.exp(-x1 * x1)
-            fc2 += self._fs[1] * math.exp(-x2 * x2)
-        e = self._veps
+        fc1, fc2, fv1, fv2, fs1, fs2, vs1, vs2, ve = self.friction_args
         return (
-            fc1 * math.tanh(v1 / e) + self._fv[0] * v1,
-            fc2 * math.tanh(v2 / e) + self._fv[1] * v2,
+            friction_torque(fc1, fv1, fs1, vs1, ve, v1),
+            friction_torque(fc2, fv2, fs2, vs2, ve, v2),
         )
+
+    @property
+    def noise_sequence(self) -> NoiseSequence | None:
+        """The seeded noise cells (None without noise)."""
+        return self._noise
+
+    def noise(self, t_ns: int) -> Pair:
+        """Standard normal pair of the noise cell containing ``t_ns`` (0, 0 without noise)."""
+        if self._noise is None:
+            return 0.0, 0.0
+        return self._noise.value(t_ns // self._dist.noise_period_ns)
 
     def held_disturbance(self, t_ns: int) -> Pair:
         """Step + noise part of ``d`` for the sub-step starting at ``t_ns`` (held over it)."""
-        d = self._dist
-        d1 = d2 = 0.0
-        if t_ns * 1e-9 >= d.step_time:
-            d1, d2 = d.step_amplitude
-        if self._noise is not None:
-            n1, n2 = self._noise.value(t_ns // d.noise_period_ns)
-            d1 += d.noise_std[0] * n1
-            d2 += d.noise_std[1] * n2
-        return d1, d2
+        n1, n2 = self.noise(t_ns)
+        a = self.disturbance_args
+        t = t_ns * 1e-9
+        return held_torque(t, a[8], a[6], a[9], n1), held_torque(t, a[8], a[7], a[10], n2)
 
     def sine_disturbance(self, t: float) -> Pair:
         """Sinusoidal part of ``d`` at time ``t`` (s)."""
-        d = self._dist
-        a1, a2 = d.sine_amplitude
-        return (
-            a1 * math.sin(self._w[0] * t + d.sine_phase[0]),
-            a2 * math.sin(self._w[1] * t + d.sine_phase[1]),
-        )
+        a = self.disturbance_args
+        return sine_torque(a[0], a[2], a[4], t), sine_torque(a[1], a[3], a[5], t)
 
     def disturbance(self, t_ns: int) -> Pair:
         """Total disturbance torque at the start of the sub-step at ``t_ns``."""
@@ -251,44 +420,21 @@ class Plant:
 
     def step(self, tau1: float, tau2: float, t_ns: int, h_ns: int) -> None:
         """Advance by ``h_ns`` from time ``t_ns`` with motor torques ``tau`` held (RK4)."""
-        h = h_ns * 1e-9
-        u1, u2 = tau1, tau2
-        if self._held:
-            e1, e2 = self.held_disturbance(t_ns)
-            u1 += e1
-            u2 += e2
-        arm = self._arm
-        fric = self.friction
-        sine = self._dist.has_sine
-        q1, q2, v1, v2 = self.q1, self.q2, self.v1, self.v2
-        if sine:
-            t0 = t_ns * 1e-9
-            s0 = self.sine_disturbance(t0)
-            sm = self.sine_disturbance(t0 + 0.5 * h)
-            s1 = self.sine_disturbance(t0 + h)
-        else:
-            s0 = sm = s1 = (0.0, 0.0)
-        # k1
-        f1, f2 = fric(v1, v2)
-        a1, a2 = forward_dynamics_terms(arm, q1, q2, v1, v2, u1 + s0[0] - f1, u2 + s0[1] - f2)
-        hh = 0.5 * h
-        # k2
-        bq1, bq2 = q1 + hh * v1, q2 + hh * v2
-        bv1, bv2 = v1 + hh * a1, v2 + hh * a2
-        f1, f2 = fric(bv1, bv2)
-        b1, b2 = forward_dynamics_terms(arm, bq1, bq2, bv1, bv2, u1 + sm[0] - f1, u2 + sm[1] - f2)
-        # k3
-        cq1, cq2 = q1 + hh * bv1, q2 + hh * bv2
-        cv1, cv2 = v1 + hh * b1, v2 + hh * b2
-        f1, f2 = fric(cv1, cv2)
-        c1, c2 = forward_dynamics_terms(arm, cq1, cq2, cv1, cv2, u1 + sm[0] - f1, u2 + sm[1] - f2)
-        # k4
-        dq1, dq2 = q1 + h * cv1, q2 + h * cv2
-        dv1, dv2 = v1 + h * c1, v2 + h * c2
-        f1, f2 = fric(dv1, dv2)
-        d1, d2 = forward_dynamics_terms(arm, dq1, dq2, dv1, dv2, u1 + s1[0] - f1, u2 + s1[1] - f2)
-        h6 = h / 6.0
-        self.q1 = q1 + h6 * (v1 + 2.0 * (bv1 + cv1) + dv1)
-        self.q2 = q2 + h6 * (v2 + 2.0 * (bv2 + cv2) + dv2)
-        self.v1 = v1 + h6 * (a1 + 2.0 * (b1 + c1) + d1)
-        self.v2 = v2 + h6 * (a2 + 2.0 * (b2 + c2) + d2)
+        n1, n2 = self.noise(t_ns) if self._held else (0.0, 0.0)
+        self.q1, self.q2, self.v1, self.v2 = plant_substep(
+            self.arm_args,
+            self.friction_args,
+            self.disturbance_args,
+            self._held,
+            self._sine,
+            self.q1,
+            self.q2,
+            self.v1,
+            self.v2,
+            tau1,
+            tau2,
+            n1,
+            n2,
+            t_ns,
+            h_ns,
+        )

@@ -43,6 +43,21 @@ def _expm2(a00: float, a01: float, a10: float, a11: float, t: float) -> tuple[fl
     )
 
 
+def lowpass_step(
+    a00: float,
+    a01: float,
+    a10: float,
+    a11: float,
+    b0: float,
+    b1: float,
+    x0: float,
+    x1: float,
+    u: float,
+) -> tuple[float, float]:
+    """One period of ``x[k+1] = Ad x[k] + Bd u[k]`` (``Ad``, ``Bd`` row-major); new state."""
+    return a00 * x0 + a01 * x1 + b0 * u, a10 * x0 + a11 * x1 + b1 * u
+
+
 class SecondOrderLowPass:
     """``H(s) = w0^2 / (s^2 + 2 zeta w0 s + w0^2)``, discretised exactly with a ZOH.
 
@@ -92,11 +107,16 @@ class SecondOrderLowPass:
         self.x0 = float(value)
         self.x1 = 0.0
 
+    @property
+    def coefficients(self) -> tuple[float, float, float, float, float, float]:
+        """``(a00, a01, a10, a11, b0, b1)``, the leading arguments of :func:`lowpass_step`."""
+        return self._a00, self._a01, self._a10, self._a11, self._b0, self._b1
+
     def update(self, u: float) -> float:
         """Advance one period with input ``u`` held; return the new output ``y[k+1]``."""
-        x0, x1 = self.x0, self.x1
-        self.x0 = self._a00 * x0 + self._a01 * x1 + self._b0 * u
-        self.x1 = self._a10 * x0 + self._a11 * x1 + self._b1 * u
+        self.x0, self.x1 = lowpass_step(
+            self._a00, self._a01, self._a10, self._a11, self._b0, self._b1, self.x0, self.x1, u
+        )
         return self.x0
 
     def step_response(self, t: float) -> float:
@@ -175,11 +195,15 @@ class JointSensor:
         self._vel_filter = SecondOrderLowPass(params.filter_zeta, params.filter_omega0, period)
         self._pos_filter = SecondOrderLowPass(params.filter_zeta, params.filter_omega0, period)
         self._history: deque[float] = deque()
+        self._quantise = params.quantise
+        self._window_time = params.velocity_window * period
+        self._vel_update = self._vel_filter.update if params.filter_velocity else None
+        self._pos_update = self._pos_filter.update if params.filter_position else None
         self.q = 0.0
         self.qd = 0.0
 
     def _measure(self, q_true: float) -> float:
-        return quantise(q_true, self.step) if self.params.quantise else q_true
+        return quantise(q_true, self.step) if self._quantise else q_true
 
     def reset(self, q_true: float, qd_true: float) -> tuple[float, float]:
         """Start at rest in the filters' sense at the true state; return the first sample."""
@@ -195,13 +219,13 @@ class JointSensor:
 
     def sample(self, q_true: float) -> tuple[float, float]:
         """Take the next sample of the true angle; return the measured ``(q, qd)``."""
-        p = self.params
-        qm = self._measure(q_true)
+        qm = quantise(q_true, self.step) if self._quantise else q_true
         hist = self._history
         oldest = hist.popleft()  # the angle n samples ago
         hist.append(qm)
-        v = (qm - oldest) / (p.velocity_window * self.period)
-        qd = self._vel_filter.update(v) if p.filter_velocity else v
-        q = self._pos_filter.update(qm) if p.filter_position else qm
+        v = (qm - oldest) / self._window_time
+        vel, pos = self._vel_update, self._pos_update
+        qd = v if vel is None else vel(v)
+        q = qm if pos is None else pos(qm)
         self.q, self.qd = q, qd
         return q, qd
