@@ -9,14 +9,27 @@ sample of the true angles. A sample at ``t = 0`` exists right after construction
 Commands take effect from the simulator's current time ``t_ns``. The watchdog sets both
 current set-points to zero once no command has arrived for ``command_timeout`` seconds of
 simulated time, as a real drive's watchdog would.
+
+Two implementations of the sub-step loop compute the same numbers: the Python one
+(``SimConfig(fast=False)``) and, by default, :func:`arm2dof_sim._fast.advance_substeps`
+(numba, compiled from the same functions), one call per ``advance_to`` (per 64 sensor
+samples at most); the sensors stay in Python and sample the true states the kernel records
+at each sample time, which is the same order of events. Without numba the Python path is
+used, with one warning; the environment variable ``ARM2DOF_SIM_FAST=0`` forces it for every
+simulator of the process.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from types import ModuleType
 from typing import NamedTuple
+
+import numpy as np
 
 from arm2dof_sim.actuator import Drive, DriveParams
 from arm2dof_sim.plant import Pair, Plant, PlantParams
@@ -57,6 +70,7 @@ class SimConfig:
 
     ``substep_ns`` must divide ``sensor_period_ns``, each drive's current-loop period and
     (with noise) the disturbance's noise period. ``command_timeout`` in s (``inf`` = off).
+    ``fast``: use the numba kernel when numba imports (same numbers; False = pure Python).
     """
 
     plant: PlantParams = field(default_factory=PlantParams)
@@ -69,6 +83,7 @@ class SimConfig:
     q0: Pair = (0.0, 0.0)
     qd0: Pair = (0.0, 0.0)
     command_timeout: float = 0.1
+    fast: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "q0", _pair("q0", self.q0))
@@ -90,6 +105,36 @@ class SimConfig:
             raise SimError(f"command_timeout must be > 0, got {self.command_timeout!r}")
 
 
+#: Sensor samples per kernel call at most (the size of its output buffer).
+_ROWS = 64
+_kernel: ModuleType | None = None
+_kernel_loaded = False
+#: Seconds the first fast Simulator spent compiling or loading the kernel (None: not yet).
+kernel_load_seconds: float | None = None
+
+
+def fast_kernel() -> ModuleType | None:
+    """The compiled kernel module (:mod:`arm2dof_sim._fast`), or None without numba.
+
+    The first call imports numba and compiles the kernel or loads it from numba's cache.
+    """
+    global _kernel, _kernel_loaded, kernel_load_seconds
+    if not _kernel_loaded:
+        _kernel_loaded = True
+        try:
+            from arm2dof_sim import _fast
+        except ImportError as exc:
+            warnings.warn(
+                f"numba is not available ({exc}); the simulator uses its Python path",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+        else:
+            kernel_load_seconds = _fast.warm_up()
+            _kernel = _fast
+    return _kernel
+
+
 class Simulator:
     """The simulated rig; see the module docstring for the order of events."""
 
@@ -107,7 +152,21 @@ class Simulator:
         )
         timeout = config.command_timeout
         self._timeout_ns = math.inf if math.isinf(timeout) else round(timeout * 1e9)
+        use_kernel = config.fast and os.environ.get("ARM2DOF_SIM_FAST", "1") != "0"
+        self._kernel = fast_kernel() if use_kernel else None
+        if self._kernel is not None:
+            self._c, self._k = self._kernel.constants(
+                self.plant, self.drives, config.substep_ns, config.sensor_period_ns
+            )
+            self._x = np.zeros(self._kernel.N_STATE)
+            self._rows = np.zeros((_ROWS, 4))
+            self._no_noise = np.zeros((2, 1))
         self.reset()
+
+    @property
+    def fast(self) -> bool:
+        """True if the numba kernel runs the sub-steps."""
+        return self._kernel is not None
 
     @property
     def t_ns(self) -> int:
@@ -183,6 +242,9 @@ class Simulator:
             raise SimError(
                 f"advance_to({t_ns}): must be >= now ({self._t_ns}) and a multiple of {h} ns"
             )
+        if self._kernel is not None:
+            self._advance_fast(t_ns)
+            return
         t = self._t_ns
         plant = self.plant
         d1, d2 = self.drives
@@ -205,13 +267,53 @@ class Simulator:
             t += h
             if t % ts == 0:
                 self._t_ns = t
-                self._take_sample()
+                self._take_sample(plant.q1, plant.q2, plant.v1, plant.v2)
         self._t_ns = t
 
-    def _take_sample(self) -> None:
-        p = self.plant
-        s1 = self.sensors[0].sample(p.q1)
-        s2 = self.sensors[1].sample(p.q2)
+    def _advance_fast(self, t_ns: int) -> None:
+        """:meth:`advance_to` by the kernel: one call per up to ``_ROWS`` sensor samples."""
         t = self._t_ns
-        self._sample = Sample(t, (s1[0], s2[0]), (s1[1], s2[1]))
-        self._true_sample = Sample(t, (p.q1, p.q2), (p.v1, p.v2))
+        if t >= t_ns:
+            return
+        kernel = self._kernel
+        assert kernel is not None
+        cfg = self.config
+        ts = cfg.sensor_period_ns
+        x, c, k, out = self._x, self._c, self._k, self._rows
+        kernel.pack_state(self.plant, self.drives, x, k)
+        if self._tripped:
+            k[kernel.K_TRIP] = -1
+        else:
+            # The watchdog trips at the first sub-step starting at or after the deadline.
+            h = cfg.substep_ns
+            deadline = self._last_cmd_ns + self._timeout_ns
+            k[kernel.K_TRIP] = -1 if math.isinf(deadline) else -(-int(deadline) // h) * h
+        k[kernel.K_TRIPPED] = 0
+        noise_seq = self.plant.noise_sequence
+        noise, cell0 = self._no_noise, 0
+        run = kernel.advance_substeps
+        while t < t_ns:
+            end = min(t_ns, (t // ts + _ROWS) * ts)
+            if noise_seq is not None:
+                span = cfg.plant.disturbance.noise_period_ns * noise_seq.CHUNK
+                chunk = t // span
+                noise, cell0 = noise_seq.chunk(chunk), chunk * noise_seq.CHUNK
+                end = min(end, (chunk + 1) * span)
+            rows = run(c, k, x, t, end, noise, cell0, out)
+            stamp = (t // ts) * ts
+            for q1, q2, v1, v2 in out[:rows].tolist():
+                stamp += ts
+                self._t_ns = stamp
+                self._take_sample(q1, q2, v1, v2)
+            t = end
+        self._t_ns = t
+        if k[kernel.K_TRIPPED]:
+            self._tripped = True
+        kernel.unpack_state(self.plant, self.drives, x, k)
+
+    def _take_sample(self, q1: float, q2: float, v1: float, v2: float) -> None:
+        m1, d1 = self.sensors[0].sample(q1)
+        m2, d2 = self.sensors[1].sample(q2)
+        t = self._t_ns
+        self._sample = Sample(t, (m1, m2), (d1, d2))
+        self._true_sample = Sample(t, (q1, q2), (v1, v2))
