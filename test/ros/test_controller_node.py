@@ -7,12 +7,13 @@ so the node adds nothing but transport: name matching, time base, rejects, switc
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from rosproc import Nodes, Probe
+from rosproc import Nodes, Probe, RosProcess
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -329,3 +330,18 @@ def test_presets_and_scenario_file_load(nodes: Nodes, probe: Probe) -> None:
     assert got[:3] == ["hnismc", [800.0, 800.0], [50.0, 50.0]]
     assert got[3] == pytest.approx([0.181, 0.181], rel=1e-12)
     assert all(math.isinf(x) for x in got[4])
+
+
+def test_installed_console_script_runs(nodes: Nodes) -> None:
+    # `pip install .` puts controller_node next to the interpreter (PYTHONPATH points the
+    # script at this source tree, so it runs the code under test).
+    script = Path(sys.executable).parent / "controller_node"
+    if not script.is_file():
+        pytest.skip("controller_node is not installed in this interpreter's bin/")
+    proc = RosProcess([str(script), "--ros-args", "-p", "controller:=pd"], nodes.env,
+                      nodes.log_dir, "script")  # fmt: skip
+    try:
+        assert proc.wait(timeout=20.0) == 2
+        assert "arm2dof_controller: bad parameters: controller: 'pd'" in proc.output()
+    finally:
+        proc.stop()

@@ -137,3 +137,22 @@ def test_realtime_closed_loop_converges(nodes: Nodes, probe: Probe, preset: str)
     # delay and timer jitter (more on a loaded machine); 20 mrad still shows convergence
     # from the 100 mrad start.
     assert max(late) < 2e-2, f"max |e| {max(late):.4f} rad over the last 0.5 s"
+
+
+def test_namespace_and_remaps_move_every_topic(nodes: Nodes, probe: Probe) -> None:
+    # Both nodes in /rig2, joint states remapped to /rig2/sensors/joints: lockstep still
+    # closes the loop (0 timeouts) and the outputs appear under the namespace.
+    cmd = probe.collect(JointState, "/rig2/arm2dof_controller/command", depth=5000)
+    js = probe.collect(JointState, "/rig2/sensors/joints", depth=5000)
+    ns = ("-r", "__ns:=/rig2", "-r", "joint_states:=sensors/joints")
+    nodes.controller(*ns, "-p", "rate_hz:=0.0", "-p", "use_sim_time:=true")
+    assert probe.wait_matched(["/rig2/arm2dof_controller/command"], 20.0)
+    sim = nodes.sim(
+        *ns, "-p", "mode:=lockstep", "-p", "duration:=0.1", "-p", "start_subscribers:=2",
+    )  # fmt: skip
+    probe.spin_until(lambda: sim.poll() is not None, 60.0)
+    assert sim.poll() == 0, sim.output()
+    assert " 0 timeouts" in sim.output(), sim.output()
+    assert probe.spin_until(lambda: len(cmd) >= 81 and len(js) >= 81, 10.0)
+    assert [stamp(m) for m in cmd] == [stamp(m) for m in js]
+    assert probe.node.count_publishers("/joint_states") == 0
