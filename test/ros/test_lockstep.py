@@ -86,7 +86,8 @@ def assert_equal_to_engine(s: Streams, r: RunResult) -> None:
     np.testing.assert_allclose(Streams.arr(s.ref, "position"), r.q_d, rtol=0, atol=1e-9)
 
 
-@pytest.mark.parametrize("preset", ["smc", "nismc_a", "hnismc_a"])
+# smc and reading (b) are compared with the engine in the convergence test below.
+@pytest.mark.parametrize("preset", ["nismc_a", "hnismc_a"])
 def test_lockstep_equals_the_offline_engine(nodes: Nodes, probe: Probe, preset: str) -> None:
     s = run_lockstep(nodes, probe, preset, 0.5)  # torque via /effort_controller/commands
     assert_equal_to_engine(s, run(default_scenario(*PRESETS[preset], duration=0.5)))
