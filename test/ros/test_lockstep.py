@@ -14,11 +14,14 @@ import numpy as np
 import pytest
 from rosproc import Nodes, Probe
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 from arm2dof_sim.engine import RunResult, default_scenario, run
+from arm2dof_sim.sim_node import DRIVE_LABELS
 
 pytestmark = pytest.mark.ros
 
+DRIVE_T = DRIVE_LABELS.index("t")
 CONFIG = Path(__file__).resolve().parents[2] / "config"
 SCENARIO = str(CONFIG / "sim_default.yaml")
 PRESETS = {"smc": ("smc", "a"), "nismc_a": ("nismc", "a"), "hnismc_a": ("hnismc", "a"),
@@ -157,3 +160,18 @@ def test_namespace_and_remaps_move_every_topic(nodes: Nodes, probe: Probe) -> No
     assert probe.spin_until(lambda: len(cmd) >= 81 and len(js) >= 81, 10.0)
     assert [stamp(m) for m in cmd] == [stamp(m) for m in js]
     assert probe.node.count_publishers("/joint_states") == 0
+
+
+def test_lockstep_with_current_commands_closes_the_loop(nodes: Nodes, probe: Probe) -> None:
+    # command_input current: the stamped command synchronises, the value is the matching
+    # /arm2dof_controller/current_commands message (not the engine's torque path).
+    cur = probe.collect(Float64MultiArray, "/arm2dof_controller/current_commands", depth=5000)
+    drive = probe.collect(Float64MultiArray, "/arm2dof_sim/drive_state", depth=5000)
+    s = run_lockstep(nodes, probe, "smc", 0.25, "-p", "command_input:=current")
+    n = round(0.25 * 800) + 1
+    assert probe.spin_until(lambda: len(cur) >= n and len(drive) >= n // 2, 10.0)
+    assert len(cur) == len(s.cmd) == n
+    # drive_state of tick j (sim time t = j * 1.25 ms) holds the current for sample j.
+    for d in drive:
+        j = round(d.data[DRIVE_T] / 1.25e-3)
+        assert list(d.data[:2]) == pytest.approx(list(cur[j].data), abs=1e-12)
