@@ -170,11 +170,11 @@ def test_launch_file_compiles() -> None:
 
 
 def test_launch_file_describes_sim_controller_and_recorder() -> None:
-    pytest.importorskip("launch.actions")  # (the repo's launch/ dir is a namespace package)
+    # (importorskip on launch.actions: the repo's launch/ dir is a namespace package "launch")
+    actions = pytest.importorskip("launch.actions")
     pytest.importorskip("launch_ros")
-    from launch.actions import DeclareLaunchArgument, OpaqueFunction
-
-    from launch import LaunchContext
+    LaunchContext = importlib.import_module("launch").LaunchContext
+    DeclareLaunchArgument, OpaqueFunction = actions.DeclareLaunchArgument, actions.OpaqueFunction
 
     spec = importlib.util.spec_from_file_location("sim_launch", LAUNCH)
     assert spec is not None and spec.loader is not None
