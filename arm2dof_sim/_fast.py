@@ -39,15 +39,16 @@ _SOURCES = tuple(
 )
 
 
-def _sources_digest() -> str:
+def sources_digest(paths: tuple[str, ...] = _SOURCES) -> str:
+    """SHA-256 over the bytes of ``paths`` (default: every kernel source), in order."""
     h = hashlib.sha256()
-    for path in _SOURCES:
+    for path in paths:
         with open(path, "rb") as f:
             h.update(f.read())
     return h.hexdigest()
 
 
-_DIGEST = _sources_digest()
+_DIGEST = sources_digest()
 
 
 def _install_locator() -> bool:
