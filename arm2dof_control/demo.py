@@ -225,6 +225,8 @@ def _ros_run(
             "arm2dof_control.controller_node",
             "--ros-args",
             "--params-file",
+            str(sim_cfg),  # the scenario's controller section (nominal model, reference)
+            "--params-file",
             str(preset),
             "-p",
             f"rate_hz:={0.0 if lockstep else 800.0}",
