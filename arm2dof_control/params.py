@@ -781,6 +781,11 @@ def _sim_specs() -> tuple[ParamSpec, ...]:
             "Hz",
             **pos,
         ),
+        boolean(
+            "fast",
+            sim.fast,
+            "numba kernel for the plant sub-steps (same numbers; false = pure Python)",
+        ),
         integer(
             "substep_ns",
             sim.substep_ns,
@@ -1153,6 +1158,7 @@ def sim_config(values: Mapping[str, object]) -> SimNodeConfig:
             q0=_pair(v, "initial.q"),
             qd0=_pair(v, "initial.qd"),
             command_timeout=_f(v, "command_timeout"),
+            fast=_b(v, "fast"),
         ),
     )
     joints = v["joints"]
@@ -1195,6 +1201,7 @@ def sim_values(cfg: SimNodeConfig) -> dict[str, Value]:
         "sensor_rate_hz": 1e9 / sim.sensor_period_ns,
         "control_rate_hz": 1e9 / cfg.control_period_ns,
         "substep_ns": sim.substep_ns,
+        "fast": sim.fast,
         "command_timeout": float(sim.command_timeout),
         "duration": cfg.duration,
         "seed": dist.seed,
