@@ -137,16 +137,23 @@ def main(argv: list[str] | None = None) -> int:
     """Run the benchmark; write bench/results/lockstep.json."""
     ap = common.parser(__doc__.splitlines()[0])
     ap.add_argument("--domain", type=int, default=None, help="first ROS domain id to use")
+    ap.add_argument(
+        "--executor",
+        default="events",
+        choices=("single", "events"),
+        help="executor of both nodes and of the ping-pong (default: the nodes' default)",
+    )
     args = ap.parse_args(argv)
     base = common.domain_base(BENCH, args.quick, args.domain)
     duration = 1.0 if args.quick else 10.0
     n_ticks = round(duration * 1e9) // PERIOD_NS + 1
     timeout = 60.0 if args.quick else 180.0
-    reps = 1 if args.quick else 2
-    plan = [("single", "real", base), ("single", "bare", base + 1)]
-    plan.append(("single", "bare_minimal", base + 2))
+    reps = 1 if args.quick else 3
+    ex = args.executor
+    other = "single" if ex == "events" else "events"
+    plan = [(ex, "real", base), (ex, "bare", base + 1), (ex, "bare_minimal", base + 2)]
     if not args.quick:
-        plan += [("events", "real", base + 3), ("events", "bare", base + 4)]
+        plan += [(other, "real", base + 3), (other, "bare", base + 4)]
     runs: dict[str, list[LockstepRun]] = {}
     with common.temp_dir("bench_lockstep_") as tmp:
         # Interleaved repetitions (A B C A B C ...): slow drifts of the machine's load hit
@@ -157,8 +164,8 @@ def main(argv: list[str] | None = None) -> int:
                 drv, resp = argvs(kind, executor, duration, n_ticks, timeout)
                 r = run_pair(f"{name}_{rep}", domain, drv, resp, n_ticks, timeout, tmp)
                 runs.setdefault(name, []).append(r)
-    real, bare = best(runs["real_single"]), best(runs["bare_single"])
-    mini = best(runs["bare_minimal_single"])
+    real, bare = best(runs[f"real_{ex}"]), best(runs[f"bare_{ex}"])
+    mini = best(runs[f"bare_minimal_{ex}"])
 
     def us_per_step(r: LockstepRun, who: str) -> float:
         return r.cpu[who] * 1e6
@@ -170,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
             "steps/s",
             bare.steps_per_s,
             common.goal("ratio >= 0.8"),
-            note="baseline: bare ping-pong, same topics and types; SingleThreadedExecutor",
+            note=f"baseline: bare ping-pong, same topics, types and executor ({ex})",
         ),
         common.Figure(
             "lockstep real-time factor",
@@ -207,29 +214,30 @@ def main(argv: list[str] | None = None) -> int:
             note="from the sim's / ping's final log line",
         ),
     ]
-    if "real_events" in runs:
-        ev_real, ev_bare = best(runs["real_events"]), best(runs["bare_events"])
+    if f"real_{other}" in runs:
+        o_real, o_bare = best(runs[f"real_{other}"]), best(runs[f"bare_{other}"])
         figures.append(
             common.Figure(
-                "lockstep steps/s, EventsExecutor",
-                ev_real.steps_per_s,
+                f"lockstep steps/s, executor {other}",
+                o_real.steps_per_s,
                 "steps/s",
-                ev_bare.steps_per_s,
+                o_bare.steps_per_s,
                 common.goal("ratio >= 0.8"),
-                note="executor:=events on both nodes; baseline: ping-pong with EventsExecutor",
+                note=f"executor:={other} on both nodes and the ping-pong",
             )
         )
         figures.append(
             common.Figure(
-                "EventsExecutor vs single, real nodes",
-                ev_real.steps_per_s,
-                "steps/s",
+                f"real nodes: {ex} vs {other} executor",
                 real.steps_per_s,
+                "steps/s",
+                o_real.steps_per_s,
             )
         )
     extra = {
         "duration_sim_s": duration,
         "ticks": n_ticks,
+        "executor": ex,
         "repetitions": reps,
         "runs": {k: [vars(r) for r in v] for k, v in runs.items()},
     }

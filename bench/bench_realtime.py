@@ -7,7 +7,9 @@ Real: ``sim_node`` (``mode:=realtime``) and ``controller_node`` as processes. Tw
 - ``event`` (full runs only): sim samples at 800 Hz, controller steps on every sample.
 
 Baseline: ``bench/pingpong.py`` ping (realtime, same rate) + pong (same timer or event
-mode), same topics and types (``--mirror``), no work; same run, its own ROS domain.
+mode), same topics and types (``--mirror``), same executor, no work; same run, its own ROS
+domain. Executor: ``--executor`` (default ``events``, the nodes' default) for both sides;
+full runs repeat the ``timer`` set-up with the other executor.
 ``bench/observer.py`` records receive time and stamp of every ``~/command`` in every run
 alike. Definitions follow
 :func:`arm2dof_control.analysis.metrics.loop_timing`: latency = command receive time minus
@@ -59,10 +61,11 @@ SETUPS = {
 }
 
 
-def argvs(kind: str, setup: str, limit_s: float) -> tuple[list[str], list[str]]:
+def argvs(kind: str, setup: str, executor: str, limit_s: float) -> tuple[list[str], list[str]]:
     """(sim-side argv, controller-side argv) for ``real`` or ``bare``."""
     sensor_hz, ctl_hz = SETUPS[setup]
     if kind == "real":
+        ex = ["-p", f"executor:={executor}"]
         return (
             common.python_argv(
                 "arm2dof_sim.sim_node",
@@ -71,13 +74,18 @@ def argvs(kind: str, setup: str, limit_s: float) -> tuple[list[str], list[str]]:
                 "mode:=realtime",
                 "-p",
                 f"sensor_rate_hz:={sensor_hz}",
+                *ex,
             ),
             common.python_argv(
-                "arm2dof_control.controller_node", "--ros-args", "-p", f"rate_hz:={ctl_hz}"
+                "arm2dof_control.controller_node",
+                "--ros-args",
+                "-p",
+                f"rate_hz:={ctl_hz}",
+                *ex,
             ),
         )
     pp = str(common.BENCH_DIR / "pingpong.py")
-    opts = ["--mirror", "--max-seconds", str(limit_s)]
+    opts = ["--mirror", "--max-seconds", str(limit_s), "--executor", executor]
     return (
         common.python_argv(pp, "ping", "--mode", "realtime", "--rate", str(sensor_hz), *opts),
         common.python_argv(pp, "pong", "--rate", str(ctl_hz), *opts),
@@ -218,29 +226,41 @@ def main(argv: list[str] | None = None) -> int:
     ap = common.parser(__doc__.splitlines()[0])
     ap.add_argument("--domain", type=int, default=None, help="first ROS domain id to use")
     ap.add_argument("--seconds", type=float, default=None, help="measurement window per run")
+    ap.add_argument(
+        "--executor",
+        default="events",
+        choices=("single", "events"),
+        help="executor of both nodes and of the ping-pong (default: the nodes' default)",
+    )
     args = ap.parse_args(argv)
     base = common.domain_base(BENCH, args.quick, args.domain)
     window = args.seconds or (3.0 if args.quick else 30.0)
     settle = 3.0
-    setups = ["timer"] if args.quick else ["timer", "event"]
+    ex = args.executor
+    other = "single" if ex == "events" else "events"
+    setups = [("timer", ex)] if args.quick else [("timer", ex), ("event", ex), ("timer", other)]
     runs: dict[str, RtRun] = {}
     figures: list[common.Figure] = []
     with common.temp_dir("bench_realtime_") as tmp:
-        for k, setup in enumerate(setups):
+        for k, (setup, executor) in enumerate(setups):
+            tag = setup if executor == ex else f"{setup}, {executor}"
             for j, kind in enumerate(("real", "bare")):
-                name = f"{kind}_{setup}"
+                name = f"{kind}_{setup}_{executor}"
                 runs[name] = run_one(
                     name,
                     base + 2 * k + j,
-                    argvs(kind, setup, settle + window + 30.0),
+                    argvs(kind, setup, executor, settle + window + 30.0),
                     settle,
                     window,
                     tmp,
                 )
-            figures += figures_for(setup, runs[f"real_{setup}"], runs[f"bare_{setup}"])
+            figures += figures_for(
+                tag, runs[f"real_{setup}_{executor}"], runs[f"bare_{setup}_{executor}"]
+            )
     extra = {
         "window_s": window,
-        "setups": {s: SETUPS[s] for s in setups},
+        "executor": ex,
+        "setups": {f"{s}_{e}": SETUPS[s] for s, e in setups},
         "runs": {k: vars(v) for k, v in runs.items()},
     }
     common.write_results(BENCH, figures, args.out, quick=args.quick, extra=extra)

@@ -146,6 +146,26 @@ def machine_info() -> dict[str, Any]:
             timeout=10,
             check=True,
         ).stdout.strip()
+    with contextlib.suppress(OSError, subprocess.SubprocessError):
+        dirty = subprocess.run(
+            [
+                "git",
+                "-C",
+                str(REPO),
+                "status",
+                "--porcelain",
+                "--",
+                "arm2dof_control",
+                "arm2dof_sim",
+                "bench",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+        if dirty:
+            commit += " + uncommitted changes"  # the measured tree is not exactly the commit
     load = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3
     return {
         "cpu": cpu,
@@ -299,8 +319,9 @@ def percentile(xs: Sequence[float], p: float) -> float:
 
 #: ROS domain ids reserved for the benchmarks (100-119), one range per bench.
 #: ``--quick`` runs (the CI smoke test) use their own ids, so they can run beside a full run.
-DOMAINS: dict[str, int] = {"lockstep": 100, "realtime": 105, "recorder": 110}
-QUICK_DOMAINS: dict[str, int] = {"lockstep": 112, "realtime": 115, "recorder": 117}
+#: Full runs: lockstep 100-104, realtime 105-110, recorder 111-112; quick: 113-119.
+DOMAINS: dict[str, int] = {"lockstep": 100, "realtime": 105, "recorder": 111}
+QUICK_DOMAINS: dict[str, int] = {"lockstep": 113, "realtime": 116, "recorder": 118}
 
 
 def domain_base(bench: str, quick: bool, override: int | None) -> int:
