@@ -14,7 +14,7 @@ from arm2dof_control.analysis import report
 
 
 @pytest.fixture(scope="module")
-def engine_run(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
+def engine_run(tmp_path_factory: pytest.TempPathFactory):
     engine = pytest.importorskip("arm2dof_sim.engine")
     recording = pytest.importorskip("arm2dof_sim.recording")
     result = engine.run(engine.default_scenario("hnismc", duration=1.0))
