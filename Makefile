@@ -24,6 +24,10 @@ venv: $(BIN)/.deps
 
 $(BIN)/.installed: $(BIN)/.deps $(SRC)
 	$(BIN)/python -m pip install -q --no-deps --no-build-isolation --force-reinstall .
+	@# Compile the numba simulator kernel once (source tree and installed copy) so the first
+	@# sim start does not pay it.
+	$(BIN)/python -c "from arm2dof_sim.simulator import fast_kernel; fast_kernel()"
+	cd / && $(abspath $(BIN))/python -c "from arm2dof_sim.simulator import fast_kernel; fast_kernel()"
 	touch $@
 
 install: $(BIN)/.installed
@@ -49,7 +53,8 @@ bench: install
 lock:
 	rm -rf /tmp/arm2dof-lock && $(PYTHON) -m venv /tmp/arm2dof-lock
 	/tmp/arm2dof-lock/bin/pip install -q -r requirements-dev.txt
-	/tmp/arm2dof-lock/bin/pip freeze > constraints.txt
+	/tmp/arm2dof-lock/bin/pip freeze | grep -v '^arm2dof' > constraints.txt
+	/tmp/arm2dof-lock/bin/pip list --format=freeze | grep -E '^(pip|setuptools|wheel)==' >> constraints.txt
 
 clean:
 	rm -rf build install log .mypy_cache .ruff_cache .pytest_cache *.egg-info
