@@ -51,6 +51,10 @@ class FakeSim:
         outputs = [f"{NODE}/{t}" for t in ("command", "current_commands", "reference", "state")]
         outputs.append("/effort_controller/commands")
         assert ok and self.probe.wait_matched(outputs, timeout), "controller did not come up"
+        # Discovery is asymmetric: our writer may see the controller's reader before that
+        # reader has matched our writer, and a volatile reader drops what came before its
+        # match. Give the other side a moment (a loaded CI machine lags here).
+        self.probe.spin_for(0.5)
 
     def good(self, k: int) -> tuple[int, tuple[float, float], tuple[float, float]]:
         """Sample k: 10 mrad below the reference, at its velocity (small, unsaturated)."""
