@@ -86,6 +86,7 @@ def _start_recorder(nodes: Nodes, out: Path, *params: str) -> RosProcess:
 def _wait_subscribed(probe: Probe, pubs: list[Any], rec: RosProcess, timeout: float = 20) -> None:
     ok = probe.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs), timeout)
     assert ok, f"recorder did not subscribe:\n{rec.output()}"
+    probe.spin_for(0.5)  # let the recorder's readers match our writers too (volatile QoS)
 
 
 def test_records_exactly_what_was_published_and_finalises_on_sigint(

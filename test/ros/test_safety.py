@@ -149,6 +149,7 @@ def test_injected_nan_never_reaches_any_output(nodes: Nodes, probe: Probe) -> No
         lambda: bad_js.get_subscription_count() >= 1 and bad_cmd.get_subscription_count() >= 1,
         20.0,
     )
+    probe.spin_for(0.5)  # the nodes' readers must match our writers too (volatile QoS)
     values = [math.nan, math.inf, -math.inf]
     n_js = n_cmd = 0
     for i in range(60):

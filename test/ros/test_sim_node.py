@@ -104,6 +104,7 @@ def test_bad_commands_are_rejected_and_counted(nodes: Nodes, probe: Probe) -> No
     nodes.sim("-p", "command_timeout:=.inf", "-p", "start_subscribers:=0")
     pub = probe.publisher(Float64MultiArray, "/effort_controller/commands")
     assert probe.spin_until(lambda: pub.get_subscription_count() >= 1 and len(drive) > 0, 15.0)
+    probe.spin_for(0.5)  # the sim's reader must match our writer too (volatile QoS)
     pub.publish(Float64MultiArray(data=[2.0, 1.0]))
     assert probe.spin_until(lambda: drive[-1].data[D["setpoint1"]] != 0.0, 5.0)
     for bad in ([math.nan, 1.0], [1.0, math.inf], [1.0], [1.0, 2.0, 3.0]):
