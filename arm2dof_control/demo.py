@@ -44,7 +44,10 @@ def _preset(law: str, variant: str) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     """The demo's command-line options."""
-    p = argparse.ArgumentParser(prog="arm2dof demo", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(
+        prog="arm2dof demo",
+        description="Run SMC, NISMC and HNISMC in simulation, one bag per law, then a report.",
+    )
     p.add_argument(
         "--mode",
         choices=MODES,

@@ -21,7 +21,12 @@ from typing import Any
 
 def build_parser() -> argparse.ArgumentParser:
     """Options of ``arm2dof param``."""
-    p = argparse.ArgumentParser(prog="arm2dof param", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(
+        prog="arm2dof param",
+        description="List, get, set or load a running node's parameters (no ros2cli needed).",
+        epilog=__doc__.split("\n\n", 1)[1],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument(
         "--timeout",
         type=float,
