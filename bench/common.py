@@ -154,6 +154,7 @@ def machine_info() -> dict[str, Any]:
                 str(REPO),
                 "status",
                 "--porcelain",
+                "--untracked-files=no",
                 "--",
                 "arm2dof_control",
                 "arm2dof_sim",

@@ -46,7 +46,7 @@ def markdown(docs: list[dict[str, Any]]) -> str:
     m = docs[0]["machine"]
     lines = [
         f"Machine: {m['cpu']}, {m['cores']} cores, {m['platform']}; Python {m['python']}, "
-        f"numpy {m['numpy']}; commit {m['commit']}; {m['date']}.",
+        f"numpy {m['numpy']}. Each bench's last row gives its date, commit and load.",
         "",
         "| bench | figure | value | unit | baseline | ratio | goal | met |",
         "|---|---|---|---|---|---|---|---|",
@@ -57,7 +57,7 @@ def markdown(docs: list[dict[str, Any]]) -> str:
         for f in doc["figures"]:
             cells = [
                 tag,
-                f["name"].strip(),
+                f["name"].strip().replace("|", "\\|"),
                 _fmt(f["value"]),
                 f["unit"],
                 _fmt(f["baseline"]),
@@ -67,7 +67,10 @@ def markdown(docs: list[dict[str, Any]]) -> str:
             ]
             lines.append("| " + " | ".join(cells) + " |")
         date = doc["machine"].get("date", "?")
-        lines.append(f"| {tag} | (measured {date}; 1-min load average) | {load} | | | | | |")
+        commit = doc["machine"].get("commit", "?")
+        lines.append(
+            f"| {tag} | (measured {date} at {commit}; 1-min load average) | {load} | | | | | |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -76,6 +79,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = common.parser(__doc__.splitlines()[0])
     ap.add_argument(
         "--only", default="", help="comma-separated bench names (default: all, in order)"
+    )
+    ap.add_argument(
+        "--summary-only", action="store_true", help="only rebuild summary.md from <out>/*.json"
     )
     args = ap.parse_args(argv)
     wanted = [s.strip() for s in args.only.split(",") if s.strip()]
@@ -86,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     docs: list[dict[str, Any]] = []
     out: Path = args.out
     for name, script, full_timeout in BENCHES:
-        if wanted and name not in wanted:
+        if args.summary_only or (wanted and name not in wanted):
             continue
         timeout = max(120.0, full_timeout / 10) if args.quick else full_timeout
         cmd = [sys.executable, str(common.BENCH_DIR / script), "--out", str(out)]
