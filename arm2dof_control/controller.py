@@ -135,6 +135,7 @@ class Controller:
 
     def __init__(self, config: ControllerConfig) -> None:
         self.config = config
+        self._cache_limits()
         self._law: SlidingModeLaw = make_law(config.law)
         self._pending: ControllerConfig | None = None
         self._t_last: float | None = None
@@ -142,6 +143,16 @@ class Controller:
         self._t_switch = 0.0
         self.switch_count = 0
         self.last: ControlStep | None = None
+
+    def _cache_limits(self) -> None:
+        """Per-joint constants of the active config, read on every step."""
+        cfg = self.config
+        self._drives = cfg.drives
+        self._limits = (
+            min(cfg.law.torque_limit[0], cfg.drives[0].max_torque),
+            min(cfg.law.torque_limit[1], cfg.drives[1].max_torque),
+        )
+        self._law_id = LAW_IDS[cfg.law.law]
 
     @property
     def law_name(self) -> str:
@@ -153,6 +164,7 @@ class Controller:
         if self._pending is not None:
             self.config = self._pending
             self._pending = None
+            self._cache_limits()
         self._law = make_law(self.config.law)
         self._t_last = None
         self._offset0 = (0.0, 0.0)
@@ -193,28 +205,22 @@ class Controller:
             ref = self.config.reference.sample(t)
         self._t_last = t
         off = self._offset(t)
-        cfg = self.config
-        tau: list[float] = []
-        sat: list[bool] = []
-        cur: list[float] = []
-        for j in range(2):
-            drive = cfg.drives[j]
-            lim = min(cfg.law.torque_limit[j], drive.max_torque)
-            raw = out.tau_raw[j] + off[j]
-            val = min(max(raw, -lim), lim)
-            tau.append(val)
-            sat.append(val != raw)
-            cur.append(drive.current_for(val))
+        lim1, lim2 = self._limits
+        raw1 = out.tau_raw[0] + off[0]
+        raw2 = out.tau_raw[1] + off[1]
+        val1 = min(max(raw1, -lim1), lim1)
+        val2 = min(max(raw2, -lim2), lim2)
+        d1, d2 = self._drives
         step = ControlStep(
             t,
-            (tau[0], tau[1]),
-            (cur[0], cur[1]),
+            (val1, val2),
+            (d1.current_for(val1), d2.current_for(val2)),
             ref,
             out,
             off,
-            LAW_IDS[cfg.law.law],
+            self._law_id,
             self.switch_count,
-            (sat[0], sat[1]),
+            (val1 != raw1, val2 != raw2),
         )
         self.last = step
         return step
@@ -229,6 +235,7 @@ class Controller:
         law = make_law(new_cfg.law)
         law.initialise(t, old.e, old.ed, old.sigma)
         self.config = new_cfg
+        self._cache_limits()
         ref = new_cfg.reference.sample(t)
         new = law.step(t, q, qd, ref)
         self._law = law
