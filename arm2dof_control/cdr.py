@@ -587,3 +587,123 @@ def exact_size(type_name: str, data: bytes | bytearray | memoryview) -> int:
         return walk(data, 4)
     except struct.error as exc:
         raise CdrError(f"truncated CDR data for {type_name}: {exc}") from exc
+
+
+# --------------------------------------------------------------------------- value spans
+#: One encoded value: (field path, kind, start, end) with byte offsets into the whole
+#: message (encapsulation header included). Kinds: the primitive kinds ``uint8``, ``int32``,
+#: ``uint32``, ``float64``, ``string`` (length word, bytes and NUL), ``count`` (the uint32
+#: element count of the sequence at ``path``) and ``float64[]`` (the packed values of the
+#: sequence at ``path``; ``start == end`` when empty). Sequence elements are ``path[i]``.
+Span = tuple[str, str, int, int]
+_SpanWalk = Callable[[bytes, int, str, list[Span]], int]
+
+
+def _s_fixed(kind: str, size: int) -> _SpanWalk:
+    def s(data: bytes, pos: int, path: str, out: list[Span]) -> int:
+        pos += -(pos - 4) % size
+        if pos + size > len(data):
+            raise CdrError("truncated CDR data")
+        out.append((path, kind, pos, pos + size))
+        return pos + size
+
+    return s
+
+
+def _s_count(data: bytes, pos: int, path: str, out: list[Span]) -> tuple[int, int]:
+    pos += -(pos - 4) % 4
+    (n,) = _U32.unpack_from(data, pos)
+    out.append((path, "count", pos, pos + 4))
+    return n, pos + 4
+
+
+def _s_string(data: bytes, pos: int, path: str, out: list[Span]) -> int:
+    start = pos + -(pos - 4) % 4
+    end = _w_string(data, pos)
+    out.append((path, "string", start, end))
+    return end
+
+
+def _s_float64_seq(data: bytes, pos: int, path: str, out: list[Span]) -> int:
+    n, pos = _s_count(data, pos, path, out)
+    if n:
+        pos += -(pos - 4) % 8
+        if pos + 8 * n > len(data):
+            raise CdrError("truncated CDR float64 sequence")
+    out.append((path, "float64[]", pos, pos + 8 * n))
+    return pos + 8 * n
+
+
+def _s_seq(item: _SpanWalk) -> _SpanWalk:
+    def s(data: bytes, pos: int, path: str, out: list[Span]) -> int:
+        n, pos = _s_count(data, pos, path, out)
+        if n > len(data) - pos:
+            raise CdrError("CDR sequence count exceeds the data")
+        for i in range(n):
+            pos = item(data, pos, f"{path}[{i}]", out)
+        return pos
+
+    return s
+
+
+def _s_struct(fields: tuple[tuple[str, _SpanWalk], ...]) -> _SpanWalk:
+    def s(data: bytes, pos: int, path: str, out: list[Span]) -> int:
+        for name, walk in fields:
+            pos = walk(data, pos, f"{path}.{name}" if path else name, out)
+        return pos
+
+    return s
+
+
+_PRIM_SPAN: dict[str, _SpanWalk] = {
+    "uint8": _s_fixed("uint8", 1),
+    "int32": _s_fixed("int32", 4),
+    "uint32": _s_fixed("uint32", 4),
+    "float64": _s_fixed("float64", 8),
+    "string": _s_string,
+    "float64[]": _s_float64_seq,
+    "string[]": _s_seq(_s_string),
+}
+_SPANNERS: dict[str, _SpanWalk] = {}
+
+
+def _build_span(type_name: str) -> _SpanWalk:
+    if type_name not in _SPANNERS:
+        fields = []
+        for name, kind in _LAYOUT[type_name]:
+            if kind in _PRIM_SPAN:
+                walk = _PRIM_SPAN[kind]
+            elif kind.endswith("[]"):
+                walk = _s_seq(_build_span(kind[:-2]))
+            else:
+                walk = _build_span(kind)
+            fields.append((name, walk))
+        _SPANNERS[type_name] = _s_struct(tuple(fields))
+    return _SPANNERS[type_name]
+
+
+for _t in _LAYOUT:
+    _build_span(_t)
+
+
+def spans(type_name: str, data: bytes | bytearray | memoryview) -> tuple[list[Span], int]:
+    """Where each value of the message at the start of ``data`` is encoded, in .msg order,
+    and the end of its exact encoding (as :func:`exact_size`).
+
+    Bytes in no span are alignment gaps (or trailing padding), which decoding ignores.
+    Checks lengths and string NULs like :func:`exact_size`, not UTF-8: decode with
+    :func:`deserialize` to validate.
+    """
+    walk = _SPANNERS.get(normalize_type_name(type_name))
+    if walk is None:
+        raise CdrError(f"unknown message type {type_name!r}")
+    if not isinstance(data, bytes):
+        data = bytes(data)
+    if len(data) < 4 or data[:2] != b"\x00\x01":
+        raise CdrError("CDR data without a little-endian encapsulation header")
+    out: list[Span] = []
+    try:
+        end = walk(data, 4, "", out)
+    except struct.error as exc:
+        raise CdrError(f"truncated CDR data for {type_name}: {exc}") from exc
+    return out, end

@@ -1,10 +1,14 @@
 """Bag -> per-run arrays: samples, reference, error, torque, law segments, loop timing.
 
 Input is any iterable of records ``(topic, type_name, log_time_ns, publish_time_ns,
-message)`` in log-time order, messages with ROS field names as attributes (what
-:meth:`arm2dof_control.bag.BagReader.messages` yields). :func:`extract_run` turns one such
-stream into a :class:`Run`; :func:`load_run` opens a bag file or a ``ros2 bag record``
-folder with :class:`~arm2dof_control.bag.BagReader` first and decodes only the topics used.
+message)`` in log-time order, messages with ROS field names as attributes or their raw CDR
+bytes (what :meth:`arm2dof_control.bag.BagReader.messages` yields, decoded or ``raw``).
+:func:`extract_run` turns one such stream into a :class:`Run`; :func:`load_run` opens a bag
+file or a ``ros2 bag record`` folder with :class:`~arm2dof_control.bag.BagReader` first and
+streams the raw messages of the topics used. Raw messages are parsed in blocks (see
+:class:`_Sink`): only the stamps and the used values are read, into compact arrays, with
+the result bit for bit that of decoding each message with :func:`cdr.deserialize`
+(including the error for the first message that does not decode).
 
 Time base: ``t = (stamp_ns - t0_ns) * 1e-9`` where ``t0_ns`` is the first joint-state
 stamp of the bag. Matching:
@@ -28,6 +32,7 @@ from __future__ import annotations
 
 import math
 import re
+from array import array
 from collections import Counter
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -37,6 +42,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from arm2dof_control import cdr
 from arm2dof_control.analysis.metrics import LoopTiming, MetricError, loop_timing
 from arm2dof_control.controller import STATE_LABELS
 from arm2dof_control.laws import LAW_IDS, LAW_NAMES
@@ -141,22 +147,163 @@ def law_from_name(text: str) -> str | None:
     return found[-1] if found else None
 
 
-class _JointStates:
-    """Accumulates JointState messages reordered to the analysis joints."""
+#: Raw messages a topic buffers before they are parsed together (bounds the buffer).
+_BLOCK = 4096
+#: ``~/state`` columns the analysis uses (the others are not kept).
+_STATE_FIELDS = frozenset(
+    {"t", "law_id", "switch_count", "e1", "e2", "tau1", "tau2"}
+    | {"tau_raw1", "tau_raw2", "bumpless1", "bumpless2"}
+)
+_STAMP_PATHS = ("header.stamp.sec", "header.stamp.nanosec")
+_Rows = npt.NDArray[np.uint8]
 
-    def __init__(self, joints: tuple[str, str], field_name: str) -> None:
+
+def _column(rows: _Rows, offset: int, dtype: str) -> npt.NDArray[Any]:
+    """The little-endian ``dtype`` value at byte ``offset`` of every row."""
+    size = np.dtype(dtype).itemsize
+    return np.ascontiguousarray(rows[:, offset : offset + size]).view(dtype)[:, 0]
+
+
+def _f64(rows: _Rows, offset: int) -> FloatArray:
+    return np.asarray(_column(rows, offset, "<f8"), dtype=np.float64)
+
+
+def _stamps(rows: _Rows) -> IntArray:
+    """``header.stamp`` of every JointState row in integer ns (sec * 1e9 + nanosec)."""
+    sec = _column(rows, 4, "<i4").astype(np.int64)
+    nsec = _column(rows, 8, "<u4").astype(np.int64)
+    return np.asarray(sec * 1_000_000_000 + nsec, dtype=np.int64)
+
+
+class _Sink:
+    """One topic's messages: decoded ones through ``add``, raw CDR through ``push``.
+
+    Raw messages are buffered and parsed in blocks: a run of messages whose bytes equal a
+    template's everywhere except the stamp, the float64 values and the alignment gaps
+    decodes like the template (same names, sizes and layout; validity depends only on
+    those bytes), so the template is decoded with :func:`cdr.deserialize` and the values
+    of the whole run are read at the template's offsets with numpy. A message that does
+    not match becomes the next template. A template that does not decode is recorded in
+    ``error`` (with its record index) and the topic stops.
+    """
+
+    def __init__(self, type_name: str) -> None:
+        self.type_name = type_name
+        self.error: tuple[int, str] | None = None
+        self._data: list[bytes] = []
+        self._log = array("q")
+        self._pub = array("q")
+        self._seq = array("q")
+        self._size = -1
+        self._cols: IntArray = np.zeros(0, dtype=np.int64)
+        self._want: _Rows = np.zeros(0, dtype=np.uint8)
+
+    def push(self, seq: int, log_ns: int, pub_ns: int, data: bytes) -> None:
+        """Buffer one raw message (record index ``seq``)."""
+        buf = self._data
+        buf.append(data)
+        self._log.append(log_ns)
+        self._pub.append(pub_ns)
+        self._seq.append(seq)
+        if len(buf) >= _BLOCK:
+            self.flush()
+
+    def add(self, log_ns: int, pub_ns: int, msg: Any) -> None:
+        """Take one decoded message (after any buffered raw ones)."""
+        if self._data:
+            self.flush()
+        if self.error is None:
+            self._add(log_ns, pub_ns, msg)
+
+    def flush(self) -> None:
+        """Parse the buffered raw messages."""
+        data, log, pub, seq = self._data, self._log, self._pub, self._seq
+        self._data, self._log, self._pub, self._seq = [], array("q"), array("q"), array("q")
+        logs = np.frombuffer(log, dtype=np.int64) if log else np.zeros(0, np.int64)
+        pubs = np.frombuffer(pub, dtype=np.int64) if pub else np.zeros(0, np.int64)
+        i, k = 0, len(data)
+        window = k
+        while i < k and self.error is None:
+            if self._match(data[i : i + 1]).shape[0] == 0:
+                try:
+                    self._template(data[i])
+                except cdr.CdrError as exc:
+                    self.error = (seq[i], f"cannot decode a {self.type_name} message: {exc}")
+                    break
+                window = 64
+            while i < k:
+                hi = min(k, i + window)
+                rows = self._match(data[i:hi])
+                m = rows.shape[0]
+                self._rows(rows, logs[i : i + m], pubs[i : i + m])
+                i += m
+                if i < hi:
+                    break
+                window = min(4 * window, _BLOCK)
+
+    def _match(self, data: list[bytes]) -> _Rows:
+        """Rows of the longest prefix of ``data`` that matches the template."""
+        size = self._size
+        lens = list(map(len, data))
+        n = len(lens)
+        if lens.count(size) != n:
+            n = next(j for j, x in enumerate(lens) if x != size)
+        rows = np.frombuffer(b"".join(data[:n]), dtype=np.uint8).reshape(n, max(size, 0))
+        bad = np.flatnonzero(np.any(rows[:, self._cols] != self._want, axis=1))
+        return rows[: bad[0]] if bad.size else rows
+
+    def _template(self, data: bytes) -> None:
+        msg = cdr.deserialize(self.type_name, data)
+        spans, _end = cdr.spans(self.type_name, data)
+        fixed = np.zeros(len(data), dtype=np.bool_)
+        fixed[:2] = True  # the encapsulation's representation id
+        floats: dict[str, int] = {}
+        for path, kind, start, end in spans:
+            if kind == "float64[]":
+                floats[path] = start
+            elif path not in _STAMP_PATHS:
+                fixed[start:end] = True
+        self._size = len(data)
+        self._cols = np.flatnonzero(fixed)
+        self._want = np.frombuffer(data, dtype=np.uint8)[self._cols]
+        self._use(msg, floats)
+
+    def _add(self, log_ns: int, pub_ns: int, msg: Any) -> None:
+        raise NotImplementedError
+
+    def _use(self, msg: Any, floats: dict[str, int]) -> None:
+        """Prepare for rows like ``msg`` (its float64[] fields start at ``floats``)."""
+        raise NotImplementedError
+
+    def _rows(self, rows: _Rows, log: IntArray, pub: IntArray) -> None:
+        """Take raw messages that match the current template."""
+        raise NotImplementedError
+
+
+class _JointStates(_Sink):
+    """Accumulates JointState messages reordered to the analysis joints (stamp, two values,
+    and the log/publish times if ``log``/``pub``)."""
+
+    def __init__(
+        self, joints: tuple[str, str], field_name: str, log: bool = True, pub: bool = False
+    ) -> None:
+        super().__init__(JOINT_STATE)
         self.joints = joints
         self.field = field_name
-        self.stamp: list[int] = []
-        self.log: list[int] = []
-        self.pub: list[int] = []
-        self.a: list[float] = []
-        self.b: list[float] = []
+        self.keep_log = log
+        self.keep_pub = pub
+        self.taken = 0
+        self.stamp = array("q")
+        self.log = array("q")
+        self.pub = array("q")
+        self.a = array("d")
+        self.b = array("d")
         self.rejected = 0
         self.other_names: tuple[str, ...] | None = None
         self._order: dict[tuple[str, ...], tuple[int, int] | None] = {}
         self._last_names: Any = None
         self._last_idx: tuple[int, int] | None = None
+        self._at: tuple[int, int] | None = None
 
     def _index(self, names: tuple[str, ...], size: int) -> tuple[int, int] | None:
         if names not in self._order:
@@ -174,8 +321,7 @@ class _JointStates:
             self._order[names] = idx
         return self._order[names]
 
-    def add(self, log_ns: int, pub_ns: int, msg: Any) -> None:
-        """Append one message's two joint values (rejects wrong names, sizes, NaN/Inf)."""
+    def _lookup(self, msg: Any) -> tuple[Sequence[float], tuple[int, int] | None]:
         seq = getattr(msg, self.field)
         names = msg.name
         if names != self._last_names:  # the same names message after message: one lookup
@@ -183,6 +329,13 @@ class _JointStates:
             self._last_names = names
         idx = self._last_idx
         if idx is None or len(seq) <= max(idx):
+            return seq, None
+        return seq, idx
+
+    def _add(self, log_ns: int, pub_ns: int, msg: Any) -> None:
+        """Append one message's two joint values (rejects wrong names, sizes, NaN/Inf)."""
+        seq, idx = self._lookup(msg)
+        if idx is None:
             self.rejected += 1
             return
         a, b = float(seq[idx[0]]), float(seq[idx[1]])
@@ -191,29 +344,152 @@ class _JointStates:
             return
         st = msg.header.stamp
         self.stamp.append(st.sec * 1_000_000_000 + st.nanosec)
-        self.log.append(log_ns)
-        self.pub.append(pub_ns)
+        if self.keep_log:
+            self.log.append(log_ns)
+        if self.keep_pub:
+            self.pub.append(pub_ns)
         self.a.append(a)
         self.b.append(b)
 
+    def _use(self, msg: Any, floats: dict[str, int]) -> None:
+        _seq, idx = self._lookup(msg)
+        off = floats[self.field]
+        self._at = None if idx is None else (off + 8 * idx[0], off + 8 * idx[1])
+
+    def _rows(self, rows: _Rows, log: IntArray, pub: IntArray) -> None:
+        if self._at is None:
+            self.rejected += rows.shape[0]
+            return
+        a, b = _f64(rows, self._at[0]), _f64(rows, self._at[1])
+        ok = np.isfinite(a) & np.isfinite(b)
+        stamp = _stamps(rows)
+        if not np.all(ok):
+            self.rejected += int(ok.size - np.count_nonzero(ok))
+            a, b, stamp, log, pub = a[ok], b[ok], stamp[ok], log[ok], pub[ok]
+        self.stamp.frombytes(stamp.tobytes())
+        if self.keep_log:
+            self.log.frombytes(log.tobytes())
+        if self.keep_pub:
+            self.pub.frombytes(pub.tobytes())
+        self.a.frombytes(a.tobytes())
+        self.b.frombytes(b.tobytes())
+
     def __len__(self) -> int:
-        return len(self.stamp)
+        """Messages accepted."""
+        return len(self.stamp) + self.taken
 
     def arrays(self) -> tuple[IntArray, IntArray, IntArray, dict[str, FloatArray]]:
-        """Sorted by stamp, duplicate stamps dropped (first kept)."""
-        st = np.asarray(self.stamp, dtype=np.int64)
+        """Sorted by stamp, duplicate stamps dropped (first kept); log/publish times empty
+        unless kept. Call once, after the last message: the buffers are released."""
+        st = _ints(self.stamp)
         order = np.argsort(st, kind="stable")
         st = st[order]
         keep = np.ones(st.size, dtype=np.bool_)
         keep[1:] = np.diff(st) > 0
         sel = order[keep]
-        vals = {self.field: np.column_stack([self.a, self.b]).astype(np.float64)[sel]}
-        return (
-            st[keep],
-            np.asarray(self.log, dtype=np.int64)[sel],
-            np.asarray(self.pub, dtype=np.int64)[sel],
-            vals,
-        )
+        vals = {self.field: np.column_stack([_floats(self.a), _floats(self.b)])[sel]}
+        log = _ints(self.log)[sel] if self.keep_log else np.zeros(0, dtype=np.int64)
+        pub = _ints(self.pub)[sel] if self.keep_pub else np.zeros(0, dtype=np.int64)
+        self.taken += len(self.stamp)
+        self.stamp, self.log, self.pub = array("q"), array("q"), array("q")
+        self.a, self.b = array("d"), array("d")
+        return st[keep], log, pub, vals
+
+
+def _ints(values: array[int]) -> IntArray:
+    return np.frombuffer(values, dtype=np.int64) if values else np.zeros(0, dtype=np.int64)
+
+
+def _floats(values: array[float]) -> FloatArray:
+    return np.frombuffer(values, dtype=np.float64) if values else np.zeros(0, np.float64)
+
+
+class _Effort(_Sink):
+    """Accumulates ``/effort_controller/commands`` (receive time, two joint values)."""
+
+    def __init__(self, joints: tuple[str, str]) -> None:
+        super().__init__(MULTI_ARRAY)
+        self.joints = joints
+        self.order: tuple[int, int] | None = None
+        self.log = array("q")
+        self.a = array("d")
+        self.b = array("d")
+        self._at: tuple[int, int] | None = None
+
+    def _set_order(self, msg: Any) -> tuple[int, int]:
+        if self.order is None:  # the first message's labels decide
+            names = _dim_labels(msg)
+            self.order = (0, 1)
+            if self.joints[0] in names and self.joints[1] in names:
+                self.order = (names.index(self.joints[0]), names.index(self.joints[1]))
+        return self.order
+
+    def _add(self, log_ns: int, pub_ns: int, msg: Any) -> None:
+        i0, i1 = self._set_order(msg)
+        data: Sequence[float] = msg.data
+        if len(data) > max(i0, i1) and math.isfinite(data[i0]) and math.isfinite(data[i1]):
+            self.log.append(log_ns)
+            self.a.append(float(data[i0]))
+            self.b.append(float(data[i1]))
+
+    def _use(self, msg: Any, floats: dict[str, int]) -> None:
+        i0, i1 = self._set_order(msg)
+        off = floats["data"]
+        self._at = (off + 8 * i0, off + 8 * i1) if len(msg.data) > max(i0, i1) else None
+
+    def _rows(self, rows: _Rows, log: IntArray, pub: IntArray) -> None:
+        if self._at is None:
+            return
+        a, b = _f64(rows, self._at[0]), _f64(rows, self._at[1])
+        ok = np.isfinite(a) & np.isfinite(b)
+        self.log.frombytes(log[ok].tobytes())
+        self.a.frombytes(a[ok].tobytes())
+        self.b.frombytes(b[ok].tobytes())
+
+    def __len__(self) -> int:
+        return len(self.log)
+
+
+class _State(_Sink):
+    """Accumulates the used columns of ``~/state`` rows of the expected length."""
+
+    def __init__(self) -> None:
+        super().__init__(MULTI_ARRAY)
+        self.labels: tuple[str, ...] | None = None
+        self.index: dict[str, int] = {}
+        self.log = array("q")
+        self.cols: dict[str, array[float]] = {}
+        self._off: int | None = None
+
+    def _set_labels(self, msg: Any) -> tuple[str, ...]:
+        if self.labels is None:  # the first message's labels decide
+            self.labels = _state_labels(msg)
+            # the last column of a repeated label wins, as in a dict of all columns
+            self.index = {lab: i for i, lab in enumerate(self.labels) if lab in _STATE_FIELDS}
+            self.cols = {lab: array("d") for lab in self.index}
+        return self.labels
+
+    def _add(self, log_ns: int, pub_ns: int, msg: Any) -> None:
+        labels = self._set_labels(msg)
+        row = msg.data
+        if len(row) == len(labels):
+            self.log.append(log_ns)
+            for lab, i in self.index.items():
+                self.cols[lab].append(row[i])
+
+    def _use(self, msg: Any, floats: dict[str, int]) -> None:
+        labels = self._set_labels(msg)
+        self._off = floats["data"] if len(msg.data) == len(labels) else None
+
+    def _rows(self, rows: _Rows, log: IntArray, pub: IntArray) -> None:
+        if self._off is None:
+            return
+        self.log.frombytes(log.tobytes())
+        for lab, i in self.index.items():
+            self.cols[lab].frombytes(_f64(rows, self._off + 8 * i).tobytes())
+
+    def __len__(self) -> int:
+        return len(self.log)
 
 
 def _dim_labels(msg: Any) -> tuple[str, ...]:
@@ -232,6 +508,18 @@ def _state_labels(msg: Any) -> tuple[str, ...]:
         if len(labels) > 1:
             return labels
     return STATE_LABELS
+
+
+def _raise_first_error(name: str, sinks: Iterable[_Sink | None]) -> None:
+    """Parse what the sinks buffered; raise the error of the earliest undecodable message."""
+    errors = []
+    for sink in sinks:
+        if sink is not None:
+            sink.flush()
+            if sink.error is not None:
+                errors.append(sink.error)
+    if errors:
+        raise ExtractError(f"{name}: {min(errors)[1]}")
 
 
 def _mode(values: IntArray) -> tuple[int, float]:
@@ -262,6 +550,111 @@ def _strictly_increasing(t: FloatArray, *arrays: Any) -> tuple[Any, ...]:
     return (ts[keep], *(a[order][keep] for a in arrays))
 
 
+def _state_stamps(
+    st: dict[str, FloatArray],
+    state_log: IntArray,
+    s_log: IntArray,
+    s_stamp: IntArray,
+    notes: list[str],
+) -> IntArray | None:
+    """Sample stamp of each ``~/state`` row: ``origin + t`` (None without a usable ``t``)."""
+    if "t" not in st:
+        return None
+    t_ns = np.rint(st["t"] * 1e9).astype(np.int64)
+    idx = _latest_before(s_log, s_stamp, state_log)
+    ok = idx >= 0
+    if not np.any(ok):
+        return None
+    origin, share = _mode(s_stamp[idx[ok]] - t_ns[ok])
+    if share < 0.5:
+        notes.append(f"~/state time origin uncertain ({share:.0%} agreement)")
+    return np.asarray(origin + t_ns, dtype=np.int64)
+
+
+def _state_segments(
+    st: dict[str, FloatArray], st_stamp: IntArray, t0: int, t_first: float, t_end: float
+) -> list[Segment]:
+    """Segments from ``law_id``/``switch_count`` of ``~/state``: a new one at each change."""
+    order = np.argsort(st_stamp, kind="stable")
+    ids = np.rint(st["law_id"][order]).astype(np.int64)
+    sws = np.rint(st["switch_count"][order]).astype(np.int64)
+    times = (st_stamp[order] - t0).astype(np.float64) * 1e-9
+    change = np.flatnonzero((np.diff(ids) != 0) | (np.diff(sws) != 0)) + 1
+    starts = [0, *change.tolist()]
+    segments = []
+    for k, i0 in enumerate(starts):
+        lo = t_first if k == 0 else float(times[i0])
+        hi = float(times[starts[k + 1]]) if k + 1 < len(starts) else t_end
+        law = _LAW_BY_ID.get(int(ids[i0]), f"law{int(ids[i0])}")
+        segments.append(Segment(k, law, int(sws[i0]), lo, hi))
+    return segments
+
+
+def _reference(
+    ref: _JointStates,
+    st: dict[str, FloatArray],
+    st_stamp: IntArray | None,
+    s_stamp: IntArray,
+    q_all: FloatArray,
+    notes: list[str],
+) -> FloatArray:
+    """``q_d`` on every sample stamp (NaN where unknown), see the module docstring."""
+    q_d_all = np.full_like(q_all, np.nan)
+    if len(ref) >= 1:
+        r_stamp, _, _, r_vals = ref.arrays()
+        pos = np.searchsorted(s_stamp, r_stamp)
+        pos_c = np.clip(pos, 0, s_stamp.size - 1)
+        hit = s_stamp[pos_c] == r_stamp
+        if float(np.mean(hit)) >= 0.5:
+            q_d_all[pos_c[hit]] = r_vals["position"][hit]
+            if not np.all(hit):
+                notes.append(f"{int(np.sum(~hit))} references match no sample stamp")
+        elif r_stamp.size >= 2:
+            inside = (s_stamp >= r_stamp[0]) & (s_stamp <= r_stamp[-1])
+            for j in range(2):
+                q_d_all[inside, j] = np.interp(s_stamp[inside], r_stamp, r_vals["position"][:, j])
+            notes.append("reference stamps are not sample stamps: interpolated")
+    elif st_stamp is not None and "e1" in st and "e2" in st:
+        pos = np.searchsorted(s_stamp, st_stamp)
+        pos_c = np.clip(pos, 0, s_stamp.size - 1)
+        hit = s_stamp[pos_c] == st_stamp
+        for j, lab in enumerate(("e1", "e2")):
+            q_d_all[pos_c[hit], j] = q_all[pos_c[hit], j] + st[lab][hit]
+        notes.append(f"no {TOPIC_REFERENCE}: q_d = q + e from ~/state")
+    else:
+        notes.append(f"no {TOPIC_REFERENCE} and no ~/state: no tracking error")
+    return q_d_all
+
+
+def _true_error(
+    true: _JointStates, st_h: IntArray, q_d: FloatArray, notes: list[str]
+) -> FloatArray:
+    """``q_d`` minus the true state interpolated onto the stamps ``st_h`` (NaN outside)."""
+    tr_stamp, _, _, tr_vals = true.arrays()
+    inside = (st_h >= tr_stamp[0]) & (st_h <= tr_stamp[-1])
+    e_true = np.full_like(q_d, np.nan)
+    for j in range(2):
+        e_true[inside, j] = q_d[inside, j] - np.interp(
+            st_h[inside], tr_stamp, tr_vals["position"][:, j]
+        )
+    if not np.all(inside):
+        notes.append(f"true state covers {float(np.mean(inside)):.0%} of the samples")
+    return e_true
+
+
+def _placed_effort(
+    effort: _Effort, s_log: IntArray, s_stamp: IntArray, t0: int
+) -> tuple[FloatArray, FloatArray]:
+    """Effort commands placed at the latest sample's stamp + the receive-time difference."""
+    e_log = _ints(effort.log)
+    idx = _latest_before(s_log, s_stamp, e_log)
+    ok = idx >= 0
+    placed = s_stamp[idx[ok]] + (e_log[ok] - s_log[idx[ok]])
+    vals = np.column_stack([_floats(effort.a), _floats(effort.b)])[ok]
+    t_cmd, tau = _strictly_increasing((placed - t0).astype(np.float64) * 1e-9, vals)
+    return t_cmd, tau
+
+
 def extract_run(
     records: Iterable[Record],
     name: str,
@@ -278,57 +671,51 @@ def extract_run(
     topics: dict[str, str] = {}
     counts: Counter[str] = Counter()
     candidates: dict[str, _JointStates] = {}
-    ref = _JointStates(joints, "position")
-    cmd = _JointStates(joints, "effort")
-    true = _JointStates(joints, "position")
-    effort_log: list[int] = []
-    effort_val: list[tuple[float, float]] = []
-    state_log: list[int] = []
-    state_rows: list[Sequence[float]] = []
-    labels: tuple[str, ...] | None = None
-    effort_order: tuple[int, int] | None = None
+    ref = _JointStates(joints, "position", log=False)
+    cmd = _JointStates(joints, "effort", pub=True)
+    true = _JointStates(joints, "position", log=False)
+    effort = _Effort(joints)
+    state = _State()
+    sinks: dict[str, _Sink | None] = {
+        TOPIC_REFERENCE: ref,
+        TOPIC_COMMAND: cmd,
+        TOPIC_TRUE: true,
+        TOPIC_EFFORT: effort,
+        TOPIC_STATE: state,
+    }
     notes: list[str] = []
 
-    for topic, type_name, log_ns, pub_ns, msg in records:
-        if topic not in topics:
-            topics[topic] = type_name
-            want = EXPECTED_TYPES.get(topic)
-            if want is not None and type_name != want:
-                raise ExtractError(
-                    f"{name}: topic {topic} has unknown schema {type_name!r} (expected {want})"
-                )
-        counts[topic] += 1
-        if msg is None:
-            continue
-        if topic == TOPIC_REFERENCE:
-            ref.add(log_ns, pub_ns, msg)
-        elif topic == TOPIC_COMMAND:
-            cmd.add(log_ns, pub_ns, msg)
-        elif topic == TOPIC_TRUE:
-            true.add(log_ns, pub_ns, msg)
-        elif topic == TOPIC_EFFORT:
-            data: Sequence[float] = msg.data
-            if effort_order is None:
-                names = _dim_labels(msg)
-                effort_order = (0, 1)
-                if joints[0] in names and joints[1] in names:
-                    effort_order = (names.index(joints[0]), names.index(joints[1]))
-            i0, i1 = effort_order
-            if len(data) > max(i0, i1) and math.isfinite(data[i0]) and math.isfinite(data[i1]):
-                effort_log.append(log_ns)
-                effort_val.append((float(data[i0]), float(data[i1])))
-        elif topic == TOPIC_STATE:
-            if labels is None:
-                labels = _state_labels(msg)
-            row = msg.data  # converted to float64 in one go after the loop
-            if len(row) == len(labels):
-                state_log.append(log_ns)
-                state_rows.append(row)
-        elif type_name == JOINT_STATE:
-            js = candidates.get(topic)
-            if js is None:
-                js = candidates[topic] = _JointStates(joints, "position")
-            js.add(log_ns, pub_ns, msg)
+    try:
+        for seq, (topic, type_name, log_ns, pub_ns, msg) in enumerate(records):
+            if topic not in topics:
+                topics[topic] = type_name
+                want = EXPECTED_TYPES.get(topic)
+                if want is not None and type_name != want:
+                    raise ExtractError(
+                        f"{name}: topic {topic} has unknown schema {type_name!r} (expected {want})"
+                    )
+                if topic not in sinks:
+                    js = None
+                    if type_name == JOINT_STATE:
+                        js = candidates[topic] = _JointStates(joints, "position")
+                    sinks[topic] = js
+            counts[topic] += 1
+            if msg is None:
+                continue
+            sink = sinks[topic]
+            if sink is None:
+                continue
+            if type(msg) is bytes:
+                sink.push(seq, log_ns, pub_ns, msg)
+            elif isinstance(msg, (bytearray, memoryview)):
+                sink.push(seq, log_ns, pub_ns, bytes(msg))
+            else:
+                sink.add(log_ns, pub_ns, msg)
+    except Exception:
+        # A message that does not decode came before whatever stopped the loop.
+        _raise_first_error(name, sinks.values())
+        raise
+    _raise_first_error(name, sinks.values())
 
     if not counts:
         raise ExtractError(f"{name}: the bag holds no messages")
@@ -362,21 +749,11 @@ def extract_run(
     q_all = s_vals["position"]
 
     # ~/state: map each message to its sample stamp.
-    st_stamp: IntArray | None = None
     st: dict[str, FloatArray] = {}
-    if state_rows:
-        assert labels is not None
-        arr = np.asarray(state_rows, dtype=np.float64)
-        st = {lab: arr[:, i] for i, lab in enumerate(labels)}
-        if "t" in st:
-            t_ns = np.rint(st["t"] * 1e9).astype(np.int64)
-            idx = _latest_before(s_log, s_stamp, np.asarray(state_log, dtype=np.int64))
-            ok = idx >= 0
-            if np.any(ok):
-                origin, share = _mode(s_stamp[idx[ok]] - t_ns[ok])
-                if share < 0.5:
-                    notes.append(f"~/state time origin uncertain ({share:.0%} agreement)")
-                st_stamp = origin + t_ns
+    st_stamp: IntArray | None = None
+    if len(state):
+        st = {lab: _floats(col) for lab, col in state.cols.items()}
+        st_stamp = _state_stamps(st, _ints(state.log), s_log, s_stamp, notes)
         if st_stamp is None:
             notes.append("~/state has no usable time field; ignored")
             st = {}
@@ -386,19 +763,7 @@ def extract_run(
     law_source: str
     t_end = float(t_all[-1])
     if st_stamp is not None and "law_id" in st and "switch_count" in st:
-        assert st_stamp is not None
-        order = np.argsort(st_stamp, kind="stable")
-        ids = np.rint(st["law_id"][order]).astype(np.int64)
-        sws = np.rint(st["switch_count"][order]).astype(np.int64)
-        times = (st_stamp[order] - t0).astype(np.float64) * 1e-9
-        change = np.flatnonzero((np.diff(ids) != 0) | (np.diff(sws) != 0)) + 1
-        starts = [0, *change.tolist()]
-        segments = []
-        for k, i0 in enumerate(starts):
-            lo = float(t_all[0]) if k == 0 else float(times[i0])
-            hi = float(times[starts[k + 1]]) if k + 1 < len(starts) else t_end
-            law = _LAW_BY_ID.get(int(ids[i0]), f"law{int(ids[i0])}")
-            segments.append(Segment(k, law, int(sws[i0]), lo, hi))
+        segments = _state_segments(st, st_stamp, t0, float(t_all[0]), t_end)
         law_source = "state"
     else:
         guess = law_from_name(label) if label else None
@@ -411,49 +776,19 @@ def extract_run(
         segments = [Segment(0, guess, 0, float(t_all[0]), t_end)]
 
     # Reference on the sample stamps.
-    q_d_all = np.full_like(q_all, np.nan)
-    if len(ref) >= 1:
-        r_stamp, _, _, r_vals = ref.arrays()
-        pos = np.searchsorted(s_stamp, r_stamp)
-        pos_c = np.clip(pos, 0, s_stamp.size - 1)
-        hit = s_stamp[pos_c] == r_stamp
-        if float(np.mean(hit)) >= 0.5:
-            q_d_all[pos_c[hit]] = r_vals["position"][hit]
-            if not np.all(hit):
-                notes.append(f"{int(np.sum(~hit))} references match no sample stamp")
-        elif r_stamp.size >= 2:
-            inside = (s_stamp >= r_stamp[0]) & (s_stamp <= r_stamp[-1])
-            for j in range(2):
-                q_d_all[inside, j] = np.interp(s_stamp[inside], r_stamp, r_vals["position"][:, j])
-            notes.append("reference stamps are not sample stamps: interpolated")
-    elif st_stamp is not None and "e1" in st and "e2" in st:
-        pos = np.searchsorted(s_stamp, st_stamp)
-        pos_c = np.clip(pos, 0, s_stamp.size - 1)
-        hit = s_stamp[pos_c] == st_stamp
-        for j, lab in enumerate(("e1", "e2")):
-            q_d_all[pos_c[hit], j] = q_all[pos_c[hit], j] + st[lab][hit]
-        notes.append(f"no {TOPIC_REFERENCE}: q_d = q + e from ~/state")
-    else:
-        notes.append(f"no {TOPIC_REFERENCE} and no ~/state: no tracking error")
+    q_d_all = _reference(ref, st, st_stamp, s_stamp, q_all, notes)
     have = np.all(np.isfinite(q_d_all), axis=1)
     t = t_all[have]
     q = q_all[have]
     q_d = q_d_all[have]
+    del q_d_all
     e = q_d - q
 
     # True error.
     e_true: FloatArray | None = None
     if len(true) >= 2 and t.size:
-        tr_stamp, _, _, tr_vals = true.arrays()
-        st_h = s_stamp[have]
-        inside = (st_h >= tr_stamp[0]) & (st_h <= tr_stamp[-1])
-        e_true = np.full_like(e, np.nan)
-        for j in range(2):
-            e_true[inside, j] = q_d[inside, j] - np.interp(
-                st_h[inside], tr_stamp, tr_vals["position"][:, j]
-            )
-        if not np.all(inside):
-            notes.append(f"true state covers {float(np.mean(inside)):.0%} of the samples")
+        e_true = _true_error(true, s_stamp[have], q_d, notes)
+    del have
 
     # Torque.
     t_cmd: FloatArray | None = None
@@ -472,17 +807,14 @@ def extract_run(
                 timing = loop_timing(c_pub, c_stamp, s_stamp)
             except MetricError as exc:
                 notes.append(f"no loop timing: {exc}")
-    elif len(effort_val) >= 2:
-        e_log = np.asarray(effort_log, dtype=np.int64)
-        idx = _latest_before(s_log, s_stamp, e_log)
-        ok = idx >= 0
-        placed = s_stamp[idx[ok]] + (e_log[ok] - s_log[idx[ok]])
-        vals = np.asarray(effort_val, dtype=np.float64)[ok]
-        t_cmd, tau = _strictly_increasing((placed - t0).astype(np.float64) * 1e-9, vals)
+        del c_stamp, c_log, c_pub, c_vals
+    elif len(effort) >= 2:
+        t_cmd, tau = _placed_effort(effort, s_log, s_stamp, t0)
         tau_source = TOPIC_EFFORT
         notes.append(f"torque from {TOPIC_EFFORT} placed by receive time")
     else:
         notes.append("no torque commands")
+    del s_log
 
     # Saturation flags from ~/state: tau differs from the unclipped tau_raw + bumpless.
     t_sat: FloatArray | None = None
@@ -601,7 +933,11 @@ def load_run(path: str | Path, label: str | None = None, joints: tuple[str, str]
             raise ExtractError(f"{name}: no JointState topic (need {TOPIC_JOINT_STATES})")
         try:
             run = extract_run(
-                reader.messages(wanted), name=name, path=str(p), label=label, joints=joints
+                reader.messages(wanted, raw=True),
+                name=name,
+                path=str(p),
+                label=label,
+                joints=joints,
             )
         except bag.BagError as exc:
             raise ExtractError(f"{name}: {exc}") from exc

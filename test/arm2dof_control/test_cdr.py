@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import random
+import re
+import struct
 import zlib
 from typing import Any
 
@@ -256,3 +258,62 @@ def test_equals_rclpy_bytes_minus_trailing_padding(type_name: str) -> None:
                 assert a == b, (type_name, i)
         assert cdr.exact_size(type_name, theirs) == len(ours)
         assert same(cdr.deserialize_prefix(type_name, theirs)[0], msg)
+
+
+def _at(msg: Any, path: str) -> Any:
+    """The field of ``msg`` at a span path like ``layout.dim[0].label``."""
+    obj = msg
+    for part in re.findall(r"[a-z_]+|\[\d+\]", path):
+        obj = obj[int(part[1:-1])] if part.startswith("[") else getattr(obj, part)
+    return obj
+
+
+_LEAF = {"uint8": "<B", "int32": "<i", "uint32": "<I", "float64": "<d"}
+
+
+@pytest.mark.parametrize("type_name", TYPES)
+def test_spans_locate_every_value_and_leave_only_padding(type_name: str) -> None:
+    rng = random.Random(zlib.crc32(b"spans" + type_name.encode()))
+    for _ in range(60):
+        msg = random_message(type_name, rng)
+        data = cdr.serialize(msg)
+        spans, end = cdr.spans(type_name, data + b"\x00" * 5)
+        assert end == len(data) == cdr.exact_size(type_name, data)
+        # In order, disjoint, inside the payload.
+        edges = [x for _p, _k, a, b in spans for x in (a, b)]
+        assert edges == sorted(edges) and (not edges or (edges[0] >= 4 and edges[-1] <= end))
+        # Bytes in no span are exactly the alignment gaps: the only bytes pad_byte changes.
+        covered = np.zeros(len(data), dtype=np.bool_)
+        covered[:4] = True
+        for _p, _k, a, b in spans:
+            covered[a:b] = True
+        marked = np.frombuffer(cdr.serialize(msg, pad_byte=0xAB), np.uint8)
+        plain = np.frombuffer(data, np.uint8)
+        assert np.all(marked[~covered] == 0xAB) and np.all(plain[~covered] == 0)
+        assert np.array_equal(marked[covered], plain[covered])
+        # Each span decodes to the value deserialize gives for its path.
+        for path, kind, a, b in spans:
+            value = _at(msg, path)
+            if kind in _LEAF:
+                assert data[a:b] == struct.pack(_LEAF[kind], value)
+            elif kind == "string":
+                (n,) = struct.unpack_from("<I", data, a)
+                assert b == a + 4 + n and data[a + 4 : b - 1].decode() == value
+            elif kind == "count":
+                assert struct.unpack_from("<I", data, a)[0] == len(value)
+            else:
+                assert kind == "float64[]" and (b - a) == 8 * len(value)
+                assert np.frombuffer(data[a:b], "<f8").tobytes() == struct.pack(
+                    f"<{len(value)}d", *value
+                )
+
+
+def test_spans_errors() -> None:
+    with pytest.raises(cdr.CdrError, match="unknown message type"):
+        cdr.spans("std_msgs/msg/String", b"\x00\x01\x00\x00")
+    with pytest.raises(cdr.CdrError, match="encapsulation"):
+        cdr.spans("builtin_interfaces/msg/Time", b"\x00\x00\x00\x00" + bytes(8))
+    data = cdr.serialize(cdr.JointState(position=(1.0, 2.0)))
+    for cut in range(len(data)):
+        with pytest.raises(cdr.CdrError):
+            cdr.spans("sensor_msgs/msg/JointState", data[:cut])
