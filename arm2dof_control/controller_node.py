@@ -183,7 +183,7 @@ class ParamBinding:
         return SetParametersResult(successful=True)
 
 
-@dataclass
+@dataclass(slots=True)
 class Sample:
     """One accepted joint-state sample, in ``joints`` order."""
 
@@ -247,6 +247,19 @@ class ControllerNode(Node):
         self._state_layout = MultiArrayDimension(
             label=",".join(STATE_LABELS), size=len(STATE_LABELS), stride=len(STATE_LABELS)
         )
+        # Per-step work, preallocated once: the node clock, the joint names, and one message
+        # per output whose double arrays are overwritten in place before each publish
+        # (rclpy serialises synchronously in publish(), so reuse cannot alter a sent message).
+        self._node_clock = self.get_clock()
+        self._names = list(self.joints)
+        self._msg_cmd = JointState(name=list(self.joints), effort=[0.0, 0.0])
+        self._msg_eff = Float64MultiArray(data=[0.0, 0.0])
+        self._msg_cur = Float64MultiArray(data=[0.0, 0.0])
+        self._msg_ref = JointState(
+            name=list(self.joints), position=[0.0, 0.0], velocity=[0.0, 0.0]
+        )
+        self._msg_state = Float64MultiArray()
+        self._msg_state.layout.dim = [self._state_layout]
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if cfg.rate_hz > 0.0:
             self._period = 1.0 / cfg.rate_hz
@@ -277,7 +290,7 @@ class ControllerNode(Node):
 
     # ---------------------------------------------------------------- input
     def _now_ns(self) -> int:
-        return int(self.get_clock().now().nanoseconds)
+        return int(self._node_clock.now().nanoseconds)
 
     def _reject(self, reason: str, detail: str) -> None:
         self.rejected[reason] += 1
@@ -286,6 +299,26 @@ class ControllerNode(Node):
         )
 
     def _parse(self, msg: JointState) -> Sample | None:
+        pos, vel = msg.position, msg.velocity
+        if msg.name != self._names or len(pos) != 2 or len(vel) != 2:
+            return self._parse_slow(msg)  # another name order, or a sample to reject
+        # The usual case: exactly our joints, in our order.
+        q = (float(pos[0]), float(pos[1]))
+        qd = (float(vel[0]), float(vel[1]))
+        isfinite = math.isfinite
+        if not (isfinite(q[0]) and isfinite(q[1]) and isfinite(qd[0]) and isfinite(qd[1])):
+            self._reject("nonfinite", f"position {list(q)}, velocity {list(qd)}")
+            return None
+        stamp = msg.header.stamp
+        st = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+        last = self._last_stamp_ns
+        if last is not None and st <= last:
+            self._reject("stamp", f"stamp {st} ns is not after {last} ns")
+            return None
+        return Sample(st, q, qd, int(self._node_clock.now().nanoseconds))
+
+    def _parse_slow(self, msg: JointState) -> Sample | None:
+        """:meth:`_parse` for any name order (and every rejection of names or sizes)."""
         names = list(msg.name)
         n = len(names)
         if len(set(names)) != n or any(j not in names for j in self.joints):
@@ -351,15 +384,22 @@ class ControllerNode(Node):
         assert self.controller is not None
         tau = self.controller.safe_torque(self.cfg.on_timeout, last.q)
         cur = [d.current_for(x) for d, x in zip(self.cfg.core.drives, tau, strict=True)]
-        self._publish_commands(self._now_ns(), list(tau), cur)
+        self._publish_commands(self._now_ns(), tau, cur)
 
-    def _publish_commands(self, st_ns: int, tau: list[float], cur: list[float]) -> None:
-        eff = Float64MultiArray(data=tau)
-        cmd = JointState(name=list(self.joints), effort=tau)
-        set_stamp(cmd, st_ns)
+    def _publish_commands(self, st_ns: int, tau: Sequence[float], cur: Sequence[float]) -> None:
+        cmd, eff, cur_msg = self._msg_cmd, self._msg_eff, self._msg_cur
+        t0, t1 = tau
+        a = cmd.effort
+        a[0], a[1] = t0, t1
+        stamp = cmd.header.stamp
+        stamp.sec, stamp.nanosec = divmod(st_ns, 1_000_000_000)
+        a = eff.data
+        a[0], a[1] = t0, t1
+        a = cur_msg.data
+        a[0], a[1] = cur
         self.pub_command.publish(cmd)
         self.pub_effort.publish(eff)
-        self.pub_current.publish(Float64MultiArray(data=cur))
+        self.pub_current.publish(cur_msg)
 
     def _run(self) -> None:
         sample = self._latest
@@ -382,16 +422,23 @@ class ControllerNode(Node):
     def _publish_step(self, sample: Sample, step: ControlStep) -> None:
         self.steps += 1
         self._steps_window += 1
-        for j in range(2):
-            self.saturation[j] += int(step.saturated[j])
-        self._publish_commands(sample.stamp_ns, list(step.tau), list(step.current))
-        ref = JointState(
-            name=list(self.joints), position=list(step.ref.q), velocity=list(step.ref.qd)
-        )
-        set_stamp(ref, sample.stamp_ns)
+        sat = step.saturated
+        if sat[0]:
+            self.saturation[0] += 1
+        if sat[1]:
+            self.saturation[1] += 1
+        st_ns = sample.stamp_ns
+        self._publish_commands(st_ns, step.tau, step.current)
+        ref, r = self._msg_ref, step.ref
+        a = ref.position
+        a[0], a[1] = r.q
+        a = ref.velocity
+        a[0], a[1] = r.qd
+        stamp = ref.header.stamp
+        stamp.sec, stamp.nanosec = divmod(st_ns, 1_000_000_000)
         self.pub_reference.publish(ref)
-        state = Float64MultiArray(data=step.state_vector())
-        state.layout.dim = [self._state_layout]
+        state = self._msg_state
+        state.data = step.state_vector()
         self.pub_state.publish(state)
         if step.switch_count != self._switches_seen:
             self._switches_seen = step.switch_count

@@ -54,7 +54,6 @@ from arm2dof_control.controller_node import (
     fail,
     init,
     make_executor,
-    set_stamp,
     spin,
     spin_once,
     stamp_ns,
@@ -109,6 +108,13 @@ class SimNode(Node):
         self._drive_dim = MultiArrayDimension(
             label=",".join(DRIVE_LABELS), size=len(DRIVE_LABELS), stride=len(DRIVE_LABELS)
         )
+        # One message per output, preallocated; its double arrays are overwritten in place
+        # before each publish (rclpy serialises synchronously, so a sent message is final).
+        z2 = [0.0, 0.0]
+        self._msg_js = JointState(name=list(self.joints), position=z2, velocity=z2)
+        self._msg_true = JointState(name=list(self.joints), position=z2, velocity=z2, effort=z2)
+        self._msg_drive = Float64MultiArray(data=[0.0] * len(DRIVE_LABELS))
+        self._msg_drive.layout.dim = [self._drive_dim]
         inp = cfg.command_input
         self.sub_stamped = None
         if inp == "effort":
@@ -127,6 +133,7 @@ class SimNode(Node):
             self.sub_stamped = self.create_subscription(
                 JointState, "arm2dof_controller/command", self._on_stamp_only, SUB_QOS
             )
+        self._current_input = inp == "current"
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._steady = steady
         self._wall0 = time.monotonic()
@@ -147,8 +154,8 @@ class SimNode(Node):
 
     # ---------------------------------------------------------------- commands
     def _pair_from(self, msg: JointState) -> tuple[float, float] | None:
-        names = list(msg.name)
-        eff = list(msg.effort)
+        names = msg.name
+        eff = msg.effort
         if names:
             if len(names) != len(eff) or any(j not in names for j in self.joints):
                 return None
@@ -158,7 +165,7 @@ class SimNode(Node):
         return float(eff[0]), float(eff[1])
 
     def _accept(self, value: tuple[float, float] | None) -> None:
-        ok = value is not None and all(math.isfinite(x) for x in value)
+        ok = value is not None and math.isfinite(value[0]) and math.isfinite(value[1])
         if self.lockstep:
             self._n_values += 1
             self._value = value if ok else None
@@ -173,7 +180,7 @@ class SimNode(Node):
 
     def _apply(self, value: tuple[float, float], t_ns: int) -> None:
         try:
-            if self.cfg.command_input == "current":
+            if self._current_input:
                 self.sim.set_current_command(value, t_ns)
             else:
                 self.sim.set_torque_command(value, t_ns)
@@ -182,7 +189,7 @@ class SimNode(Node):
             self.get_logger().warning(f"rejected command: {exc}", throttle_duration_sec=1.0)
 
     def _on_array(self, msg: Float64MultiArray) -> None:
-        data = list(msg.data)
+        data = msg.data
         self._accept((float(data[0]), float(data[1])) if len(data) == 2 else None)
 
     def _match_stamp(self, msg: JointState) -> bool:
@@ -205,30 +212,40 @@ class SimNode(Node):
         self._match_stamp(msg)
 
     # ---------------------------------------------------------------- outputs
-    def _stamp(self, s: Sample) -> int:
-        return self._t0_ns + s.stamp_ns
-
     def _publish_sample(self, s: Sample) -> None:
-        st = self._stamp(s)
-        js = JointState(name=list(self.joints), position=list(s.q), velocity=list(s.qd))
-        set_stamp(js, st)
+        sec, nsec = divmod(self._t0_ns + s.stamp_ns, 1_000_000_000)
+        js = self._msg_js
+        a = js.position
+        a[0], a[1] = s.q
+        a = js.velocity
+        a[0], a[1] = s.qd
+        stamp = js.header.stamp
+        stamp.sec, stamp.nanosec = sec, nsec
         self.pub_js.publish(js)
-        tr = self.sim.latest_true_sample()
-        d0, d1 = self.sim.drives
-        tau = [d0.constants.torque_for(d0.current), d1.constants.torque_for(d1.current)]
-        true = JointState(
-            name=list(self.joints), position=list(tr.q), velocity=list(tr.qd), effort=tau
-        )
-        set_stamp(true, st)
+        sim = self.sim
+        tr = sim.latest_true_sample()
+        d0, d1 = sim.drives
+        true = self._msg_true
+        a = true.position
+        a[0], a[1] = tr.q
+        a = true.velocity
+        a[0], a[1] = tr.qd
+        a = true.effort
+        a[0] = d0.constants.torque_for(d0.current)
+        a[1] = d1.constants.torque_for(d1.current)
+        stamp = true.header.stamp
+        stamp.sec, stamp.nanosec = sec, nsec
         self.pub_true.publish(true)
         self._published_stamp = s.stamp_ns
 
     def _publish_drive(self) -> None:
-        sp = self.sim.setpoints()
-        cur = self.sim.currents()
-        tripped = float(self.sim.watchdog_tripped)
-        msg = Float64MultiArray(data=[*sp, *cur, tripped, self.sim.t_ns * 1e-9])
-        msg.layout.dim = [self._drive_dim]
+        sim = self.sim
+        msg = self._msg_drive
+        a = msg.data
+        a[0], a[1] = sim.setpoints()
+        a[2], a[3] = sim.currents()
+        a[4] = float(sim.watchdog_tripped)
+        a[5] = sim.t_ns * 1e-9
         self.pub_drive.publish(msg)
 
     def _duration_ns(self) -> int:
@@ -308,22 +325,28 @@ class SimNode(Node):
         )
         assert self.pub_clock is not None
         clock = ClockMsg()
+        clock_t = clock.clock
+        publish_clock = self.pub_clock.publish
+        advance_to = self.sim.advance_to
+        latest_sample = self.sim.latest_sample
+        apply, publish_drive, exchange = self._apply, self._publish_drive, self._exchange
+        ok = self.context.ok
         loop0 = time.monotonic()
         held: tuple[float, float] | None = None
         last_stamp: int | None = None
         j = 0
-        while rclpy.ok() and (n_ticks is None or j < n_ticks):
+        while ok() and (n_ticks is None or j < n_ticks):
             t_ns = j * period
-            self.sim.advance_to(t_ns)
-            s = self.sim.latest_sample()
-            clock.clock.sec, clock.clock.nanosec = divmod(t_ns, 1_000_000_000)
-            self.pub_clock.publish(clock)
+            advance_to(t_ns)
+            s = latest_sample()
+            clock_t.sec, clock_t.nanosec = divmod(t_ns, 1_000_000_000)
+            publish_clock(clock)
             if s.stamp_ns != last_stamp:
-                held = self._exchange(executor, s)
+                held = exchange(executor, s)
                 last_stamp = s.stamp_ns
             if held is not None:
-                self._apply(held, t_ns)
-            self._publish_drive()
+                apply(held, t_ns)
+            publish_drive()
             j += 1
         self.finished = True
         wall = time.monotonic() - loop0
@@ -339,15 +362,12 @@ class SimNode(Node):
         self._awaited = s.stamp_ns
         self._answered = False
         self._publish_sample(s)
-        deadline = time.monotonic() + self.cfg.lockstep_timeout
-
-        def done() -> bool:
-            return self._answered and self._n_values >= self._n_stamped
-
-        while not done():
-            if not rclpy.ok():
-                return None
-            left = deadline - time.monotonic()
+        monotonic = time.monotonic
+        deadline = monotonic() + self.cfg.lockstep_timeout
+        # spin_once returns False once the context is shut down, so each pass needs no
+        # separate rclpy.ok() check; done = answered and every value of a stamp received.
+        while not (self._answered and self._n_values >= self._n_stamped):
+            left = deadline - monotonic()
             if left <= 0.0:
                 self.lockstep_timeouts += 1
                 self.get_logger().warning(
