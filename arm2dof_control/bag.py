@@ -21,6 +21,7 @@ what was lost in :attr:`BagReader.truncated`.
 
 from __future__ import annotations
 
+import contextlib
 import heapq
 import mmap
 import os
@@ -972,10 +973,24 @@ def _decoder(type_name: str) -> Callable[[bytes], Any]:
     return decode
 
 
+def _release(f: _File, offset: int, size: int) -> None:
+    """Drop the mapped pages of a byte range already copied out (keeps RSS bounded on
+    long bags; the file is read-only, so a later access simply faults the pages in again)."""
+    advice = getattr(mmap, "MADV_DONTNEED", None)
+    if advice is None or not isinstance(f.buf, mmap.mmap):
+        return
+    start = offset - offset % mmap.PAGESIZE
+    end = offset + size - (offset + size) % mmap.PAGESIZE  # whole pages only
+    if end > start:
+        with contextlib.suppress(OSError, ValueError):
+            f.buf.madvise(advice, start, end - start)
+
+
 def _chunk_records(f: _File, c: _Chunk) -> bytes:
     if c.data_offset + c.compressed_size > f.size:
         raise BagError(f"chunk at offset {c.offset} of {f.path.name} exceeds the file")
     data = f.buf[c.data_offset : c.data_offset + c.compressed_size]
+    _release(f, c.data_offset, c.compressed_size)
     try:
         records = _decompress(c.compression, data, c.uncompressed_size)
     except BagError:
