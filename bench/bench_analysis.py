@@ -130,8 +130,20 @@ def phase(name: str, path: Path) -> dict[str, float | int]:
             "metrics_s": t2 - t1,
             "rmse_joint1": float(_first_rmse(seg)),
         }
-    out["maxrss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    out["maxrss_mb"] = _peak_rss_mb()
     return out
+
+
+def _peak_rss_mb() -> float:
+    """This process's own peak RSS (VmHWM). ``ru_maxrss`` of a forked child inherits the
+    parent's high-water mark, which here holds the generated bag."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def _first_rmse(entry: dict) -> float:
