@@ -259,6 +259,11 @@ class SimNode(Node):
         self._started = True
         self._t0_ns = int(self.get_clock().now().nanoseconds)
         self._start_ns = int(self._steady.now().nanoseconds)
+        # Re-phase the timer on the origin: otherwise it fires at an arbitrary point of its
+        # cycle before the origin, every tick computes the elapsed time one period short and
+        # each sample goes out up to one period late (found by bench_realtime).
+        if self.timer is not None:
+            self.timer.reset()
         self._publish_sample(self.sim.latest_sample())
         self.get_logger().info(f"realtime clock started at {self._t0_ns} ns (ROS time)")
         return True
