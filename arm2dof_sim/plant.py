@@ -310,7 +310,7 @@ class NoiseSequence:
     def __init__(self, seed: int) -> None:
         self.seed = seed
         self._chunk_index = -1
-        self._draws = np.zeros((2, self.CHUNK))
+        self._draws: NDArray[np.float64] = np.zeros((2, self.CHUNK))
         self._a: list[float] = []
         self._b: list[float] = []
 

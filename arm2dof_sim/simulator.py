@@ -30,6 +30,7 @@ from types import ModuleType
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import NDArray
 
 from arm2dof_sim.actuator import Drive, DriveParams
 from arm2dof_sim.plant import Pair, Plant, PlantParams
@@ -160,7 +161,7 @@ class Simulator:
             )
             self._x = np.zeros(self._kernel.N_STATE)
             self._rows = np.zeros((_ROWS, 4))
-            self._no_noise = np.zeros((2, 1))
+            self._no_noise: NDArray[np.float64] = np.zeros((2, 1))
         self.reset()
 
     @property
