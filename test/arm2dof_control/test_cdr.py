@@ -113,7 +113,10 @@ def from_object(type_name: str, obj: Any) -> Any:
         elif kind == "string[]":
             v = tuple(v)
         else:
-            v = v if isinstance(v, str) else int.from_bytes(v) if isinstance(v, bytes) else int(v)
+            if isinstance(v, bytes):
+                v = int.from_bytes(v, "little")
+            elif not isinstance(v, str):
+                v = int(v)
         values.append(v)
     return cls(*values)
 

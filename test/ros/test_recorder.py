@@ -35,7 +35,7 @@ def as_cdr(type_name: str, obj: Any) -> Any:
         elif kind == "string[]":
             v = tuple(v)
         elif kind != "string":
-            v = int.from_bytes(v) if isinstance(v, bytes) else int(v)
+            v = int.from_bytes(v, "little") if isinstance(v, bytes) else int(v)
         values.append(v)
     return cdr.MESSAGE_TYPES[type_name](*values)
 
