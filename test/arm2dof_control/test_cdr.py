@@ -112,11 +112,10 @@ def from_object(type_name: str, obj: Any) -> Any:
             v = tuple(float(x) for x in v)
         elif kind == "string[]":
             v = tuple(v)
-        else:
-            if isinstance(v, bytes):
-                v = int.from_bytes(v, "little")
-            elif not isinstance(v, str):
-                v = int(v)
+        elif isinstance(v, bytes):
+            v = int.from_bytes(v, "little")
+        elif not isinstance(v, str):
+            v = int(v)
         values.append(v)
     return cls(*values)
 
