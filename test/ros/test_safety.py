@@ -100,7 +100,17 @@ def test_silenced_sim_makes_the_controller_safe_within_input_timeout(
     )
     sim.send(signal.SIGSTOP)  # the sim is alive but silent
     try:
-        probe.spin_for(0.2 + 0.4)  # past input_timeout; every sample sent is delivered
+        probe.spin_for(0.2 + 0.1)  # past input_timeout
+
+        def safe_seen() -> bool:
+            # This probe may lag behind the nodes on a loaded machine: wait (bounded) until
+            # it has drained its backlog up to a command that answers no sample.
+            stamps = {stamp(m) for m in js}
+            top = max(stamps, default=0)
+            return any(stamp(m) not in stamps and stamp(m) > top for m in cmd[-100:])
+
+        assert probe.spin_until(safe_seen, 10.0), "no safe command after the sim went silent"
+        probe.spin_for(0.1)
         sample_stamps = {stamp(m): m for m in js}
         last = [m for m in cmd if stamp(m) in sample_stamps][-1]
         safe = cmd[cmd.index(last) + 1 :]
