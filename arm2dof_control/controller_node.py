@@ -533,6 +533,17 @@ def spin(node: Node, executor_name: str, until: Callable[[], bool] | None = None
         ex.shutdown()
 
 
+def shutdown() -> None:
+    """``rclpy.try_shutdown()``, tolerating the race with a signal handler that shut the
+    context down between its ``ok()`` check and its ``shutdown()`` (RCLError "rcl_shutdown
+    already called")."""
+    try:
+        shutdown()
+    except RuntimeError:
+        if rclpy.ok():
+            raise
+
+
 def fail(node_name: str, exc: BaseException, what: str = "parameters") -> int:
     """Print a one-line startup error and return the exit code (2)."""
     msg = " ".join(str(exc).split())
@@ -569,7 +580,7 @@ def main(args: list[str] | None = None) -> int:
     finally:
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        shutdown()
     return 0
 
 

@@ -350,7 +350,11 @@ def main(args: Sequence[str] | None = None) -> int:
             node.close()
             print(f"{NODE_NAME}: {node.summary()}", file=sys.stderr, flush=True)
             node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            rclpy.try_shutdown()
+        except RuntimeError:  # a signal handler shut the context down first
+            if rclpy.ok():
+                raise
         for s, h in previous.items():
             signal.signal(s, h)
     return 0

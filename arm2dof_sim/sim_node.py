@@ -54,6 +54,7 @@ from arm2dof_control.controller_node import (
     fail,
     init,
     make_executor,
+    shutdown,
     spin,
     spin_once,
     stamp_ns,
@@ -446,7 +447,7 @@ def main(args: list[str] | None = None) -> int:
     finally:
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        shutdown()
     return code
 
 
