@@ -538,7 +538,7 @@ def shutdown() -> None:
     context down between its ``ok()`` check and its ``shutdown()`` (RCLError "rcl_shutdown
     already called")."""
     try:
-        shutdown()
+        rclpy.try_shutdown()
     except RuntimeError:
         if rclpy.ok():
             raise
