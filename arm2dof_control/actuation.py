@@ -8,8 +8,9 @@ see docs/parameters.md for the source of each.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+
+from arm2dof_control import schema
 
 
 class ActuationError(ValueError):
@@ -24,18 +25,19 @@ class DriveConstants:
     per joint turn, ``efficiency`` in (0, 1], ``current_limit`` in A (the drive's limit).
     """
 
-    torque_constant: float = 0.0369
-    gear_ratio: float = 100.0
-    efficiency: float = 0.75
-    current_limit: float = 5.0
+    torque_constant: float = schema.positive(
+        0.0369, "motor torque constant (EC45 flat 70 W datasheet)", "N m/A"
+    )
+    gear_ratio: float = schema.positive(
+        100.0, "harmonic drive ratio, motor turns per joint turn (assumption)"
+    )
+    efficiency: float = schema.positive(
+        0.75, "gear efficiency, constant factor (assumption)", high=1.0
+    )
+    current_limit: float = schema.positive(5.0, "motor current limit (assumption)", "A")
 
     def __post_init__(self) -> None:
-        for name in ("torque_constant", "gear_ratio", "current_limit"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ActuationError(f"{name} must be finite and > 0, got {value!r}")
-        if not (math.isfinite(self.efficiency) and 0.0 < self.efficiency <= 1.0):
-            raise ActuationError(f"efficiency must be in (0, 1], got {self.efficiency!r}")
+        schema.check(self, ActuationError)
 
     @property
     def torque_per_amp(self) -> float:

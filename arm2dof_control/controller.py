@@ -3,7 +3,7 @@
 The controller node and the offline engine both drive this class, so a lockstep ROS run
 and an offline run of the same scenario compute bit-identical commands.
 
-Bumpless switching (law or gains changed mid-run, see docs/switching.md): at the switch
+Bumpless switching (law or gains changed mid-run, see docs/ros_interface.md): at the switch
 step both the old and the new law are evaluated on the same sample; the difference of their
 *continuous* torques (everything but the switching terms ``M (u_r + u_h)``) becomes an
 offset added to the new law's torque and decays as ``exp(-(t - t_s)/bumpless_tau)``.
@@ -15,22 +15,26 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
+from arm2dof_control import schema
 from arm2dof_control.actuation import DriveConstants
 from arm2dof_control.laws import (
-    LAW_IDS,
     LawConfig,
     LawOutput,
     Pair,
     RefSample,
     SlidingModeLaw,
     Vec,
+    law_id,
     make_law,
 )
 from arm2dof_control.model import gravity_terms, mass_matrix_terms
-from arm2dof_control.reference import Reference, Sine
+from arm2dof_control.reference import REFERENCE_TYPES, Reference, Sine
+
+#: The control period: 800 Hz, the paper's control rate (Sec. "Experimental results").
+CONTROL_PERIOD_NS = 1_250_000
 
 
 class InputRejected(ValueError):
@@ -75,14 +79,19 @@ class ControllerConfig:
     ``drives``: per-joint constants for tau -> current (and the current limit).
     """
 
-    law: LawConfig = field(default_factory=LawConfig)
-    reference: Reference = field(default_factory=Sine)
-    drives: tuple[DriveConstants, DriveConstants] = (DriveConstants(), DriveConstants())
-    bumpless_tau: float = 0.05
+    law: LawConfig = schema.group(LawConfig, name="")
+    reference: Reference = schema.variants(
+        Sine, lambda: REFERENCE_TYPES, "desired trajectory; its parameters are reference.<type>.*"
+    )
+    drives: tuple[DriveConstants, DriveConstants] = schema.joints(
+        lambda: (DriveConstants(), DriveConstants()), name="drive", label="tau -> current"
+    )
+    bumpless_tau: float = schema.nonnegative(
+        0.05, "decay time of the bumpless switching offset (0 = off)", "s"
+    )
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.bumpless_tau) and self.bumpless_tau >= 0.0):
-            raise ValueError(f"bumpless_tau must be >= 0, got {self.bumpless_tau!r}")
+        schema.check(self)
         if len(self.drives) != 2:
             raise ValueError("drives must hold one DriveConstants per joint")
 
@@ -152,7 +161,7 @@ class Controller:
             min(cfg.law.torque_limit[0], cfg.drives[0].max_torque),
             min(cfg.law.torque_limit[1], cfg.drives[1].max_torque),
         )
-        self._law_id = LAW_IDS[cfg.law.law]
+        self._law_id = law_id(cfg.law.law)
 
     @property
     def law_name(self) -> str:

@@ -211,7 +211,7 @@ class ControllerNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         self.controller: Controller | None = None
         self._binding = ParamBinding(
-            self, params.CONTROLLER_PARAMS, params.controller_config, self._reconfigure
+            self, params.controller_params(), params.controller_config, self._reconfigure
         )
         cfg: ControllerNodeConfig = self._binding.config
         self.cfg = cfg

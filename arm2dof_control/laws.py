@@ -21,13 +21,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from enum import Enum
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
+from arm2dof_control import schema
 from arm2dof_control.model import ArmParams, coriolis_terms, gravity_terms, mass_matrix_terms
 
 Pair = tuple[float, float]
@@ -84,113 +85,159 @@ def switch(function: SwitchFunction | str, x: float, phi: float = 0.0) -> float:
     return _SWITCH[SwitchFunction(function)](x, phi)
 
 
-def _pair(
-    name: str, value: Sequence[float], *, positive: bool = False, allow_inf: bool = False
-) -> Pair:
-    try:
-        items = [float(v) for v in value]
-    except (TypeError, ValueError) as exc:
-        raise LawError(f"{name} must be 2 numbers, got {value!r}") from exc
-    if len(items) != 2:
-        raise LawError(f"{name} must have 2 elements (one per joint), got {len(items)}")
-    for v in items:
-        if math.isnan(v) or (math.isinf(v) and not allow_inf):
-            raise LawError(f"{name} must be finite, got {items}")
-        if v < 0.0 or (positive and v == 0.0):
-            raise LawError(f"{name} must be {'> 0' if positive else '>= 0'}, got {items}")
-    return items[0], items[1]
-
-
 @dataclass(frozen=True)
 class SmcGains:
     """SMC gains (Eqs. 6, 11): ``lam`` = lambda, ``gamma`` = Gamma, per joint."""
 
-    lam: Pair = (50.0, 50.0)
-    gamma: Pair = (10.0, 10.0)
+    lam: Pair = schema.positive(
+        (50.0, 50.0), "SMC surface slope lambda (Eq. 6)", "1/s", name="lambda"
+    )
+    gamma: Pair = schema.nonnegative((10.0, 10.0), "SMC switching gain Gamma (Eq. 11)", "rad/s^2")
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "lam", _pair("smc.lambda", self.lam, positive=True))
-        object.__setattr__(self, "gamma", _pair("smc.gamma", self.gamma))
+        schema.check(self, LawError)
 
 
 @dataclass(frozen=True)
 class NismcGains:
-    """NISMC gains (Eqs. 19, 24). Default is reading (a): alpha 50, beta 800 (paper-notes)."""
+    """NISMC gains (Eqs. 19, 24). Default is reading (a): alpha 50, beta 800 (errata E3)."""
 
-    alpha: Pair = (50.0, 50.0)
-    beta: Pair = (800.0, 800.0)
-    gamma: Pair = (10.0, 10.0)
+    alpha: Pair = schema.positive((50.0, 50.0), "NISMC gain alpha on e (Eq. 19)", "1/s^2")
+    beta: Pair = schema.positive((800.0, 800.0), "NISMC gain beta on e' (Eq. 19)", "1/s")
+    gamma: Pair = schema.nonnegative(
+        (10.0, 10.0), "NISMC switching gain Gamma (Eq. 24)", "rad/s^2"
+    )
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "alpha", _pair("nismc.alpha", self.alpha, positive=True))
-        object.__setattr__(self, "beta", _pair("nismc.beta", self.beta, positive=True))
-        object.__setattr__(self, "gamma", _pair("nismc.gamma", self.gamma))
+        schema.check(self, LawError)
 
 
 @dataclass(frozen=True)
 class HnismcGains:
     """HNISMC's extra gains (Eq. 32), added on top of the NISMC gains."""
 
-    xi1: Pair = (0.05, 0.05)
-    xi2: Pair = (0.05, 0.05)
+    xi1: Pair = schema.nonnegative((0.05, 0.05), "HNISMC gain xi1 on sw(e) (Eq. 32)", "rad/s^2")
+    xi2: Pair = schema.nonnegative((0.05, 0.05), "HNISMC gain xi2 on sw(e') (Eq. 32)", "rad/s^2")
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "xi1", _pair("hnismc.xi1", self.xi1))
-        object.__setattr__(self, "xi2", _pair("hnismc.xi2", self.xi2))
+        schema.check(self, LawError)
 
 
 @dataclass(frozen=True)
 class Switching:
     """Reaching-term options shared by all laws."""
 
-    surface: Surface = Surface.ERROR
-    function: SwitchFunction = SwitchFunction.SIGN
-    boundary_layer: Pair = (0.0, 0.0)
+    surface: Surface = schema.value(
+        Surface.ERROR, "reaching term switches on e (paper) or sigma (textbook)"
+    )
+    function: SwitchFunction = schema.value(
+        SwitchFunction.SIGN, "switching function; sat/tanh use switching.boundary_layer"
+    )
+    boundary_layer: Pair = schema.nonnegative(
+        (0.0, 0.0), "boundary layer phi of sat/tanh (0 = pure sign)", "rad or rad/s"
+    )
 
     def __post_init__(self) -> None:
-        try:
-            object.__setattr__(self, "surface", Surface(self.surface))
-            object.__setattr__(self, "function", SwitchFunction(self.function))
-        except ValueError as exc:
-            raise LawError(str(exc)) from exc
-        object.__setattr__(
-            self, "boundary_layer", _pair("switching.boundary_layer", self.boundary_layer)
-        )
+        schema.check(self, LawError)
 
 
-LAW_NAMES: tuple[str, ...] = ("smc", "nismc", "hnismc")
-#: Numeric id of each law, as logged in the ``~/state`` topic.
-LAW_IDS: dict[str, int] = {name: i + 1 for i, name in enumerate(LAW_NAMES)}
+# --- the law registry: the one place a law is declared ---------------------------------------
+
+
+@dataclass(frozen=True)
+class LawInfo:
+    """A registered law: its class, its own gains (a dataclass with schema fields, or None),
+    the gain groups it reads (``uses``, for readings and presets) and a short description
+    naming its equations."""
+
+    name: str
+    law: type[SlidingModeLaw]
+    gains: type | None
+    uses: tuple[str, ...]
+    description: str
+
+
+#: Registered laws by name, in registration order (``law_id`` = position + 1).
+LAW_REGISTRY: dict[str, LawInfo] = {}
+
+
+def register_law(info: LawInfo) -> None:
+    """Register a law: it then appears in parameters, presets, the CLI and launch choices."""
+    if info.name in LAW_REGISTRY:
+        raise LawError(f"law {info.name!r} is registered already")
+    if not info.name.isidentifier():
+        raise LawError(f"law name {info.name!r} must be an identifier")
+    LAW_REGISTRY[info.name] = info
+
+
+def law_names() -> tuple[str, ...]:
+    """Names of the registered laws."""
+    return tuple(LAW_REGISTRY)
+
+
+def law_id(name: str) -> int:
+    """Numeric id of a law, as logged in the ``~/state`` topic (1 = the first registered)."""
+    return law_names().index(name) + 1
+
+
+def gain_types() -> dict[str, type]:
+    """Gain group name -> gains dataclass, for every registered law with gains."""
+    return {n: i.gains for n, i in LAW_REGISTRY.items() if i.gains is not None}
+
+
+def default_gains() -> schema.Table:
+    """Every registered law's default gains."""
+    return schema.Table((n, cls()) for n, cls in gain_types().items())
+
+
+def _law_description() -> str:
+    laws = ", ".join(f"{i.name} ({i.description})" for i in LAW_REGISTRY.values())
+    return f"active law: {laws}; switch live, bumpless"
 
 
 @dataclass(frozen=True)
 class LawConfig:
     """Everything a law needs: which law, all gains, switching options, limits, model.
 
+    ``gains`` holds every registered law's gains by name (``gains["nismc"].beta``);
     ``torque_limit`` clips ``tau`` per joint (N m, ``inf`` = none). ``model`` is the
     controller's nominal model of the arm (it may differ from the true plant).
     """
 
-    law: str = "smc"
-    smc: SmcGains = field(default_factory=SmcGains)
-    nismc: NismcGains = field(default_factory=NismcGains)
-    hnismc: HnismcGains = field(default_factory=HnismcGains)
-    switching: Switching = field(default_factory=Switching)
-    torque_limit: Pair = (INF, INF)
-    model: ArmParams = field(default_factory=ArmParams)
+    law: str = schema.value("smc", _law_description, choices=law_names, name="controller")
+    gains: schema.Table = schema.registry(default_gains, gain_types)
+    switching: Switching = schema.group(Switching)
+    model: ArmParams = schema.group(ArmParams, label="nominal model")
+    torque_limit: Pair = schema.positive(
+        (INF, INF),
+        "joint torque limit (inf = only the drive's current limit)",
+        "N m",
+        allow_inf=True,
+    )
 
     def __post_init__(self) -> None:
-        if self.law not in LAW_NAMES:
-            raise LawError(f"unknown law {self.law!r}; choose one of {', '.join(LAW_NAMES)}")
-        object.__setattr__(
-            self,
-            "torque_limit",
-            _pair("torque_limit", self.torque_limit, positive=True, allow_inf=True),
-        )
+        schema.check(self, LawError)
+        types = gain_types()
+        if set(self.gains) != set(types) or not all(
+            isinstance(self.gains[n], cls) for n, cls in types.items()
+        ):
+            raise LawError(f"gains must hold one of each of {', '.join(types)}")
 
     def with_law(self, law: str) -> LawConfig:
         """Return a copy with another active law."""
         return replace(self, law=law)
+
+    def with_gains(self, **gains: object) -> LawConfig:
+        """Return a copy with some laws' gains replaced (``nismc=NismcGains(...)``)."""
+        return replace(self, gains=self.gains.replace(**gains))
+
+
+def law_config(law: str = "smc", **kw: object) -> LawConfig:
+    """A :class:`LawConfig` for ``law``; keywords named after a gain group set its gains,
+    the others (``switching``, ``model``, ``torque_limit``) the config's fields."""
+    types = gain_types()
+    gains = {k: kw.pop(k) for k in list(kw) if k in types}
+    return LawConfig(law=law, gains=default_gains().replace(**gains), **kw)  # type: ignore[arg-type]
 
 
 class LawOutput(NamedTuple):
@@ -227,9 +274,13 @@ class SlidingModeLaw:
 
     def __init__(self, config: LawConfig) -> None:
         self.config = config
+        self._bind(config.gains)
         self._t_prev: float | None = None
         self._z: list[float] = [0.0, 0.0]
         self.sigma: Pair = (0.0, 0.0)
+
+    def _bind(self, gains: schema.Table) -> None:
+        """Read this law's gains from the config (once, not per step)."""
 
     def reset(self) -> None:
         """Forget all state: the next step starts the integral of Eq. 19 from zero."""
@@ -331,14 +382,17 @@ class Smc(SlidingModeLaw):
 
     name = "smc"
 
+    def _bind(self, gains: schema.Table) -> None:
+        self._g: SmcGains = gains["smc"]
+
     def _continuous(
         self, e1: float, e2: float, ed1: float, ed2: float, dt: float
     ) -> tuple[float, float, float, float]:
-        lam = self.config.smc.lam
+        lam = self._g.lam
         return lam[0] * ed1, lam[1] * ed2, ed1 + lam[0] * e1, ed2 + lam[1] * e2
 
     def _gamma(self) -> Pair:
-        return self.config.smc.gamma
+        return self._g.gamma
 
 
 class Nismc(SlidingModeLaw):
@@ -350,6 +404,9 @@ class Nismc(SlidingModeLaw):
 
     name = "nismc"
 
+    def _bind(self, gains: schema.Table) -> None:
+        self._g: NismcGains = gains["nismc"]
+
     def _initialise_state(self, e: Pair, ed: Pair, sigma: Pair | None) -> None:
         if sigma is None:
             self._z = [0.0, 0.0]
@@ -359,7 +416,7 @@ class Nismc(SlidingModeLaw):
     def _continuous(
         self, e1: float, e2: float, ed1: float, ed2: float, dt: float
     ) -> tuple[float, float, float, float]:
-        g = self.config.nismc
+        g = self._g
         z = self._z
         z[0] += (g.alpha[0] * e1 + g.beta[0] * ed1) * dt
         z[1] += (g.alpha[1] * e2 + g.beta[1] * ed2) * dt
@@ -368,13 +425,17 @@ class Nismc(SlidingModeLaw):
         return c1, c2, ed1 + z[0], ed2 + z[1]
 
     def _gamma(self) -> Pair:
-        return self.config.nismc.gamma
+        return self._g.gamma
 
 
 class Hnismc(Nismc):
     """HNISMC, Eqs. 31-32: NISMC plus ``u_H = -xi1 sw(e) - xi2 sw(e')``."""
 
     name = "hnismc"
+
+    def _bind(self, gains: schema.Table) -> None:
+        super()._bind(gains)
+        self._h: HnismcGains = gains["hnismc"]
 
     def _hybrid(
         self,
@@ -386,33 +447,55 @@ class Hnismc(Nismc):
         phi1: float,
         phi2: float,
     ) -> Pair:
-        h = self.config.hnismc
+        h = self._h
         return (
             -h.xi1[0] * fn(e1, phi1) - h.xi2[0] * fn(ed1, phi1),
             -h.xi1[1] * fn(e2, phi2) - h.xi2[1] * fn(ed2, phi2),
         )
 
 
-LAWS: dict[str, type[SlidingModeLaw]] = {"smc": Smc, "nismc": Nismc, "hnismc": Hnismc}
+register_law(LawInfo("smc", Smc, SmcGains, ("smc",), "Eqs. 6-12"))
+register_law(LawInfo("nismc", Nismc, NismcGains, ("nismc",), "Eqs. 19-25"))
+register_law(LawInfo("hnismc", Hnismc, HnismcGains, ("nismc", "hnismc"), "Eqs. 31-32"))
 
 
 def make_law(config: LawConfig) -> SlidingModeLaw:
     """Build the law named by ``config.law`` (the registry by name)."""
-    return LAWS[config.law](config)
+    return LAW_REGISTRY[config.law].law(config)
 
 
-def _preset(law: str, nismc: NismcGains | None = None) -> LawConfig:
-    return LawConfig(law=law, nismc=nismc or NismcGains())
-
-
-#: Reading (b) of the NISMC gains: alpha 800, beta 50 (paper-notes).
+#: Reading (b) of the NISMC gains: alpha 800, beta 50 (errata E3).
 NISMC_B = NismcGains(alpha=(800.0, 800.0), beta=(50.0, 50.0), gamma=(10.0, 10.0))
 
-#: The paper's gain sets as plain data (Sec. "Experimental results"; paper-notes a/b).
-PRESETS: dict[str, LawConfig] = {
-    "paper_smc": _preset("smc"),
-    "paper_nismc_a": _preset("nismc"),
-    "paper_nismc_b": _preset("nismc", NISMC_B),
-    "paper_hnismc_a": _preset("hnismc"),
-    "paper_hnismc_b": _preset("hnismc", NISMC_B),
-}
+#: The two readings of the paper's NISMC gains (errata E3): gain groups each one overrides.
+READINGS: dict[str, dict[str, object]] = {"a": {}, "b": {"nismc": NISMC_B}}
+DEFAULT_READING = "a"
+
+
+def reading_matters(law: str) -> bool:
+    """True if the NISMC gain reading changes ``law``'s gains."""
+    uses = LAW_REGISTRY[law].uses
+    return any(g in uses for overrides in READINGS.values() for g in overrides)
+
+
+def preset_config(law: str, reading: str = DEFAULT_READING, **kw: object) -> LawConfig:
+    """The paper's gains for ``law`` under gain ``reading`` (``a`` or ``b``)."""
+    if law not in LAW_REGISTRY:
+        raise LawError(f"unknown law {law!r}; choose one of {', '.join(law_names())}")
+    if reading not in READINGS:
+        raise LawError(f"reading must be one of {', '.join(READINGS)}, got {reading!r}")
+    return law_config(law, **{**READINGS[reading], **kw})
+
+
+def preset_name(law: str, reading: str = DEFAULT_READING) -> str:
+    """Preset (and config file stem) of ``law`` under ``reading``: ``smc``, ``nismc_b``..."""
+    return f"{law}_{reading}" if reading_matters(law) else law
+
+
+def presets() -> dict[str, LawConfig]:
+    """The paper's gain sets by preset name, for every registered law and reading."""
+    out: dict[str, LawConfig] = {}
+    for law in law_names():
+        for reading in READINGS if reading_matters(law) else (DEFAULT_READING,):
+            out[preset_name(law, reading)] = preset_config(law, reading)
+    return out

@@ -24,6 +24,8 @@ from enum import Enum
 import numpy as np
 from numpy.typing import NDArray
 
+from arm2dof_control import schema
+
 FloatArray = NDArray[np.float64]
 
 
@@ -47,29 +49,20 @@ class ArmParams:
     reflected rotor inertia ``ratio^2 * J_rotor``; 0 reproduces Appendix A exactly.
     """
 
-    l1: float = 0.32
-    l2: float = 0.36
-    m1: float = 0.386
-    m2: float = 0.722
-    g: float = 9.81
-    rotor_inertia: tuple[float, float] = (0.0, 0.0)
-    coriolis: CoriolisForm = CoriolisForm.CORRECTED
+    l1: float = schema.positive(0.32, "link 1 length (paper)", "m")
+    l2: float = schema.positive(0.36, "link 2 length (paper)", "m")
+    m1: float = schema.positive(0.386, "link 1 point mass (paper)", "kg")
+    m2: float = schema.positive(0.722, "link 2 point mass (paper)", "kg")
+    g: float = schema.nonnegative(9.81, "gravity (0 = horizontal plane)", "m/s^2")
+    rotor_inertia: tuple[float, float] = schema.nonnegative(
+        (0.0, 0.0), "extra diagonal joint inertia, e.g. ratio^2 J_rotor", "kg m^2"
+    )
+    coriolis: CoriolisForm = schema.value(
+        CoriolisForm.CORRECTED, "Coriolis row 2 (corrected; paper = Appendix A literal, wrong)"
+    )
 
     def __post_init__(self) -> None:
-        for name in ("l1", "l2", "m1", "m2"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"ArmParams.{name} must be finite and > 0, got {value!r}")
-        if not (math.isfinite(self.g) and self.g >= 0.0):
-            raise ValueError(f"ArmParams.g must be finite and >= 0, got {self.g!r}")
-        if len(self.rotor_inertia) != 2 or not all(
-            math.isfinite(j) and j >= 0.0 for j in self.rotor_inertia
-        ):
-            raise ValueError(
-                f"ArmParams.rotor_inertia must be two values >= 0, got {self.rotor_inertia!r}"
-            )
-        object.__setattr__(self, "rotor_inertia", tuple(float(j) for j in self.rotor_inertia))
-        object.__setattr__(self, "coriolis", CoriolisForm(self.coriolis))
+        schema.check(self, ValueError)
 
     def scaled(self, mass: float = 1.0, length: float = 1.0) -> ArmParams:
         """Return a copy with both masses times ``mass`` and both lengths times ``length``."""

@@ -8,24 +8,15 @@ offline engine, the sim and the controller node.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
+from arm2dof_control import schema
 from arm2dof_control.laws import Pair, RefSample
 
 
 class ReferenceError(ValueError):
     """A reference's parameters are invalid."""
-
-
-def _pair(name: str, value: Sequence[float], *, positive: bool = False) -> Pair:
-    items = [float(v) for v in value]
-    if len(items) != 2 or not all(math.isfinite(v) for v in items):
-        raise ReferenceError(f"{name} must be 2 finite numbers, got {list(value)!r}")
-    if positive and not all(v > 0.0 for v in items):
-        raise ReferenceError(f"{name} must be > 0, got {items}")
-    return items[0], items[1]
 
 
 class Reference(Protocol):
@@ -40,10 +31,10 @@ class Reference(Protocol):
 class Hold:
     """Constant set-point ``q``."""
 
-    q: Pair = (0.0, 0.0)
+    q: Pair = schema.value((0.0, 0.0), "held position", "rad")
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "q", _pair("hold.q", self.q))
+        schema.check(self, ReferenceError)
 
     def sample(self, t: float) -> RefSample:
         """Constant position, zero velocity and acceleration."""
@@ -54,18 +45,13 @@ class Hold:
 class Sine:
     """``q_d = offset + amplitude sin(2 pi f t + phase)`` per joint."""
 
-    amplitude: Pair = (0.5, 0.5)
-    frequency: Pair = (0.25, 0.25)
-    offset: Pair = (0.0, 0.0)
-    phase: Pair = (0.0, 0.0)
+    amplitude: Pair = schema.value((0.5, 0.5), "sine amplitude", "rad")
+    frequency: Pair = schema.positive((0.25, 0.25), "sine frequency", "Hz")
+    offset: Pair = schema.value((0.0, 0.0), "sine offset", "rad")
+    phase: Pair = schema.value((0.0, 0.0), "sine phase", "rad")
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "amplitude", _pair("sine.amplitude", self.amplitude))
-        object.__setattr__(
-            self, "frequency", _pair("sine.frequency", self.frequency, positive=True)
-        )
-        object.__setattr__(self, "offset", _pair("sine.offset", self.offset))
-        object.__setattr__(self, "phase", _pair("sine.phase", self.phase))
+        schema.check(self, ReferenceError)
 
     def sample(self, t: float) -> RefSample:
         """Analytic position, velocity and acceleration of the sine."""
@@ -101,18 +87,13 @@ def _quintic(s: float) -> tuple[float, float, float]:
 class MinimumJerk:
     """Minimum-jerk point-to-point move from ``start`` to ``goal`` over ``[t0, t0 + duration]``."""
 
-    start: Pair = (0.0, 0.0)
-    goal: Pair = (0.5, 0.5)
-    t0: float = 0.0
-    duration: float = 2.0
+    start: Pair = schema.value((0.0, 0.0), "start position", "rad")
+    goal: Pair = schema.value((0.5, 0.5), "goal position", "rad")
+    t0: float = schema.value(0.0, "start time of the move (law time)", "s")
+    duration: float = schema.positive(2.0, "duration of the move", "s")
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "start", _pair("min_jerk.start", self.start))
-        object.__setattr__(self, "goal", _pair("min_jerk.goal", self.goal))
-        if not (math.isfinite(self.duration) and self.duration > 0.0):
-            raise ReferenceError(f"min_jerk.duration must be > 0, got {self.duration!r}")
-        if not math.isfinite(self.t0):
-            raise ReferenceError(f"min_jerk.t0 must be finite, got {self.t0!r}")
+        schema.check(self, ReferenceError)
 
     def sample(self, t: float) -> RefSample:
         """Quintic blend; at rest before ``t0`` and after ``t0 + duration``."""
@@ -132,13 +113,13 @@ class SmoothStep:
     offered, since its derivatives do not exist.
     """
 
-    start: Pair = (0.0, 0.0)
-    goal: Pair = (0.3, 0.3)
-    t0: float = 0.5
-    rise: float = 0.2
+    start: Pair = schema.value((0.0, 0.0), "start position", "rad")
+    goal: Pair = schema.value((0.3, 0.3), "goal position", "rad")
+    t0: float = schema.value(0.5, "start time of the step (law time)", "s")
+    rise: float = schema.positive(0.2, "0-100% rise time", "s")
 
     def __post_init__(self) -> None:
-        self._mj()  # validates
+        schema.check(self, ReferenceError)
 
     def _mj(self) -> MinimumJerk:
         return MinimumJerk(self.start, self.goal, self.t0, self.rise)

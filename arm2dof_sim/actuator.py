@@ -25,8 +25,9 @@ allows it).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
+from arm2dof_control import schema
 from arm2dof_control.actuation import DriveConstants
 from arm2dof_sim.sensors import SecondOrderLowPass
 
@@ -108,13 +109,6 @@ class DriveError(ValueError):
     """Motor, drive or current-loop parameters are invalid."""
 
 
-def _positive(obj: object, *names: str) -> None:
-    for name in names:
-        value = getattr(obj, name)
-        if not (math.isfinite(value) and value > 0.0):
-            raise DriveError(f"{type(obj).__name__}.{name} must be finite and > 0, got {value!r}")
-
-
 @dataclass(frozen=True)
 class MotorParams:
     """maxon EC45 flat 70 W (datasheet values; SI units).
@@ -124,26 +118,18 @@ class MotorParams:
     181 g cm^2, ``nominal_current`` 3.21 A, ``nominal_voltage`` 24 V, 8 pole pairs.
     """
 
-    torque_constant: float = 0.0369
-    resistance: float = 0.608
-    inductance: float = 0.463e-3
-    rotor_inertia: float = 1.81e-5
-    nominal_current: float = 3.21
-    nominal_voltage: float = 24.0
-    pole_pairs: int = 8
+    torque_constant: float = schema.same_as(DriveConstants, "torque_constant")
+    resistance: float = schema.positive(0.608, "terminal resistance (datasheet)", "ohm")
+    inductance: float = schema.positive(0.463e-3, "terminal inductance (datasheet)", "H")
+    rotor_inertia: float = schema.positive(
+        1.81e-5, "rotor inertia (datasheet); its reflection is in plant.rotor_inertia", "kg m^2"
+    )
+    nominal_current: float = schema.positive(3.21, "nominal current (datasheet)", "A")
+    nominal_voltage: float = schema.positive(24.0, "nominal voltage (datasheet)", "V")
+    pole_pairs: int = schema.value(8, "motor pole pairs (datasheet)", low=1.0, shared=True)
 
     def __post_init__(self) -> None:
-        _positive(
-            self,
-            "torque_constant",
-            "resistance",
-            "inductance",
-            "rotor_inertia",
-            "nominal_current",
-            "nominal_voltage",
-        )
-        if self.pole_pairs < 1:
-            raise DriveError(f"pole_pairs must be >= 1, got {self.pole_pairs!r}")
+        schema.check(self, DriveError)
 
     @property
     def back_emf_constant(self) -> float:
@@ -167,20 +153,26 @@ class CurrentLoopParams:
     ``hard_limit``: the drive keeps the unfiltered current within the limit.
     """
 
-    kp: float = 0.35
-    ki: float = 420.0
-    period_ns: int = 50_000
-    feedback_zeta: float = 0.9
-    feedback_omega0: float = 3000.0
-    feedback_decimation: int = 1
-    hard_limit: bool = True
+    kp: float = schema.positive(0.35, "current loop proportional gain", "V/A")
+    ki: float = schema.nonnegative(
+        420.0, "current loop integral gain (0 = the paper's P-only reading)", "V/(A s)"
+    )
+    period_ns: int = schema.value(
+        50_000, "current loop period (paper: 50 us)", "ns", low=1.0, shared=True
+    )
+    feedback_zeta: float = schema.positive(0.9, "current feedback low-pass damping (paper: 0.9)")
+    feedback_omega0: float = schema.positive(
+        3000.0, "current feedback low-pass omega0 (paper: 3000)", "rad/s"
+    )
+    feedback_decimation: int = schema.value(
+        1, "loop periods per feedback sample", low=1.0, shared=True
+    )
+    hard_limit: bool = schema.value(
+        True, "drive keeps the unfiltered current within the limit", shared=True
+    )
 
     def __post_init__(self) -> None:
-        _positive(self, "kp", "feedback_zeta", "feedback_omega0")
-        if not (math.isfinite(self.ki) and self.ki >= 0.0):
-            raise DriveError(f"CurrentLoopParams.ki must be finite and >= 0, got {self.ki!r}")
-        if self.period_ns <= 0 or self.feedback_decimation < 1:
-            raise DriveError("period_ns must be > 0 and feedback_decimation >= 1")
+        schema.check(self, DriveError)
 
 
 @dataclass(frozen=True)
@@ -192,17 +184,15 @@ class DriveParams:
     24 V (the motor's nominal voltage).
     """
 
-    motor: MotorParams = field(default_factory=MotorParams)
-    gear_ratio: float = 100.0
-    efficiency: float = 0.75
-    current_limit: float = 5.0
-    supply_voltage: float = 24.0
-    loop: CurrentLoopParams = field(default_factory=CurrentLoopParams)
+    motor: MotorParams = schema.group(MotorParams, name="")
+    gear_ratio: float = schema.same_as(DriveConstants, "gear_ratio")
+    efficiency: float = schema.same_as(DriveConstants, "efficiency")
+    current_limit: float = schema.same_as(DriveConstants, "current_limit")
+    supply_voltage: float = schema.positive(24.0, "supply voltage", "V")
+    loop: CurrentLoopParams = schema.group(CurrentLoopParams)
 
     def __post_init__(self) -> None:
-        _positive(self, "gear_ratio", "current_limit", "supply_voltage")
-        if not (math.isfinite(self.efficiency) and 0.0 < self.efficiency <= 1.0):
-            raise DriveError(f"efficiency must be in (0, 1], got {self.efficiency!r}")
+        schema.check(self, DriveError)
 
     @property
     def constants(self) -> DriveConstants:

@@ -27,8 +27,21 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from arm2dof_control.controller import STATE_LABELS, Controller, ControllerConfig
-from arm2dof_control.laws import LAW_NAMES, NISMC_B, LawConfig, NismcGains
+from arm2dof_control.controller import (
+    CONTROL_PERIOD_NS,
+    STATE_LABELS,
+    Controller,
+    ControllerConfig,
+)
+from arm2dof_control.laws import (
+    DEFAULT_READING,
+    READINGS,
+    LawConfig,
+    LawError,
+    law_names,
+    preset_config,
+    reading_matters,
+)
 from arm2dof_control.model import ArmParams
 from arm2dof_control.reference import Sine
 from arm2dof_sim.plant import DisturbanceParams, FrictionParams, PlantParams, default_arm
@@ -48,7 +61,7 @@ class Scenario:
     duration: float = 10.0
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     sim: SimConfig = field(default_factory=SimConfig)
-    control_period_ns: int = 1_250_000
+    control_period_ns: int = CONTROL_PERIOD_NS
     events: tuple[tuple[float, ControllerConfig], ...] = ()
     name: str = ""
 
@@ -180,20 +193,18 @@ DEFAULT_MASS_MISMATCH = 1.2
 
 
 def default_law_config(
-    law: str = "smc", reading: str = "a", model: ArmParams | None = None
+    law: str = "smc", reading: str = DEFAULT_READING, model: ArmParams | None = None
 ) -> LawConfig:
-    """The paper's gains for ``law`` (NISMC/HNISMC gains: reading ``a`` or ``b``)."""
-    if law not in LAW_NAMES:
-        raise ScenarioError(f"unknown law {law!r}; choose one of {', '.join(LAW_NAMES)}")
-    if reading not in ("a", "b"):
-        raise ScenarioError(f"reading must be 'a' or 'b', got {reading!r}")
-    nismc = NismcGains() if reading == "a" else NISMC_B
-    return LawConfig(law=law, nismc=nismc, model=model or ArmParams())
+    """The paper's gains for ``law`` under NISMC gain ``reading`` (``laws.READINGS``)."""
+    try:
+        return preset_config(law, reading, model=model or ArmParams())
+    except LawError as exc:
+        raise ScenarioError(str(exc)) from None
 
 
 def default_scenario(
     law: str = "smc",
-    reading: str = "a",
+    reading: str = DEFAULT_READING,
     *,
     duration: float = 10.0,
     nominal_rotor_inertia: bool = True,
@@ -224,7 +235,7 @@ def default_scenario(
         reference=Sine(amplitude=(0.5, 0.5), frequency=(0.25, 0.25)),
         drives=(sim.drives[0].constants, sim.drives[1].constants),
     )
-    name = law if law == "smc" else f"{law} ({reading})"
+    name = f"{law} ({reading})" if reading_matters(law) else law
     return Scenario(duration=duration, controller=controller, sim=sim, name=name)
 
 
@@ -294,8 +305,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m arm2dof_sim.engine", description="Offline comparison of the laws."
     )
-    ap.add_argument("--laws", default="smc,nismc,hnismc", help="comma-separated law names")
-    ap.add_argument("--reading", default="a", choices=("a", "b"), help="NISMC gain reading")
+    ap.add_argument("--laws", default=",".join(law_names()), help="comma-separated law names")
+    ap.add_argument(
+        "--reading", default=DEFAULT_READING, choices=tuple(READINGS), help="NISMC gain reading"
+    )
     ap.add_argument("--duration", type=float, default=10.0, help="seconds of simulated time")
     args = ap.parse_args(argv)
     laws = [x.strip() for x in args.laws.split(",") if x.strip()]

@@ -21,11 +21,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+from arm2dof_control import schema
 from arm2dof_control.model import (
     ArmArgs,
     ArmParams,
@@ -49,11 +50,6 @@ def _pair(name: str, value: Sequence[float], *, positive: bool = False) -> Pair:
     if positive and not all(v > 0.0 for v in items):
         raise PlantError(f"{name} must be > 0, got {items}")
     return items[0], items[1]
-
-
-def _nonneg(name: str, value: Pair) -> None:
-    if min(value) < 0.0:
-        raise PlantError(f"{name} must be >= 0, got {value}")
 
 
 #: ``(coulomb1, coulomb2, viscous1, viscous2, stribeck1, stribeck2, stribeck_velocity1,
@@ -198,23 +194,18 @@ class FrictionParams:
     + viscous v``; ``stribeck`` is the breakaway torque above Coulomb (0 = no Stribeck).
     """
 
-    coulomb: Pair = (0.3, 0.2)
-    viscous: Pair = (0.2, 0.1)
-    stribeck: Pair = (0.0, 0.0)
-    stribeck_velocity: Pair = (0.1, 0.1)
-    smoothing_velocity: float = 0.005
+    coulomb: Pair = schema.nonnegative((0.3, 0.2), "Coulomb friction (assumption)", "N m")
+    viscous: Pair = schema.nonnegative((0.2, 0.1), "viscous friction (assumption)", "N m s/rad")
+    stribeck: Pair = schema.nonnegative(
+        (0.0, 0.0), "Stribeck breakaway above Coulomb (0 = none)", "N m"
+    )
+    stribeck_velocity: Pair = schema.positive((0.1, 0.1), "Stribeck velocity", "rad/s")
+    smoothing_velocity: float = schema.positive(
+        0.005, "tanh smoothing velocity of the Coulomb term", "rad/s"
+    )
 
     def __post_init__(self) -> None:
-        for name in ("coulomb", "viscous", "stribeck"):
-            object.__setattr__(self, name, _pair(f"friction.{name}", getattr(self, name)))
-            _nonneg(f"friction.{name}", getattr(self, name))
-        object.__setattr__(
-            self,
-            "stribeck_velocity",
-            _pair("friction.stribeck_velocity", self.stribeck_velocity, positive=True),
-        )
-        if not (math.isfinite(self.smoothing_velocity) and self.smoothing_velocity > 0.0):
-            raise PlantError(f"smoothing_velocity must be > 0, got {self.smoothing_velocity!r}")
+        schema.check(self, PlantError)
 
     @classmethod
     def none(cls) -> FrictionParams:
@@ -247,30 +238,23 @@ class DisturbanceParams:
     only, so it does not depend on the plant sub-step. Everything zero = no disturbance.
     """
 
-    sine_amplitude: Pair = (0.0, 0.0)
-    sine_frequency: Pair = (1.0, 1.0)
-    sine_phase: Pair = (0.0, 0.0)
-    step_amplitude: Pair = (0.0, 0.0)
-    step_time: float = 0.0
-    noise_std: Pair = (0.0, 0.0)
-    seed: int = 0
-    noise_period_ns: int = 1_000_000
+    sine_amplitude: Pair = schema.value(
+        (0.0, 0.0), "sinusoidal disturbance torque amplitude", "N m"
+    )
+    sine_frequency: Pair = schema.positive((1.0, 1.0), "sinusoidal disturbance frequency", "Hz")
+    sine_phase: Pair = schema.value((0.0, 0.0), "sinusoidal disturbance phase", "rad")
+    step_amplitude: Pair = schema.value((0.0, 0.0), "step disturbance torque", "N m")
+    step_time: float = schema.value(0.0, "time of the step disturbance", "s")
+    noise_std: Pair = schema.nonnegative(
+        (0.0, 0.0), "std of the seeded Gaussian noise torque", "N m"
+    )
+    seed: int = schema.nonnegative(0, "seed of the disturbance noise")
+    noise_period_ns: int = schema.value(
+        1_000_000, "noise is constant over cells of this length", "ns", low=1.0
+    )
 
     def __post_init__(self) -> None:
-        for name in ("sine_amplitude", "sine_phase", "step_amplitude", "noise_std"):
-            object.__setattr__(self, name, _pair(f"disturbance.{name}", getattr(self, name)))
-        _nonneg("disturbance.noise_std", self.noise_std)
-        object.__setattr__(
-            self,
-            "sine_frequency",
-            _pair("disturbance.sine_frequency", self.sine_frequency, positive=True),
-        )
-        if not math.isfinite(self.step_time):
-            raise PlantError(f"step_time must be finite, got {self.step_time!r}")
-        if self.noise_period_ns <= 0:
-            raise PlantError(f"noise_period_ns must be > 0, got {self.noise_period_ns!r}")
-        if self.seed < 0:
-            raise PlantError(f"seed must be >= 0, got {self.seed!r}")
+        schema.check(self, PlantError)
 
     @property
     def has_sine(self) -> bool:
@@ -341,9 +325,9 @@ def default_arm() -> ArmParams:
 class PlantParams:
     """The true plant: arm (with reflected rotor inertia), friction, disturbance."""
 
-    arm: ArmParams = field(default_factory=default_arm)
-    friction: FrictionParams = field(default_factory=FrictionParams)
-    disturbance: DisturbanceParams = field(default_factory=DisturbanceParams)
+    arm: ArmParams = schema.group(default_arm, name="plant", label="true plant")
+    friction: FrictionParams = schema.group(FrictionParams)
+    disturbance: DisturbanceParams = schema.group(DisturbanceParams)
 
 
 class Plant:

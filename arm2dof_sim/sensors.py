@@ -16,6 +16,8 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
+from arm2dof_control import schema
+
 
 class SensorError(ValueError):
     """Sensor or filter parameters are invalid."""
@@ -160,24 +162,19 @@ class SensorParams:
     ``quantise``: False gives the exact angle (an ideal encoder), for tests and comparisons.
     """
 
-    pole_pairs: int = 8
-    hall_states: int = 6
-    quantise: bool = True
-    velocity_window: int = 1
-    filter_velocity: bool = True
-    filter_position: bool = False
-    filter_zeta: float = PAPER_FILTER_ZETA
-    filter_omega0: float = 300.0
+    pole_pairs: int = schema.value(8, "pole pairs seen by the Hall sensors", low=1.0)
+    hall_states: int = schema.value(6, "Hall states per electrical revolution", low=1.0)
+    quantise: bool = schema.value(True, "quantise the angle to Hall steps")
+    velocity_window: int = schema.value(1, "samples spanned by the velocity difference", low=1.0)
+    filter_velocity: bool = schema.value(True, "low-pass the velocity estimate")
+    filter_position: bool = schema.value(False, "low-pass the angle")
+    filter_zeta: float = schema.positive(PAPER_FILTER_ZETA, "sensor low-pass damping (paper 0.9)")
+    filter_omega0: float = schema.positive(
+        300.0, "sensor low-pass omega0 (paper: 30; see docs/parameters.md)", "rad/s"
+    )
 
     def __post_init__(self) -> None:
-        if self.pole_pairs < 1 or self.hall_states < 1:
-            raise SensorError("pole_pairs and hall_states must be >= 1")
-        if self.velocity_window < 1:
-            raise SensorError(f"velocity_window must be >= 1, got {self.velocity_window!r}")
-        for name in ("filter_zeta", "filter_omega0"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise SensorError(f"{name} must be finite and > 0, got {value!r}")
+        schema.check(self, SensorError)
 
     @classmethod
     def paper(cls) -> SensorParams:

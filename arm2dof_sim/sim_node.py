@@ -46,7 +46,6 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from arm2dof_control import params
 from arm2dof_control.controller_node import (
     QOS,
     SUB_QOS,
@@ -59,8 +58,9 @@ from arm2dof_control.controller_node import (
     spin_once,
     stamp_ns,
 )
-from arm2dof_control.params import ParamError, SimNodeConfig
+from arm2dof_control.params import ParamError
 from arm2dof_sim.engine import Scenario
+from arm2dof_sim.params import SimNodeConfig, sim_config, sim_params
 from arm2dof_sim.simulator import Sample, SimError, Simulator
 
 NODE_NAME = "arm2dof_sim"
@@ -81,7 +81,7 @@ class SimNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        self._binding = ParamBinding(self, params.sim_params(), params.sim_config, self._noop)
+        self._binding = ParamBinding(self, sim_params(), sim_config, self._noop)
         cfg: SimNodeConfig = self._binding.config
         self.cfg = cfg
         self.sim = Simulator(cfg.sim)

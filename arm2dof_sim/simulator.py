@@ -25,13 +25,14 @@ import math
 import os
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from types import ModuleType
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
+from arm2dof_control import schema
 from arm2dof_sim.actuator import Drive, DriveParams
 from arm2dof_sim.plant import Pair, Plant, PlantParams
 from arm2dof_sim.sensors import JointSensor, SensorParams
@@ -74,24 +75,40 @@ class SimConfig:
     ``fast``: use the numba kernel when numba imports (same numbers; False = pure Python).
     """
 
-    plant: PlantParams = field(default_factory=PlantParams)
-    drives: tuple[DriveParams, DriveParams] = field(
-        default_factory=lambda: (DriveParams(), DriveParams())
+    plant: PlantParams = schema.group(PlantParams, name="")
+    drives: tuple[DriveParams, DriveParams] = schema.joints(
+        lambda: (DriveParams(), DriveParams()), name="drive"
     )
-    sensors: SensorParams = field(default_factory=SensorParams)
-    substep_ns: int = 50_000
-    sensor_period_ns: int = 1_000_000
-    q0: Pair = (0.0, 0.0)
-    qd0: Pair = (0.0, 0.0)
-    command_timeout: float = 0.1
-    fast: bool = True
+    sensors: SensorParams = schema.group(SensorParams)
+    substep_ns: int = schema.value(
+        50_000, "plant integration sub-step (RK4); divides all other periods", "ns", low=1.0
+    )
+    sensor_period_ns: int = schema.positive(
+        1_000_000,
+        "Hall sampling rate; the period must be a whole multiple of substep_ns (paper: 1 kHz)",
+        "Hz",
+        name="sensor_rate_hz",
+        codec=schema.RATE_HZ,
+    )
+    q0: Pair = schema.value(
+        (0.0, 0.0), "initial joint angles (true plant)", "rad", name="initial.q"
+    )
+    qd0: Pair = schema.value(
+        (0.0, 0.0), "initial joint velocities (true plant)", "rad/s", name="initial.qd"
+    )
+    command_timeout: float = schema.positive(
+        0.1,
+        "drive watchdog: no command for this long (sim time) -> current 0 (inf = off)",
+        "s",
+        allow_inf=True,
+    )
+    fast: bool = schema.value(
+        True, "numba kernel for the plant sub-steps (same numbers; false = pure Python)"
+    )
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "q0", _pair("q0", self.q0))
-        object.__setattr__(self, "qd0", _pair("qd0", self.qd0))
+        schema.check(self, SimError)
         h = self.substep_ns
-        if not (isinstance(h, int) and h > 0):
-            raise SimError(f"substep_ns must be a positive int, got {h!r}")
         if len(self.drives) != 2:
             raise SimError("drives must hold one DriveParams per joint")
         periods = {"sensor_period_ns": self.sensor_period_ns}

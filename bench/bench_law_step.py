@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import common
 import numpy as np
@@ -20,7 +20,6 @@ from numpy.typing import NDArray
 from arm2dof_control.actuation import DriveConstants
 from arm2dof_control.controller import Controller, ControllerConfig, ControlStep
 from arm2dof_control.laws import (
-    PRESETS,
     LawConfig,
     LawOutput,
     RefSample,
@@ -28,13 +27,15 @@ from arm2dof_control.laws import (
     Surface,
     SwitchFunction,
     make_law,
+    presets,
 )
 from arm2dof_control.reference import Sine
 
+PRESETS = presets()
 Arr = NDArray[np.float64]
 Sample = tuple[float, tuple[float, float], tuple[float, float]]
 BENCH = "law_step"
-PRESET_OF = {"smc": "paper_smc", "nismc": "paper_nismc_a", "hnismc": "paper_hnismc_a"}
+PRESET_OF = {"smc": "smc", "nismc": "nismc_a", "hnismc": "hnismc_a"}
 #: Relative agreement required between the fast path and the numpy baseline. Both are
 #: IEEE double; they differ only in the order of operations of M^-1 (N + G) (closed-form
 #: 2x2 inverse vs LU solve) and tau = M a + (N + G) vs M (a + M^-1 (N + G)), each a few ulp
@@ -86,12 +87,12 @@ class NumpyStep:
         g2 = -p.m2 * p.g * p.l2 * np.sin(q[0] + q[1])
         G = np.array([-(p.m1 + p.m2) * p.g * p.l1 * np.sin(q[0]) + g2, g2])
         if cfg.law == "smc":
-            lam = np.array(cfg.smc.lam)
+            lam = np.array(cfg.gains["smc"].lam)
             c = lam * ed
             sigma = ed + lam * e
-            gamma = np.array(cfg.smc.gamma)
+            gamma = np.array(cfg.gains["smc"].gamma)
         else:
-            g = cfg.nismc
+            g = cfg.gains["nismc"]
             c = np.array(g.alpha) * e + np.array(g.beta) * ed
             self.z = self.z + c * dt
             sigma = ed + self.z
@@ -100,8 +101,8 @@ class NumpyStep:
         x = e if cfg.switching.surface is Surface.ERROR else sigma
         u_r = gamma * self._sw(x, phi)
         if cfg.law == "hnismc":
-            u_h = -np.array(cfg.hnismc.xi1) * self._sw(e, phi) - np.array(
-                cfg.hnismc.xi2
+            u_h = -np.array(cfg.gains["hnismc"].xi1) * self._sw(e, phi) - np.array(
+                cfg.gains["hnismc"].xi2
             ) * self._sw(ed, phi)
         else:
             u_h = np.zeros(2)
@@ -202,15 +203,7 @@ def check_controller(cfg: ControllerConfig, data: list[Sample]) -> float:
 def controller_config(law: str) -> ControllerConfig:
     """Paper preset with a 2 N m torque limit (so clipping is exercised) and default drives."""
     base = PRESETS[PRESET_OF[law]]
-    cfg = LawConfig(
-        law=base.law,
-        smc=base.smc,
-        nismc=base.nismc,
-        hnismc=base.hnismc,
-        switching=base.switching,
-        torque_limit=(2.0, 2.0),
-        model=base.model,
-    )
+    cfg = replace(base, torque_limit=(2.0, 2.0))
     return ControllerConfig(law=cfg, reference=Sine(), drives=(DriveConstants(), DriveConstants()))
 
 

@@ -45,7 +45,7 @@ import numpy.typing as npt
 from arm2dof_control import cdr
 from arm2dof_control.analysis.metrics import LoopTiming, MetricError, loop_timing
 from arm2dof_control.controller import STATE_LABELS
-from arm2dof_control.laws import LAW_IDS, LAW_NAMES
+from arm2dof_control.laws import law_id, law_names
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -73,7 +73,16 @@ EXPECTED_TYPES: dict[str, str] = {
     TOPIC_STATE: MULTI_ARRAY,
     TOPIC_TRUE: JOINT_STATE,
 }
-_LAW_BY_ID: dict[int, str] = {v: k for k, v in LAW_IDS.items()}
+
+
+def _law_name(ident: int) -> str:
+    """The registered law with ``law_id`` ``ident`` (``law<N>`` if none)."""
+    names = law_names()
+    return (
+        names[ident - 1]
+        if 1 <= ident <= len(names) and law_id(names[ident - 1]) == ident
+        else f"law{ident}"
+    )
 
 
 class ExtractError(ValueError):
@@ -143,7 +152,7 @@ class Run:
 def law_from_name(text: str) -> str | None:
     """Law named by a label or file name (a whole token ``smc``/``nismc``/``hnismc``)."""
     tokens = re.split(r"[^a-z0-9]+", text.lower())
-    found = [tok for tok in tokens if tok in LAW_NAMES]
+    found = [tok for tok in tokens if tok in law_names()]
     return found[-1] if found else None
 
 
@@ -585,7 +594,7 @@ def _state_segments(
     for k, i0 in enumerate(starts):
         lo = t_first if k == 0 else float(times[i0])
         hi = float(times[starts[k + 1]]) if k + 1 < len(starts) else t_end
-        law = _LAW_BY_ID.get(int(ids[i0]), f"law{int(ids[i0])}")
+        law = _law_name(int(ids[i0]))
         segments.append(Segment(k, law, int(sws[i0]), lo, hi))
     return segments
 

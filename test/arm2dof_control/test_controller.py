@@ -16,10 +16,11 @@ from arm2dof_control.controller import (
     ControllerConfig,
     InputRejected,
 )
-from arm2dof_control.laws import LAW_IDS, PRESETS, LawConfig
+from arm2dof_control.laws import LawConfig, law_id, presets
 from arm2dof_control.reference import Hold, Sine
 
-CFG = ControllerConfig(law=PRESETS["paper_smc"], reference=Sine((0.3, 0.3), (0.5, 0.5)))
+PRESETS = presets()
+CFG = ControllerConfig(law=PRESETS["smc"], reference=Sine((0.3, 0.3), (0.5, 0.5)))
 
 
 def run_steps(c: Controller, n: int, t0: float = 0.0) -> list:
@@ -36,7 +37,7 @@ def test_state_vector_matches_its_labels() -> None:
     vec = s.state_vector()
     assert len(vec) == len(STATE_LABELS)
     d = dict(zip(STATE_LABELS, vec, strict=True))
-    assert d["law_id"] == LAW_IDS["smc"] and d["tau1"] == s.tau[0] and d["e2"] == s.law.e[1]
+    assert d["law_id"] == law_id("smc") and d["tau1"] == s.tau[0] and d["e2"] == s.law.e[1]
 
 
 def test_current_is_torque_over_torque_per_amp_and_both_limited() -> None:
@@ -76,9 +77,9 @@ def test_rejected_input_changes_nothing(q: tuple, qd: tuple, t: float) -> None:
 @pytest.mark.parametrize(
     "old,new",
     [
-        ("paper_smc", "paper_nismc_a"),
-        ("paper_nismc_a", "paper_hnismc_b"),
-        ("paper_hnismc_a", "paper_smc"),
+        ("smc", "nismc_a"),
+        ("nismc_a", "hnismc_b"),
+        ("hnismc_a", "smc"),
     ],
 )
 def test_switch_is_bumpless_up_to_the_switching_terms(old: str, new: str) -> None:
@@ -90,7 +91,7 @@ def test_switch_is_bumpless_up_to_the_switching_terms(old: str, new: str) -> Non
     t, q, qd = 0.5, (0.29, 0.305), (0.002, -0.001)  # near the reference: no saturation
     s_new = c.step(t, q, qd)
     s_old = twin.step(t, q, qd)  # what the old law would have sent at the same sample
-    assert s_new.law_id == LAW_IDS[PRESETS[new].law] and s_new.switch_count == 1
+    assert s_new.law_id == law_id(PRESETS[new].law) and s_new.switch_count == 1
     m = model.mass_matrix(CFG.law.model, q)
     sw_new = m @ (np.array(s_new.law.u_r) + s_new.law.u_h)
     sw_old = m @ (np.array(s_old.law.u_r) + s_old.law.u_h)
@@ -106,7 +107,7 @@ def test_without_bumpless_the_torque_jumps() -> None:
     cfg = dataclasses.replace(CFG, bumpless_tau=0.0)
     c = Controller(cfg)
     run_steps(c, 500)
-    c.reconfigure(dataclasses.replace(cfg, law=PRESETS["paper_nismc_a"]))
+    c.reconfigure(dataclasses.replace(cfg, law=PRESETS["nismc_a"]))
     s = c.step(0.5, (0.11, 0.05), (0.2, -0.1))
     assert s.offset == (0.0, 0.0)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -10,7 +11,6 @@ import pytest
 from arm2dof_control import model
 from arm2dof_control.laws import (
     NISMC_B,
-    PRESETS,
     HnismcGains,
     LawConfig,
     LawError,
@@ -20,12 +20,15 @@ from arm2dof_control.laws import (
     Surface,
     SwitchFunction,
     Switching,
+    law_config,
     make_law,
+    presets,
     switch,
 )
 from arm2dof_control.model import ArmParams
 
 P = ArmParams()
+PRESETS = presets()
 STATES = [((0.3, -0.2), (0.5, 1.0)), ((2.5, 0.7), (-1.0, 0.2)), ((-1.2, 1.9), (0.0, -0.3))]
 REF = RefSample((0.4, -0.1), (0.2, 0.8), (1.5, -2.0))
 
@@ -44,7 +47,7 @@ def hand_tau(q: np.ndarray, qd: np.ndarray, cont: np.ndarray, reach: np.ndarray)
 
 @pytest.mark.parametrize("q,qd", STATES)
 def test_smc_matches_eqs_6_to_12(q: tuple, qd: tuple) -> None:
-    law = make_law(PRESETS["paper_smc"])
+    law = make_law(PRESETS["smc"])
     out = law.step(0.0, q, qd, REF)
     e = np.array(REF.q) - q
     ed = np.array(REF.qd) - qd
@@ -62,7 +65,7 @@ def test_smc_matches_eqs_6_to_12(q: tuple, qd: tuple) -> None:
 @pytest.mark.parametrize("gains", [NismcGains(), NISMC_B])
 @pytest.mark.parametrize("q,qd", STATES)
 def test_nismc_matches_eqs_19_to_25(gains: NismcGains, q: tuple, qd: tuple) -> None:
-    law = make_law(LawConfig(law="nismc", nismc=gains))
+    law = make_law(law_config("nismc", nismc=gains))
     e = np.array(REF.q) - q
     ed = np.array(REF.qd) - qd
     a, b = np.array(gains.alpha), np.array(gains.beta)
@@ -80,7 +83,7 @@ def test_nismc_matches_eqs_19_to_25(gains: NismcGains, q: tuple, qd: tuple) -> N
 
 @pytest.mark.parametrize("q,qd", STATES)
 def test_hnismc_adds_eq_32_to_nismc(q: tuple, qd: tuple) -> None:
-    cfg = LawConfig(law="hnismc", hnismc=HnismcGains(xi1=(0.3, 0.05), xi2=(0.2, 0.4)))
+    cfg = law_config("hnismc", hnismc=HnismcGains(xi1=(0.3, 0.05), xi2=(0.2, 0.4)))
     out = make_law(cfg).step(0.0, q, qd, REF)
     ref = make_law(cfg.with_law("nismc")).step(0.0, q, qd, REF)
     e = np.array(REF.q) - q
@@ -130,12 +133,12 @@ def test_torque_limit_clips_and_reports_saturation() -> None:
 @pytest.mark.parametrize(
     "kwargs,match",
     [
-        ({"law": "pid"}, "unknown law"),
-        ({"smc": {"lam": (50.0,)}}, "smc.lambda"),
-        ({"smc": {"lam": (0.0, 1.0)}}, "smc.lambda"),
-        ({"smc": {"gamma": (-1.0, 1.0)}}, "smc.gamma"),
-        ({"nismc": {"beta": (math.nan, 1.0)}}, "nismc.beta"),
-        ({"torque_limit": (0.0, 1.0)}, "torque_limit"),
+        ({"law": "pid"}, "LawConfig.law: 'pid' is not one of smc, nismc, hnismc"),
+        ({"smc": {"lam": (50.0,)}}, r"SmcGains.lam: expected 2 elements"),
+        ({"smc": {"lam": (0.0, 1.0)}}, r"SmcGains.lam: must be > 0"),
+        ({"smc": {"gamma": (-1.0, 1.0)}}, r"SmcGains.gamma: must be >= 0"),
+        ({"nismc": {"beta": (math.nan, 1.0)}}, r"NismcGains.beta: must be finite"),
+        ({"torque_limit": (0.0, 1.0)}, r"LawConfig.torque_limit: must be > 0"),
     ],
 )
 def test_bad_configs_are_rejected_with_the_parameter_name(kwargs: dict, match: str) -> None:
@@ -145,7 +148,7 @@ def test_bad_configs_are_rejected_with_the_parameter_name(kwargs: dict, match: s
             kw["smc"] = SmcGains(**kw["smc"])
         if "nismc" in kw:
             kw["nismc"] = NismcGains(**kw["nismc"])
-        return LawConfig(**kw)
+        return law_config(**kw)
 
     with pytest.raises(LawError, match=match):
         build()
@@ -209,14 +212,14 @@ def closed_loop(
 def test_each_law_converges_on_the_nominal_plant(preset: str) -> None:
     bl = Switching(function=SwitchFunction.SAT, boundary_layer=(0.01, 0.01))
     base = PRESETS[preset]
-    cfg = LawConfig(law=base.law, nismc=base.nismc, switching=bl)
+    cfg = replace(base, switching=bl)
     e, _ = closed_loop(cfg, t_end=4.0)
     e0 = np.abs(e[0]).max()
     assert e0 > 0.4  # started well off the reference
-    if base.law != "smc" and base.nismc.beta[0] > base.nismc.alpha[0]:
+    if base.law != "smc" and base.gains["nismc"].beta[0] > base.gains["nismc"].alpha[0]:
         # Reading (a): on the surface e' = -(alpha e + Gamma sw(e)) / beta, a slow pole at
         # alpha/beta = 0.0625 1/s; the error must decay monotonically at least that fast.
-        rate = base.nismc.alpha[0] / base.nismc.beta[0]
+        rate = base.gains["nismc"].alpha[0] / base.gains["nismc"].beta[0]
         mag = np.abs(e).max(axis=1)
         assert np.all(np.diff(mag[400:]) <= 1e-9)
         assert mag[-1] < e0 * math.exp(-rate * 4.0)

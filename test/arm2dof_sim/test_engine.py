@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from arm2dof_control.controller import STATE_LABELS, Controller, ControllerConfig
-from arm2dof_control.laws import LAW_IDS, SwitchFunction, Switching
+from arm2dof_control.laws import SwitchFunction, Switching, law_id
 from arm2dof_control.reference import Hold
 from arm2dof_sim.engine import (
     RunResult,
@@ -112,7 +112,7 @@ def test_law_switch_events_are_applied_at_the_right_tick() -> None:
     )
     res = run(replace(sc, events=((0.5, other),)))
     k = int(np.argmax(res.t >= 0.5))
-    assert np.all(res.law_id[:k] == LAW_IDS["smc"]) and np.all(res.law_id[k:] == LAW_IDS["nismc"])
+    assert np.all(res.law_id[:k] == law_id("smc")) and np.all(res.law_id[k:] == law_id("nismc"))
     switches = res.state[:, STATE_LABELS.index("switch_count")]
     assert switches[k - 1] == 0 and switches[k] == 1
     # Bumpless: the step across the switch is no larger than the usual tick-to-tick change.

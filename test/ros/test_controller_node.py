@@ -122,7 +122,7 @@ def replay(values: dict[str, Any], sent: list, switch: tuple[int, dict] | None =
 
 
 def test_descriptors_carry_type_range_and_read_only() -> None:
-    spec = {s.name: s for s in params.CONTROLLER_PARAMS}
+    spec = {s.name: s for s in params.controller_params()}
     d = descriptor(spec["input_timeout"])
     assert d.floating_point_range[0].from_value == 0.0
     assert math.isinf(d.floating_point_range[0].to_value)

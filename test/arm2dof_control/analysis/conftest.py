@@ -121,7 +121,7 @@ def signals(spec: Spec, t: float) -> dict[str, Any]:
 
 def events(spec: Spec) -> list[tuple[int, int, str, dict[str, Any]]]:
     """(log_ns, publish_ns, topic, message) of a synthetic run, unsorted."""
-    from arm2dof_control.laws import LAW_IDS
+    from arm2dof_control.laws import law_id
 
     out: list[tuple[int, int, str, dict[str, Any]]] = []
     n_samples = round(spec.duration * 1e9 / SAMPLE_NS) + 1
@@ -180,7 +180,7 @@ def events(spec: Spec) -> list[tuple[int, int, str, dict[str, Any]]]:
             vals[f"ed{j + 1}"] = s["ed"][j]
             vals[f"tau{j + 1}"] = s["tau"][j]
             vals[f"tau_raw{j + 1}"] = s["tau_raw"][j]
-        vals["law_id"] = float(LAW_IDS[s["law"]])
+        vals["law_id"] = float(law_id(s["law"]))
         vals["switch_count"] = float(s["switch_count"])
         vals["t"] = (stamp - origin) * 1e-9
         out.append(

@@ -15,7 +15,7 @@ import pytest
 from arm2dof_control import bag, cdr
 from arm2dof_control.analysis import extract as ex
 from arm2dof_control.controller import STATE_LABELS
-from arm2dof_control.laws import LAW_IDS
+from arm2dof_control.laws import law_id
 
 Record = tuple[str, str, int, int, Any]
 T0 = 1_700_000_000_000_000_000
@@ -83,7 +83,7 @@ def irregular(n: int, seed: int) -> list[Record]:
         out.append((ex.TOPIC_EFFORT, ma, log + 2, log + 1, raw(eff)))
         row = dict.fromkeys(STATE_LABELS, 0.0)
         row.update(e1=0.01, e2=0.02, tau1=tau[0], tau_raw1=tau[0] * (1 + (k % 7 == 0)))
-        row.update(law_id=float(LAW_IDS["smc" if k < n // 2 else "nismc"]))
+        row.update(law_id=float(law_id("smc" if k < n // 2 else "nismc")))
         row.update(switch_count=float(k >= n // 2), t=(stamp - T0 + 7_000_000) * 1e-9)
         data = [row[lab] for lab in STATE_LABELS]
         if rng.random() < 0.005:

@@ -1,0 +1,756 @@
+"""Parameters as dataclass field metadata: one declaration, every view derived from it.
+
+Pure (no rclpy, no yaml, no project imports): the lowest layer. A core dataclass declares
+each field once with :func:`value` (description, unit, range, choices, read-only), or nests
+another dataclass with :func:`group`, one per joint with :func:`joints`, one of several
+types with :func:`variants`, or one of each registered type with :func:`registry`. From
+that single declaration:
+
+- :func:`check` validates and normalises a dataclass's own fields (called by its
+  ``__post_init__``), so ranges are written once and checked the same everywhere;
+- :func:`specs` flattens a dataclass tree into the flat ROS parameter set (dotted names,
+  :class:`ParamSpec` with type, default, range, unit, description);
+- :func:`values` gives the flat ``{name: value}`` of an instance, :func:`build` the inverse;
+- :func:`yaml_text` and :func:`markdown_table` render parameter files and doc tables.
+
+Naming: a field's flat name is its field name, or ``name=`` (``""`` hoists a group's
+fields into the parent's namespace); ``label=`` on a group prefixes its fields'
+descriptions. A :func:`joints` group turns each scalar field into a two-element array (one
+per joint), or into one scalar when the field says ``shared=True``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import MISSING, Field, dataclass, field, fields, is_dataclass
+from enum import Enum
+from typing import Any
+
+__all__ = [
+    "Codec",
+    "ParamError",
+    "ParamSpec",
+    "ParamType",
+    "Table",
+    "Value",
+    "build",
+    "check",
+    "check_values",
+    "group",
+    "joints",
+    "markdown_table",
+    "registry",
+    "specs",
+    "value",
+    "values",
+    "variants",
+    "yaml_text",
+]
+
+META = "arm2dof.param"
+#: Parameters every rclpy node has; never reported as unknown.
+ROS_BUILTIN_PARAMS: tuple[str, ...] = ("use_sim_time", "start_type_description_service")
+
+
+class ParamError(ValueError):
+    """A parameter set is invalid; the message names the parameter and the reason."""
+
+
+class ParamType(str, Enum):
+    """ROS 2 parameter types used here (names as in ``rcl_interfaces/ParameterType``)."""
+
+    BOOL = "bool"
+    INTEGER = "integer"
+    DOUBLE = "double"
+    STRING = "string"
+    DOUBLE_ARRAY = "double_array"
+    STRING_ARRAY = "string_array"
+
+
+Value = bool | int | float | str | list[float] | list[str]
+
+
+def _is_number(x: object) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool)
+
+
+def _num(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() else repr(float(x))
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One flat parameter: name, type, default, range (``low``/``high``, per element), doc.
+
+    ``low_open`` makes the lower bound strict (``> low``); ``allow_inf`` admits ``inf`` (e.g.
+    "no limit"); ``length`` is the exact array length; ``choices`` the allowed strings;
+    ``read_only`` parameters can only be set at startup.
+    """
+
+    name: str
+    type: ParamType
+    default: Value
+    description: str
+    unit: str = ""
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    allow_inf: bool = False
+    length: int | None = None
+    choices: tuple[str, ...] = ()
+    read_only: bool = False
+
+    def __post_init__(self) -> None:
+        self.check(self.default)  # a spec with an invalid default is a programming error
+
+    def _number(self, x: object) -> float:
+        if not _is_number(x):
+            raise ParamError(f"{self.name}: expected a number, got {x!r}")
+        v = float(x)  # type: ignore[arg-type]
+        if math.isnan(v) or (math.isinf(v) and not self.allow_inf):
+            raise ParamError(f"{self.name}: must be finite, got {v}")
+        if self.low is not None and (v < self.low or (self.low_open and v == self.low)):
+            raise ParamError(f"{self.name}: must be {self.range_text()}, got {v}")
+        if self.high is not None and v > self.high:
+            raise ParamError(f"{self.name}: must be {self.range_text()}, got {v}")
+        return v
+
+    def _string(self, x: object) -> str:
+        if not isinstance(x, str):
+            raise ParamError(f"{self.name}: expected a string, got {x!r}")
+        if self.choices and x not in self.choices:
+            raise ParamError(f"{self.name}: {x!r} is not one of {', '.join(self.choices)}")
+        return x
+
+    def _items(self, x: object) -> list[Any]:
+        if isinstance(x, str | bytes) or not isinstance(x, Iterable):
+            raise ParamError(f"{self.name}: expected an array, got {x!r}")
+        items = list(x)
+        if self.length is not None and len(items) != self.length:
+            raise ParamError(
+                f"{self.name}: expected {self.length} elements (one per joint), got {len(items)}"
+            )
+        return items
+
+    def check(self, value: object) -> Value:
+        """Return ``value`` normalised (float for double, list for arrays) or raise."""
+        t = self.type
+        if t is ParamType.BOOL:
+            if not isinstance(value, bool):
+                raise ParamError(f"{self.name}: expected true or false, got {value!r}")
+            return value
+        if t is ParamType.INTEGER:
+            if not isinstance(value, int) or isinstance(value, bool):
+                raise ParamError(f"{self.name}: expected an integer, got {value!r}")
+            self._number(value)
+            return value
+        if t is ParamType.DOUBLE:
+            return self._number(value)
+        if t is ParamType.STRING:
+            return self._string(value)
+        if t is ParamType.DOUBLE_ARRAY:
+            return [self._number(v) for v in self._items(value)]
+        out = [self._string(v) for v in self._items(value)]
+        if len(set(out)) != len(out):
+            raise ParamError(f"{self.name}: names must be distinct, got {out}")
+        if any(not s for s in out):
+            raise ParamError(f"{self.name}: names must not be empty, got {out}")
+        return out
+
+    def range_text(self) -> str:
+        """Human-readable range, e.g. ``> 0`` or ``[0, 1]``; empty if unbounded."""
+        if self.choices:
+            return " | ".join(self.choices)
+        lo, hi = self.low, self.high
+        if lo is not None and hi is not None:
+            return f"{'(' if self.low_open else '['}{_num(lo)}, {_num(hi)}]"
+        if lo is not None:
+            return f"{'>' if self.low_open else '>='} {_num(lo)}"
+        if hi is not None:
+            return f"<= {_num(hi)}"
+        return ""
+
+
+# --------------------------------------------------------------------------------------------
+# Field declarations
+
+
+@dataclass(frozen=True)
+class Codec:
+    """A field stored in one unit and offered as a parameter in another.
+
+    ``to_param(field_value)`` and ``from_param(param_value, name)`` convert; the range of
+    the field's metadata applies to the parameter value. Example: :data:`RATE_HZ`.
+    """
+
+    to_param: Callable[[Any], Value]
+    from_param: Callable[[Any, str], Any]
+
+
+def _hz_to_period_ns(rate_hz: Any, name: str) -> int:
+    period = 1e9 / float(rate_hz)
+    n = round(period)
+    if n <= 0 or abs(period - n) > 1e-6:
+        raise ParamError(f"{name}: {float(rate_hz):g} Hz does not give a whole period in ns")
+    return n
+
+
+#: An integer period in ns offered as a rate in Hz (``1e9 / period``).
+RATE_HZ = Codec(lambda ns: 1e9 / ns, _hz_to_period_ns)
+
+
+Text = str | Callable[[], str]
+Choices = tuple[str, ...] | Callable[[], Iterable[str]]
+
+
+@dataclass(frozen=True)
+class _Info:
+    kind: str  # value | group | joints | variants | registry
+    description: Text = ""
+    unit: str = ""
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    allow_inf: bool = False
+    choices: Choices = ()
+    read_only: bool = False
+    name: str | None = None
+    shared: bool = False
+    codec: Codec | None = None
+    label: str = ""
+    types: Callable[[], Mapping[str, type]] | None = None
+
+
+def value(
+    default: Any,
+    description: Text,
+    unit: str = "",
+    *,
+    low: float | None = None,
+    high: float | None = None,
+    low_open: bool = False,
+    allow_inf: bool = False,
+    choices: Iterable[str] | Callable[[], Iterable[str]] = (),
+    read_only: bool = False,
+    name: str | None = None,
+    shared: bool = False,
+    codec: Codec | None = None,
+) -> Any:
+    """A parameter field: its default, description, unit and range, declared once.
+
+    ``low_open`` makes ``low`` strict; ``shared`` (in a :func:`joints` group) offers one
+    value for both joints; ``codec`` offers the field in another unit (see :class:`Codec`).
+    ``description`` and ``choices`` may be callables, read whenever specs are made (e.g.
+    from a registry that grows).
+    """
+    info = _Info(
+        "value",
+        description,
+        unit,
+        low,
+        high,
+        low_open,
+        allow_inf,
+        choices if callable(choices) else tuple(choices),
+        read_only,
+        name,
+        shared,
+        codec,
+    )
+    return field(default=default, metadata={META: info})
+
+
+def same_as(cls: type, name: str, **changes: Any) -> Any:
+    """A field declared like ``cls.name`` (same default, description, unit, range): one
+    declaration for a fact two dataclasses share; ``changes`` override metadata keys."""
+    f = next(f for f in fields(cls) if f.name == name)
+    info = _info(f)
+    if info is None or info.kind != "value" or f.default is MISSING:
+        raise TypeError(f"{cls.__name__}.{name} is not a value() field")
+    default = changes.pop("default", f.default)
+    new = _Info(**{**info.__dict__, **changes})
+    return field(default=default, metadata={META: new})
+
+
+def positive(default: Any, description: str, unit: str = "", **kw: Any) -> Any:
+    """A :func:`value` that must be ``> 0`` (each element for a pair)."""
+    return value(default, description, unit, low=0.0, low_open=True, **kw)
+
+
+def nonnegative(default: Any, description: str, unit: str = "", **kw: Any) -> Any:
+    """A :func:`value` that must be ``>= 0`` (each element for a pair)."""
+    return value(default, description, unit, low=0.0, **kw)
+
+
+def group(
+    factory: Callable[[], Any], *, name: str | None = None, label: str = "", **kw: Any
+) -> Any:
+    """A nested dataclass whose fields are parameters under ``name.`` (``""``: hoisted)."""
+    return field(
+        default_factory=factory, metadata={META: _Info("group", name=name, label=label)}, **kw
+    )
+
+
+def joints(factory: Callable[[], Any], *, name: str | None = None, label: str = "") -> Any:
+    """A tuple of one dataclass per joint; each scalar field becomes a per-joint array."""
+    return field(default_factory=factory, metadata={META: _Info("joints", name=name, label=label)})
+
+
+def variants(
+    factory: Callable[[], Any],
+    types: Callable[[], Mapping[str, type]],
+    description: Text,
+    *,
+    name: str | None = None,
+) -> Any:
+    """One instance of one of ``types()``: ``<name>.type`` picks it, ``<name>.<type>.*`` hold
+    each type's parameters."""
+    info = _Info("variants", description, name=name, types=types)
+    return field(default_factory=factory, metadata={META: info})
+
+
+def registry(
+    factory: Callable[[], Table], types: Callable[[], Mapping[str, type]], *, name: str = ""
+) -> Any:
+    """A :class:`Table` with one instance of each registered type, parameters under
+    ``<type name>.``."""
+    return field(
+        default_factory=factory, metadata={META: _Info("registry", name=name, types=types)}
+    )
+
+
+class Table(Mapping[str, Any]):
+    """An immutable, hashable ``{name: dataclass instance}`` (see :func:`registry`)."""
+
+    __slots__ = ("_items",)
+
+    def __init__(self, items: Mapping[str, Any] | Iterable[tuple[str, Any]] = ()) -> None:
+        self._items = dict(items)
+
+    def __getitem__(self, key: str) -> Any:
+        return self._items[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __hash__(self) -> int:
+        return hash(tuple(self._items.items()))
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Mapping) and dict(self._items) == dict(other)
+
+    def __repr__(self) -> str:
+        return f"Table({self._items!r})"
+
+    def replace(self, **items: Any) -> Table:
+        """A copy with some entries replaced."""
+        return Table({**self._items, **items})
+
+
+def _info(f: Field[Any]) -> _Info | None:
+    info = f.metadata.get(META)
+    return info if isinstance(info, _Info) else None
+
+
+# --------------------------------------------------------------------------------------------
+# Validation inside the dataclasses (the one place ranges are enforced in the core)
+
+
+def _kind_of(x: object) -> ParamType:
+    if isinstance(x, bool):
+        return ParamType.BOOL
+    if isinstance(x, int):
+        return ParamType.INTEGER
+    if isinstance(x, float):
+        return ParamType.DOUBLE
+    if isinstance(x, str | Enum):
+        return ParamType.STRING
+    if isinstance(x, tuple | list):
+        if x and all(isinstance(v, str) for v in x):
+            return ParamType.STRING_ARRAY
+        return ParamType.DOUBLE_ARRAY
+    raise TypeError(f"no parameter type for {x!r}")
+
+
+def _spec_for(name: str, info: _Info, default: object, read_only: bool = False) -> ParamSpec:
+    shown = info.codec.to_param(default) if info.codec is not None else default
+    kind = _kind_of(shown)
+    choices = tuple(info.choices()) if callable(info.choices) else info.choices
+    description = info.description() if callable(info.description) else info.description
+    if isinstance(shown, Enum):
+        choices = choices or tuple(str(m.value) for m in type(shown))
+        shown = str(shown.value)
+    length = None
+    if isinstance(shown, tuple | list):
+        length = len(shown)
+        shown = [v if isinstance(v, str) else float(v) for v in shown]
+    elif kind is ParamType.DOUBLE:
+        shown = float(shown)  # type: ignore[arg-type]
+    return ParamSpec(
+        name,
+        kind,
+        shown,  # type: ignore[arg-type]
+        description,
+        info.unit,
+        low=info.low,
+        high=info.high,
+        low_open=info.low_open,
+        allow_inf=info.allow_inf,
+        length=length,
+        choices=choices,
+        read_only=info.read_only or read_only,
+    )
+
+
+_FIELD_SPECS: dict[tuple[type, str], tuple[ParamSpec, Any]] = {}
+
+
+def _own_spec(cls: type, f: Field[Any], info: _Info) -> tuple[ParamSpec, Any]:
+    key = (cls, f.name)
+    hit = _FIELD_SPECS.get(key)
+    if hit is None:
+        default = f.default
+        if default is MISSING:
+            raise TypeError(f"{cls.__name__}.{f.name}: a value() field needs a plain default")
+        hit = (_spec_for(f"{cls.__name__}.{f.name}", info, default), default)
+        if not (callable(info.choices) or callable(info.description)):
+            _FIELD_SPECS[key] = hit  # a registry-backed field is made anew each time
+    return hit
+
+
+def _normalise(spec: ParamSpec, default: object, x: object) -> Any:
+    """``x`` as the field's own type (tuple of floats, Enum member, float), unchecked."""
+    if isinstance(default, Enum):
+        try:
+            return type(default)(x)
+        except ValueError:
+            spec.check(x)  # raises, naming the choices
+            raise
+    if isinstance(default, tuple):
+        try:
+            return tuple(v if isinstance(v, str) else float(v) for v in x)  # type: ignore[attr-defined]
+        except (TypeError, ValueError) as exc:
+            raise ParamError(f"{spec.name}: expected {len(default)} numbers, got {x!r}") from exc
+    if isinstance(default, float) and _is_number(x):
+        return float(x)  # type: ignore[arg-type]
+    return x
+
+
+def check(obj: Any, error: type[ValueError] = ParamError) -> None:
+    """Validate and normalise ``obj``'s :func:`value` fields against their metadata.
+
+    Call from ``__post_init__`` of a frozen dataclass. Pairs become tuples of floats,
+    strings become their Enum; a violation raises ``error`` naming ``Class.field``.
+    """
+    cls = type(obj)
+    for f in fields(obj):
+        info = _info(f)
+        if info is None or info.kind != "value":
+            continue
+        spec, default = _own_spec(cls, f, info)
+        x = getattr(obj, f.name)
+        try:
+            y = _normalise(spec, default, x)
+            if info.codec is not None:
+                spec.check(info.codec.to_param(y))
+            else:
+                spec.check(y.value if isinstance(y, Enum) else y)
+        except ParamError as exc:
+            raise error(str(exc)) from None
+        if y is not x:
+            object.__setattr__(obj, f.name, y)
+
+
+# --------------------------------------------------------------------------------------------
+# Flattening a dataclass tree into the flat parameter set, and back
+
+
+def _path(prefix: str, f: Field[Any], info: _Info) -> str:
+    seg = f.name if info.name is None else info.name
+    if not seg:
+        return prefix
+    return f"{prefix}{seg}."
+
+
+def _label(outer: str, inner: str) -> str:
+    return f"{outer}: {inner}" if outer and inner else (outer or inner)
+
+
+def _with_label(spec: ParamSpec, label: str) -> ParamSpec:
+    if not label:
+        return spec
+    desc = f"{label}: {spec.description}" if spec.description else label
+    return ParamSpec(**{**spec.__dict__, "description": desc})
+
+
+def _walk(obj: Any, prefix: str, label: str, read_only: bool) -> Iterator[ParamSpec]:
+    for f in fields(obj):
+        info = _info(f)
+        if info is None:
+            continue
+        x = getattr(obj, f.name)
+        lab = _label(label, info.label)
+        if info.kind == "value":
+            seg = f.name if info.name is None else info.name
+            spec = _spec_for(prefix + seg, info, x, read_only)
+            yield _with_label(spec, label)
+        elif info.kind == "group":
+            yield from _walk(x, _path(prefix, f, info), lab, read_only)
+        elif info.kind == "joints":
+            yield from _joint_specs(tuple(x), _path(prefix, f, info), lab, read_only)
+        elif info.kind == "variants":
+            assert info.types is not None
+            types = info.types()
+            base = _path(prefix, f, info)
+            names = {cls: n for n, cls in types.items()}
+            yield _with_label(
+                ParamSpec(
+                    base + "type",
+                    ParamType.STRING,
+                    names[type(x)],
+                    info.description() if callable(info.description) else info.description,
+                    choices=tuple(types),
+                    read_only=read_only,
+                ),
+                label,
+            )
+            for n, cls in types.items():
+                inst = x if isinstance(x, cls) else cls()
+                yield from _walk(inst, f"{base}{n}.", _label(lab, n), read_only)
+        elif info.kind == "registry":
+            assert info.types is not None
+            base = _path(prefix, f, info)
+            for n, cls in info.types().items():
+                inst = x[n] if n in x else cls()
+                yield from _walk(inst, f"{base}{n}.", lab, read_only)
+
+
+def _shared_names(elem: Any, prefix: str) -> set[str]:
+    out: set[str] = set()
+    for f in fields(elem):
+        info = _info(f)
+        if info is None:
+            continue
+        if info.kind == "value" and info.shared:
+            out.add(prefix + (f.name if info.name is None else info.name))
+        elif info.kind == "group":
+            out |= _shared_names(getattr(elem, f.name), _path(prefix, f, info))
+    return out
+
+
+def _joint_specs(
+    items: tuple[Any, ...], prefix: str, label: str, read_only: bool
+) -> Iterator[ParamSpec]:
+    per = [list(_walk(it, prefix, label, read_only)) for it in items]
+    shared = _shared_names(items[0], prefix)
+    for column in zip(*per, strict=True):
+        s0 = column[0]
+        if s0.name in shared:
+            if any(s.default != s0.default for s in column):
+                shown = ", ".join(str(s.default) for s in column)
+                raise ParamError(
+                    f"{s0.name}: differs between the joints ({shown}); one value only"
+                )
+            yield s0
+            continue
+        if s0.type is not ParamType.DOUBLE:
+            raise TypeError(f"{s0.name}: a per-joint field must be a float or shared=True")
+        yield ParamSpec(
+            **{
+                **s0.__dict__,
+                "type": ParamType.DOUBLE_ARRAY,
+                "default": [float(s.default) for s in column],
+                "length": len(column),
+            }
+        )
+
+
+def specs(obj: Any, *, read_only: bool = False) -> tuple[ParamSpec, ...]:
+    """The flat parameter specs of dataclass instance ``obj`` (defaults = its values)."""
+    out = tuple(_walk(obj, "", "", read_only))
+    names = [s.name for s in out]
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise TypeError(f"parameter names declared twice: {', '.join(dup)}")
+    return out
+
+
+def values(obj: Any) -> dict[str, Value]:
+    """The flat ``{name: value}`` of dataclass instance ``obj`` (inverse of :func:`build`)."""
+    return {s.name: s.default for s in specs(obj)}
+
+
+def spec_map(table: Iterable[ParamSpec]) -> dict[str, ParamSpec]:
+    """Specs by name."""
+    return {s.name: s for s in table}
+
+
+def check_values(
+    table: Iterable[ParamSpec], given: Mapping[str, object], *, complete: bool = True
+) -> dict[str, Value]:
+    """Check each value against its spec; unknown names are an error.
+
+    With ``complete`` the result holds every spec'd name (defaults fill the gaps).
+    """
+    by_name = spec_map(table)
+    unknown = sorted(n for n in given if n not in by_name and n not in ROS_BUILTIN_PARAMS)
+    if unknown:
+        raise ParamError(f"unknown parameter(s): {', '.join(unknown)}")
+    out: dict[str, Value] = {s.name: s.default for s in by_name.values()} if complete else {}
+    for name, x in given.items():
+        if name in by_name:
+            out[name] = by_name[name].check(x)
+    return out
+
+
+class _JointView(Mapping[str, Value]):
+    """Joint ``j``'s view of a flat set: per-joint arrays read as element ``j``."""
+
+    def __init__(self, flat: Mapping[str, Value], j: int, shared: set[str], prefix: str) -> None:
+        self._flat, self._j, self._shared, self._prefix = flat, j, shared, prefix
+
+    def __getitem__(self, key: str) -> Value:
+        x = self._flat[key]
+        if key in self._shared or not key.startswith(self._prefix):
+            return x
+        assert isinstance(x, list)
+        return x[self._j]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._flat)
+
+    def __len__(self) -> int:
+        return len(self._flat)
+
+
+def _construct(cls: type, kwargs: dict[str, Any], where: str) -> Any:
+    try:
+        return cls(**kwargs)
+    except ParamError:
+        raise
+    except (ValueError, TypeError) as exc:
+        raise ParamError(f"{where or cls.__name__}: {exc}") from exc
+
+
+def _build(template: Any, prefix: str, flat: Mapping[str, Value]) -> Any:
+    cls = type(template)
+    kwargs: dict[str, Any] = {}
+    for f in fields(template):
+        if not f.init:
+            continue
+        info = _info(f)
+        current = getattr(template, f.name)
+        if info is None:
+            kwargs[f.name] = current
+        elif info.kind == "value":
+            name = prefix + (f.name if info.name is None else info.name)
+            x: Any = flat[name]
+            if info.codec is not None:
+                x = info.codec.from_param(x, name)
+            if isinstance(current, Enum):
+                x = type(current)(x)
+            elif isinstance(current, tuple):
+                x = tuple(x)
+            kwargs[f.name] = x
+        elif info.kind == "group":
+            kwargs[f.name] = _build(current, _path(prefix, f, info), flat)
+        elif info.kind == "joints":
+            base = _path(prefix, f, info)
+            shared = _shared_names(current[0], base)
+            kwargs[f.name] = tuple(
+                _build(item, base, _JointView(flat, j, shared, base))
+                for j, item in enumerate(current)
+            )
+        elif info.kind == "variants":
+            assert info.types is not None
+            base = _path(prefix, f, info)
+            kind = flat[base + "type"]
+            assert isinstance(kind, str)
+            vcls = info.types()[kind]
+            inst = current if isinstance(current, vcls) else vcls()
+            kwargs[f.name] = _build(inst, f"{base}{kind}.", flat)
+        elif info.kind == "registry":
+            assert info.types is not None
+            base = _path(prefix, f, info)
+            kwargs[f.name] = Table(
+                (n, _build(current[n] if n in current else t(), f"{base}{n}.", flat))
+                for n, t in info.types().items()
+            )
+    return _construct(cls, kwargs, prefix.rstrip("."))
+
+
+def build(template: Any, given: Mapping[str, object], *, complete: bool = True) -> Any:
+    """Validate a flat set against ``specs(template)`` and build a new instance.
+
+    Names missing from ``given`` keep ``template``'s values; fields without parameter
+    metadata are copied from ``template``. Raises :class:`ParamError` naming the parameter.
+    """
+    flat = check_values(specs(template), given, complete=complete)
+    return _build(template, "", flat)
+
+
+# --------------------------------------------------------------------------------------------
+# Rendering: ROS 2 parameter files and Markdown tables (plain text, no yaml)
+
+
+def _yaml_scalar(x: object) -> str:
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    if isinstance(x, float):
+        if math.isinf(x):
+            return ".inf" if x > 0 else "-.inf"
+        return repr(x)
+    if isinstance(x, int):
+        return str(x)
+    return '"' + str(x).replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def yaml_value(x: object) -> str:
+    """One parameter value as YAML flow text (arrays in brackets)."""
+    if isinstance(x, list | tuple):
+        return "[" + ", ".join(_yaml_scalar(v) for v in x) + "]"
+    return _yaml_scalar(x)
+
+
+def yaml_text(sections: Mapping[str, Mapping[str, Value]], header: str = "") -> str:
+    """A ROS 2 parameter file (``node: ros__parameters: {...}``) as text; pure, no yaml."""
+    lines = [f"# {line}".rstrip() for line in header.splitlines()]
+    for node, vals in sections.items():
+        lines += [f"{node}:", "  ros__parameters:"]
+        lines += [f"    {name}: {yaml_value(x)}" for name, x in vals.items()]
+    return "\n".join(lines) + "\n"
+
+
+def markdown_table(table: Iterable[ParamSpec]) -> str:
+    """A Markdown table of ``table``: name, type, default, range, unit, live, description."""
+    rows = [
+        "| name | type | default | range | unit | live | description |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for s in table:
+        cells = [
+            f"`{s.name}`",
+            s.type.value,
+            f"`{yaml_value(s.default)}`",
+            s.range_text(),
+            s.unit,
+            "no" if s.read_only else "yes",
+            s.description,
+        ]
+        rows.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+    return "\n".join(rows) + "\n"
+
+
+def is_param_dataclass(obj: object) -> bool:
+    """True if ``obj`` is a dataclass with at least one parameter field."""
+    return is_dataclass(obj) and any(_info(f) is not None for f in fields(obj))
+
+
+def sections_of(names: Sequence[str], flat: Mapping[str, Value]) -> dict[str, Value]:
+    """The entries of ``flat`` whose names start with one of ``names`` (prefixes)."""
+    keys = tuple(names)
+    return {k: x for k, x in flat.items() if k.startswith(keys)}
