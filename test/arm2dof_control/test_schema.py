@@ -88,7 +88,7 @@ def test_check_rejects_with_the_field_and_reason(kwargs: dict, fragment: str) ->
 
 
 def test_check_raises_the_callers_error_type() -> None:
-    with pytest.raises(LawError, match="SmcGains.lam: must be > 0"):
+    with pytest.raises(LawError, match=r"SmcGains\.lam: must be > 0"):
         SmcGains(lam=(0.0, 1.0))
 
 
@@ -180,7 +180,7 @@ def test_a_new_dataclass_field_appears_in_node_yaml_and_docs() -> None:
     # The node: whole-set validation and building know it.
     cfg = controller_config({"smc.kappa": [1.0, 2.0]})
     assert cfg.core.law.gains["smc"].kappa == (1.0, 2.0)
-    with pytest.raises(ParamError, match="smc.kappa: must be >= 0"):
+    with pytest.raises(ParamError, match=r"smc\.kappa: must be >= 0"):
         controller_config({"smc.kappa": [-1.0, 2.0]})
     # The YAML files: every preset carries it.
     files = sim_params_mod.config_files()
