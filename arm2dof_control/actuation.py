@@ -26,15 +26,15 @@ class DriveConstants:
     """
 
     torque_constant: float = schema.positive(
-        0.0369, "motor torque constant (EC45 flat 70 W datasheet)", "N m/A"
+        0.0369, "motor torque constant (EC45 flat 70 W datasheet)", "N m/A", high=10.0
     )
     gear_ratio: float = schema.positive(
-        100.0, "harmonic drive ratio, motor turns per joint turn (assumption)"
+        100.0, "harmonic drive ratio, motor turns per joint turn (assumption)", high=1e4
     )
     efficiency: float = schema.positive(
         0.75, "gear efficiency, constant factor (assumption)", high=1.0
     )
-    current_limit: float = schema.positive(5.0, "motor current limit (assumption)", "A")
+    current_limit: float = schema.positive(5.0, "motor current limit (assumption)", "A", high=1e3)
 
     def __post_init__(self) -> None:
         schema.check(self, ActuationError)

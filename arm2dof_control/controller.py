@@ -35,6 +35,8 @@ from arm2dof_control.reference import REFERENCE_TYPES, Reference, Sine
 
 #: The control period: 800 Hz, the paper's control rate (Sec. "Experimental results").
 CONTROL_PERIOD_NS = 1_250_000
+#: Safe commands: ``zero`` torque, or ``hold`` = the nominal gravity torque at the last q.
+SAFE_MODES: tuple[str, ...] = ("zero", "hold")
 
 
 class InputRejected(ValueError):
@@ -87,7 +89,21 @@ class ControllerConfig:
         lambda: (DriveConstants(), DriveConstants()), name="drive", label="tau -> current"
     )
     bumpless_tau: float = schema.nonnegative(
-        0.05, "decay time of the bumpless switching offset (0 = off)", "s"
+        0.05, "decay time of the bumpless switching offset (0 = off)", "s", high=10.0
+    )
+    position_limit: float = schema.positive(
+        10.0, "reject samples with |q| above this (physical bound of the input)", "rad", high=1e3
+    )
+    velocity_limit: float = schema.positive(
+        50.0,
+        "reject samples with |q'| above this (physical bound of the input)",
+        "rad/s",
+        high=1e4,
+    )
+    on_fault: str = schema.value(
+        "zero",
+        "safe command while an output fault is latched: zero, or hold = nominal G(q)",
+        choices=SAFE_MODES,
     )
 
     def __post_init__(self) -> None:
@@ -108,6 +124,8 @@ class ControlStep(NamedTuple):
     law_id: int
     switch_count: int
     saturated: tuple[bool, bool]
+    #: True if the output guard replaced the commands by the safe command (fault latched).
+    fault: bool = False
 
     def state_vector(self) -> list[float]:
         """Values in :data:`STATE_LABELS` order."""
@@ -140,7 +158,14 @@ def _finite_pair(name: str, x: Vec) -> Pair:
 
 
 class Controller:
-    """Stateful controller core; call :meth:`step` once per control period."""
+    """Stateful controller core; call :meth:`step` once per control period.
+
+    Every command passes the output guard last (:meth:`_guard`): all four values finite and
+    within the torque and current limits, else the safe command (``on_fault``), the law's
+    state and the bumpless offset reset, and a fault latched (:attr:`fault`, counted in
+    :attr:`fault_count`) until :meth:`clear_fault`. No input or accepted configuration can
+    make :meth:`step` return a non-finite or out-of-limit command.
+    """
 
     def __init__(self, config: ControllerConfig) -> None:
         self.config = config
@@ -152,6 +177,10 @@ class Controller:
         self._t_switch = 0.0
         self.switch_count = 0
         self.last: ControlStep | None = None
+        #: Why the output guard tripped (None: no fault latched).
+        self.fault: str | None = None
+        #: Output-guard trips since start.
+        self.fault_count = 0
 
     def _cache_limits(self) -> None:
         """Per-joint constants of the active config, read on every step."""
@@ -161,6 +190,9 @@ class Controller:
             min(cfg.law.torque_limit[0], cfg.drives[0].max_torque),
             min(cfg.law.torque_limit[1], cfg.drives[1].max_torque),
         )
+        self._ilimits = (cfg.drives[0].current_limit, cfg.drives[1].current_limit)
+        self._qmax = cfg.position_limit
+        self._vmax = cfg.velocity_limit
         self._law_id = law_id(cfg.law.law)
 
     @property
@@ -169,7 +201,7 @@ class Controller:
         return self.config.law.law
 
     def reset(self) -> None:
-        """Restart from scratch (integral state, time, offsets); keeps the configuration."""
+        """Restart from scratch (integral state, time, offsets, fault); keeps the config."""
         if self._pending is not None:
             self.config = self._pending
             self._pending = None
@@ -178,6 +210,15 @@ class Controller:
         self._t_last = None
         self._offset0 = (0.0, 0.0)
         self.last = None
+        self.fault = None
+
+    def clear_fault(self) -> bool:
+        """Unlatch the output fault (the law restarts from zero state); True if one was set."""
+        was = self.fault is not None
+        self.fault = None
+        self._law.reset()
+        self._offset0 = (0.0, 0.0)
+        return was
 
     def reconfigure(self, config: ControllerConfig) -> None:
         """Apply ``config`` at the next step, bumplessly (see the module docstring)."""
@@ -196,34 +237,59 @@ class Controller:
         a2 = out.u_r[1] + out.u_h[1]
         return m11 * a1 + m12 * a2, m12 * a1 + m22 * a2
 
-    def step(self, t: float, q: Vec, qd: Vec) -> ControlStep:
-        """Compute commands for the sample ``(q, qd)`` taken at ``t`` (s since start).
-
-        Raises :class:`InputRejected` (and changes nothing) for a bad sample.
-        """
+    def check_input(self, t: float, q: Vec, qd: Vec) -> tuple[Pair, Pair]:
+        """The sample as float pairs, or :class:`InputRejected` (changes nothing)."""
         qq = _finite_pair("position", q)
         vv = _finite_pair("velocity", qd)
         if not math.isfinite(t):
             raise InputRejected(f"time is not finite: {t!r}")
         if self._t_last is not None and t <= self._t_last:
             raise InputRejected(f"sample time {t} is not after the previous one {self._t_last}")
-        ref = self.config.reference.sample(t)
-        out = self._law.step(t, qq, vv, ref)
-        if self._pending is not None:
-            out = self._switch(t, qq, vv, out)
+        qmax, vmax = self._qmax, self._vmax
+        if not (-qmax <= qq[0] <= qmax and -qmax <= qq[1] <= qmax):
+            raise InputRejected(f"position {list(qq)} beyond position_limit {qmax} rad")
+        if not (-vmax <= vv[0] <= vmax and -vmax <= vv[1] <= vmax):
+            raise InputRejected(f"velocity {list(vv)} beyond velocity_limit {vmax} rad/s")
+        return qq, vv
+
+    def step(self, t: float, q: Vec, qd: Vec) -> ControlStep:
+        """Compute commands for the sample ``(q, qd)`` taken at ``t`` (s since start).
+
+        Raises :class:`InputRejected` (and changes nothing) for a bad sample.
+        """
+        qq, vv = self.check_input(t, q, qd)
+        if self.fault is not None:
+            self._t_last = t
+            if self._pending is not None:
+                self.config, self._pending = self._pending, None
+                self._cache_limits()
+                self._law = make_law(self.config.law)
+            return self._safe_step(t, qq, vv)
+        try:
             ref = self.config.reference.sample(t)
-        self._t_last = t
-        off = self._offset(t)
+            out = self._law.step(t, qq, vv, ref)
+            if self._pending is not None:
+                out = self._switch(t, qq, vv, out)
+                ref = self.config.reference.sample(t)
+            self._t_last = t
+            off = self._offset(t)
+        except ArithmeticError as exc:  # e.g. OverflowError in math.exp: the guard's case too
+            self._t_last = t
+            return self._trip(t, qq, vv, f"{type(exc).__name__}: {exc}")
         lim1, lim2 = self._limits
         raw1 = out.tau_raw[0] + off[0]
         raw2 = out.tau_raw[1] + off[1]
         val1 = min(max(raw1, -lim1), lim1)
         val2 = min(max(raw2, -lim2), lim2)
         d1, d2 = self._drives
+        cur = (d1.current_for(val1), d2.current_for(val2))
+        why = self._guard(val1, val2, cur)
+        if why:
+            return self._trip(t, qq, vv, why)
         step = ControlStep(
             t,
             (val1, val2),
-            (d1.current_for(val1), d2.current_for(val2)),
+            cur,
             ref,
             out,
             off,
@@ -233,6 +299,55 @@ class Controller:
         )
         self.last = step
         return step
+
+    def _guard(self, tau1: float, tau2: float, cur: Pair) -> str:
+        """Why the commands may not leave the controller ('' = they may)."""
+        (l1, l2), (i1, i2) = self._limits, self._ilimits
+        if -l1 <= tau1 <= l1 and -l2 <= tau2 <= l2 and -i1 <= cur[0] <= i1 and -i2 <= cur[1] <= i2:
+            return ""  # NaN fails every comparison, so this also proves finiteness
+        return f"command out of limits or not finite: tau {[tau1, tau2]}, current {list(cur)}"
+
+    def _trip(self, t: float, q: Pair, qd: Pair, why: str) -> ControlStep:
+        """Latch a fault, reset the law's state and return the safe command."""
+        self.fault = why
+        self.fault_count += 1
+        self._law.reset()
+        self._offset0 = (0.0, 0.0)
+        return self._safe_step(t, q, qd)
+
+    def _safe_step(self, t: float, q: Pair, qd: Pair) -> ControlStep:
+        """The safe command, with the tracking error and zero law terms for ``~/state``."""
+        tau = self.safe_torque(self.config.on_fault, q)
+        d1, d2 = self._drives
+        ref = self._safe_ref(t)
+        zero2 = (0.0, 0.0)
+        e = (ref.q[0] - q[0], ref.q[1] - q[1])
+        ed = (ref.qd[0] - qd[0], ref.qd[1] - qd[1])
+        out = LawOutput(e, ed, zero2, zero2, zero2, zero2, zero2, tau, tau, (False, False))
+        step = ControlStep(
+            t,
+            tau,
+            (d1.current_for(tau[0]), d2.current_for(tau[1])),
+            ref,
+            out,
+            zero2,
+            self._law_id,
+            self.switch_count,
+            (False, False),
+            True,
+        )
+        self.last = step
+        return step
+
+    def _safe_ref(self, t: float) -> RefSample:
+        """The reference at ``t``, or all zeros where it cannot be evaluated finitely."""
+        try:
+            ref = self.config.reference.sample(t)
+        except ArithmeticError:
+            ref = RefSample((0.0, 0.0), (0.0, 0.0), (0.0, 0.0))
+        if not all(math.isfinite(x) for x in (*ref.q, *ref.qd, *ref.qdd)):
+            return RefSample((0.0, 0.0), (0.0, 0.0), (0.0, 0.0))
+        return ref
 
     def _switch(self, t: float, q: Pair, qd: Pair, old: LawOutput) -> LawOutput:
         new_cfg = self._pending
@@ -268,11 +383,11 @@ class Controller:
         """
         if mode == "zero" or q_last is None:
             return 0.0, 0.0
-        if mode != "hold":
+        if mode not in SAFE_MODES:
             raise ValueError(f"unknown timeout mode {mode!r}")
         g1, g2 = gravity_terms(self.config.law.model, float(q_last[0]), float(q_last[1]))
         out: list[float] = []
         for j, g in enumerate((g1, g2)):
             lim = min(self.config.law.torque_limit[j], self.config.drives[j].max_torque)
-            out.append(min(max(g, -lim), lim))
+            out.append(min(max(g, -lim), lim) if math.isfinite(g) else 0.0)
         return out[0], out[1]

@@ -90,9 +90,11 @@ class SmcGains:
     """SMC gains (Eqs. 6, 11): ``lam`` = lambda, ``gamma`` = Gamma, per joint."""
 
     lam: Pair = schema.positive(
-        (50.0, 50.0), "SMC surface slope lambda (Eq. 6)", "1/s", name="lambda"
+        (50.0, 50.0), "SMC surface slope lambda (Eq. 6)", "1/s", name="lambda", high=1e4
     )
-    gamma: Pair = schema.nonnegative((10.0, 10.0), "SMC switching gain Gamma (Eq. 11)", "rad/s^2")
+    gamma: Pair = schema.nonnegative(
+        (10.0, 10.0), "SMC switching gain Gamma (Eq. 11)", "rad/s^2", high=1e5
+    )
 
     def __post_init__(self) -> None:
         schema.check(self, LawError)
@@ -102,10 +104,12 @@ class SmcGains:
 class NismcGains:
     """NISMC gains (Eqs. 19, 24). Default is reading (a): alpha 50, beta 800 (errata E3)."""
 
-    alpha: Pair = schema.positive((50.0, 50.0), "NISMC gain alpha on e (Eq. 19)", "1/s^2")
-    beta: Pair = schema.positive((800.0, 800.0), "NISMC gain beta on e' (Eq. 19)", "1/s")
+    alpha: Pair = schema.positive(
+        (50.0, 50.0), "NISMC gain alpha on e (Eq. 19)", "1/s^2", high=1e6
+    )
+    beta: Pair = schema.positive((800.0, 800.0), "NISMC gain beta on e' (Eq. 19)", "1/s", high=1e4)
     gamma: Pair = schema.nonnegative(
-        (10.0, 10.0), "NISMC switching gain Gamma (Eq. 24)", "rad/s^2"
+        (10.0, 10.0), "NISMC switching gain Gamma (Eq. 24)", "rad/s^2", high=1e5
     )
 
     def __post_init__(self) -> None:
@@ -116,8 +120,12 @@ class NismcGains:
 class HnismcGains:
     """HNISMC's extra gains (Eq. 32), added on top of the NISMC gains."""
 
-    xi1: Pair = schema.nonnegative((0.05, 0.05), "HNISMC gain xi1 on sw(e) (Eq. 32)", "rad/s^2")
-    xi2: Pair = schema.nonnegative((0.05, 0.05), "HNISMC gain xi2 on sw(e') (Eq. 32)", "rad/s^2")
+    xi1: Pair = schema.nonnegative(
+        (0.05, 0.05), "HNISMC gain xi1 on sw(e) (Eq. 32)", "rad/s^2", high=1e5
+    )
+    xi2: Pair = schema.nonnegative(
+        (0.05, 0.05), "HNISMC gain xi2 on sw(e') (Eq. 32)", "rad/s^2", high=1e5
+    )
 
     def __post_init__(self) -> None:
         schema.check(self, LawError)
@@ -134,7 +142,7 @@ class Switching:
         SwitchFunction.SIGN, "switching function; sat/tanh use switching.boundary_layer"
     )
     boundary_layer: Pair = schema.nonnegative(
-        (0.0, 0.0), "boundary layer phi of sat/tanh (0 = pure sign)", "rad or rad/s"
+        (0.0, 0.0), "boundary layer phi of sat/tanh (0 = pure sign)", "rad or rad/s", high=100.0
     )
 
     def __post_init__(self) -> None:

@@ -41,6 +41,49 @@ class CoriolisForm(str, Enum):
     PAPER = "paper"
 
 
+#: Physical ranges accepted for link lengths (m) and point masses (kg): a bench-top arm.
+LENGTH = (0.01, 5.0)
+MASS = (0.001, 100.0)
+#: Largest accepted condition number of M(q) over all q (see :func:`mass_matrix_bounds`).
+MAX_CONDITION = 1e6
+
+
+def mass_matrix_bounds(
+    l1: float, l2: float, m1: float, m2: float, j1: float, j2: float
+) -> tuple[float, float]:
+    """``(max condition number, min determinant)`` of ``M(q)`` over all ``q``, exactly.
+
+    With ``c = cos(q2)``: ``M11 = A + 2Bc``, ``M12 = D + Bc``, ``M22 = E`` (Appendix A), so
+    ``det(c) = AE - D^2 + 2B(E - D)c - B^2 c^2`` is concave (its minimum is at ``c = +-1``)
+    and the condition number, a decreasing function of ``r = det / tr^2``, is largest where
+    ``r`` is smallest: at ``c = +-1`` or at the one stationary point of ``r``,
+    ``c* = ((E - D)T - 2AE + 2D^2) / (B (T + 2(E - D)))`` with ``T = A + E``.
+    """
+    a = (m1 + m2) * l1 * l1 + m2 * l2 * l2 + j1
+    b = m2 * l1 * l2
+    d = m2 * l2 * l2
+    e = d + j2
+    t = a + e
+
+    def det(c: float) -> float:
+        return a * e - d * d + 2.0 * b * (e - d) * c - b * b * c * c
+
+    cands = [-1.0, 1.0]
+    den = b * (t + 2.0 * (e - d))
+    if den != 0.0:
+        cs = ((e - d) * t - 2.0 * a * e + 2.0 * d * d) / den
+        if -1.0 < cs < 1.0:
+            cands.append(cs)
+    det_min = min(det(-1.0), det(1.0))
+    worst = 1.0
+    for c in cands:
+        dt, tr = det(c), t + 2.0 * b * c
+        disc = math.sqrt(max(tr * tr - 4.0 * dt, 0.0))
+        lo = 0.5 * (tr - disc)
+        worst = max(worst, math.inf if lo <= 0.0 else 0.5 * (tr + disc) / lo)
+    return worst, det_min
+
+
 @dataclass(frozen=True)
 class ArmParams:
     """Physical parameters of the arm (defaults: the paper's rig, Sec. "Experimental results").
@@ -49,13 +92,13 @@ class ArmParams:
     reflected rotor inertia ``ratio^2 * J_rotor``; 0 reproduces Appendix A exactly.
     """
 
-    l1: float = schema.positive(0.32, "link 1 length (paper)", "m")
-    l2: float = schema.positive(0.36, "link 2 length (paper)", "m")
-    m1: float = schema.positive(0.386, "link 1 point mass (paper)", "kg")
-    m2: float = schema.positive(0.722, "link 2 point mass (paper)", "kg")
-    g: float = schema.nonnegative(9.81, "gravity (0 = horizontal plane)", "m/s^2")
+    l1: float = schema.value(0.32, "link 1 length (paper)", "m", low=LENGTH[0], high=LENGTH[1])
+    l2: float = schema.value(0.36, "link 2 length (paper)", "m", low=LENGTH[0], high=LENGTH[1])
+    m1: float = schema.value(0.386, "link 1 point mass (paper)", "kg", low=MASS[0], high=MASS[1])
+    m2: float = schema.value(0.722, "link 2 point mass (paper)", "kg", low=MASS[0], high=MASS[1])
+    g: float = schema.nonnegative(9.81, "gravity (0 = horizontal plane)", "m/s^2", high=20.0)
     rotor_inertia: tuple[float, float] = schema.nonnegative(
-        (0.0, 0.0), "extra diagonal joint inertia, e.g. ratio^2 J_rotor", "kg m^2"
+        (0.0, 0.0), "extra diagonal joint inertia, e.g. ratio^2 J_rotor", "kg m^2", high=100.0
     )
     coriolis: CoriolisForm = schema.value(
         CoriolisForm.CORRECTED, "Coriolis row 2 (corrected; paper = Appendix A literal, wrong)"
@@ -63,6 +106,12 @@ class ArmParams:
 
     def __post_init__(self) -> None:
         schema.check(self, ValueError)
+        cond, det = mass_matrix_bounds(self.l1, self.l2, self.m1, self.m2, *self.rotor_inertia)
+        if not (det > 0.0 and cond <= MAX_CONDITION):
+            raise ValueError(
+                f"ArmParams: M(q) is ill-conditioned for some q (condition number up to "
+                f"{cond:.3g}, limit {MAX_CONDITION:g}; min det {det:.3g})"
+            )
 
     def scaled(self, mass: float = 1.0, length: float = 1.0) -> ArmParams:
         """Return a copy with both masses times ``mass`` and both lengths times ``length``."""

@@ -14,6 +14,10 @@ from typing import Protocol
 from arm2dof_control import schema
 from arm2dof_control.laws import Pair, RefSample
 
+#: Accepted ranges: angles (rad) and times (s) of a reference; generous physical bounds.
+ANGLE_MAX = 100.0
+TIME_MAX = 1e6
+
 
 class ReferenceError(ValueError):
     """A reference's parameters are invalid."""
@@ -31,7 +35,7 @@ class Reference(Protocol):
 class Hold:
     """Constant set-point ``q``."""
 
-    q: Pair = schema.value((0.0, 0.0), "held position", "rad")
+    q: Pair = schema.value((0.0, 0.0), "held position", "rad", low=-ANGLE_MAX, high=ANGLE_MAX)
 
     def __post_init__(self) -> None:
         schema.check(self, ReferenceError)
@@ -45,10 +49,12 @@ class Hold:
 class Sine:
     """``q_d = offset + amplitude sin(2 pi f t + phase)`` per joint."""
 
-    amplitude: Pair = schema.value((0.5, 0.5), "sine amplitude", "rad")
-    frequency: Pair = schema.positive((0.25, 0.25), "sine frequency", "Hz")
-    offset: Pair = schema.value((0.0, 0.0), "sine offset", "rad")
-    phase: Pair = schema.value((0.0, 0.0), "sine phase", "rad")
+    amplitude: Pair = schema.value(
+        (0.5, 0.5), "sine amplitude", "rad", low=-ANGLE_MAX, high=ANGLE_MAX
+    )
+    frequency: Pair = schema.positive((0.25, 0.25), "sine frequency", "Hz", high=1e3)
+    offset: Pair = schema.value((0.0, 0.0), "sine offset", "rad", low=-ANGLE_MAX, high=ANGLE_MAX)
+    phase: Pair = schema.value((0.0, 0.0), "sine phase", "rad", low=-1e3, high=1e3)
 
     def __post_init__(self) -> None:
         schema.check(self, ReferenceError)
@@ -87,10 +93,12 @@ def _quintic(s: float) -> tuple[float, float, float]:
 class MinimumJerk:
     """Minimum-jerk point-to-point move from ``start`` to ``goal`` over ``[t0, t0 + duration]``."""
 
-    start: Pair = schema.value((0.0, 0.0), "start position", "rad")
-    goal: Pair = schema.value((0.5, 0.5), "goal position", "rad")
-    t0: float = schema.value(0.0, "start time of the move (law time)", "s")
-    duration: float = schema.positive(2.0, "duration of the move", "s")
+    start: Pair = schema.value((0.0, 0.0), "start position", "rad", low=-ANGLE_MAX, high=ANGLE_MAX)
+    goal: Pair = schema.value((0.5, 0.5), "goal position", "rad", low=-ANGLE_MAX, high=ANGLE_MAX)
+    t0: float = schema.value(
+        0.0, "start time of the move (law time)", "s", low=-TIME_MAX, high=TIME_MAX
+    )
+    duration: float = schema.positive(2.0, "duration of the move", "s", high=TIME_MAX)
 
     def __post_init__(self) -> None:
         schema.check(self, ReferenceError)
@@ -113,10 +121,12 @@ class SmoothStep:
     offered, since its derivatives do not exist.
     """
 
-    start: Pair = schema.value((0.0, 0.0), "start position", "rad")
-    goal: Pair = schema.value((0.3, 0.3), "goal position", "rad")
-    t0: float = schema.value(0.5, "start time of the step (law time)", "s")
-    rise: float = schema.positive(0.2, "0-100% rise time", "s")
+    start: Pair = schema.value((0.0, 0.0), "start position", "rad", low=-ANGLE_MAX, high=ANGLE_MAX)
+    goal: Pair = schema.value((0.3, 0.3), "goal position", "rad", low=-ANGLE_MAX, high=ANGLE_MAX)
+    t0: float = schema.value(
+        0.5, "start time of the step (law time)", "s", low=-TIME_MAX, high=TIME_MAX
+    )
+    rise: float = schema.positive(0.2, "0-100% rise time", "s", high=TIME_MAX)
 
     def __post_init__(self) -> None:
         schema.check(self, ReferenceError)

@@ -135,8 +135,8 @@ def test_torque_limit_clips_and_reports_saturation() -> None:
     [
         ({"law": "pid"}, "LawConfig.law: 'pid' is not one of smc, nismc, hnismc"),
         ({"smc": {"lam": (50.0,)}}, r"SmcGains.lam: expected 2 elements"),
-        ({"smc": {"lam": (0.0, 1.0)}}, r"SmcGains.lam: must be > 0"),
-        ({"smc": {"gamma": (-1.0, 1.0)}}, r"SmcGains.gamma: must be >= 0"),
+        ({"smc": {"lam": (0.0, 1.0)}}, r"SmcGains.lam: must be \(0, 10000\]"),
+        ({"smc": {"gamma": (-1.0, 1.0)}}, r"SmcGains.gamma: must be \[0, 100000\]"),
         ({"nismc": {"beta": (math.nan, 1.0)}}, r"NismcGains.beta: must be finite"),
         ({"torque_limit": (0.0, 1.0)}, r"LawConfig.torque_limit: must be > 0"),
     ],

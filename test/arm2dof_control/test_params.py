@@ -88,8 +88,8 @@ def test_values_round_trip(law: str) -> None:
     ("values", "fragment"),
     [
         ({"smc.lambda": [1.0]}, "smc.lambda: expected 2 elements"),
-        ({"smc.lambda": [1.0, 0.0]}, "smc.lambda: must be > 0"),
-        ({"nismc.gamma": [-1.0, 1.0]}, "nismc.gamma: must be >= 0"),
+        ({"smc.lambda": [1.0, 0.0]}, "smc.lambda: must be (0, 10000]"),
+        ({"nismc.gamma": [-1.0, 1.0]}, "nismc.gamma: must be [0, 100000]"),
         ({"hnismc.xi1": [math.nan, 0.1]}, "hnismc.xi1: must be finite"),
         ({"smc.gamma": [math.inf, 1.0]}, "smc.gamma: must be finite"),
         ({"controller": "pid"}, "controller: 'pid' is not one of smc, nismc, hnismc"),
@@ -103,7 +103,7 @@ def test_values_round_trip(law: str) -> None:
         ({"rate_hz": -1.0}, "rate_hz: must be >= 0"),
         ({"input_timeout": 0.0}, "input_timeout: must be > 0"),
         ({"on_timeout": "brake"}, "on_timeout"),
-        ({"reference.sine.frequency": [0.0, 1.0]}, "reference.sine.frequency: must be > 0"),
+        ({"reference.sine.frequency": [0.0, 1.0]}, "reference.sine.frequency: must be (0, 1000]"),
         ({"reference.type": "square"}, "reference.type"),
     ],
 )

@@ -88,7 +88,7 @@ def test_check_rejects_with_the_field_and_reason(kwargs: dict, fragment: str) ->
 
 
 def test_check_raises_the_callers_error_type() -> None:
-    with pytest.raises(LawError, match=r"SmcGains\.lam: must be > 0"):
+    with pytest.raises(LawError, match=r"SmcGains\.lam: must be \(0, 10000\]"):
         SmcGains(lam=(0.0, 1.0))
 
 

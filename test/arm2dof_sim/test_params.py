@@ -41,7 +41,7 @@ def load(name: str) -> dict[str, dict[str, Any]]:
         ({"friction.coulomb": [-0.1, 0.0]}, "friction.coulomb: must be >= 0"),
         ({"command_timeout": 0.0}, "command_timeout: must be > 0"),
         ({"duration": -1.0}, "duration: must be >= 0"),
-        ({"plant.l1": 0.0}, "plant.l1: must be > 0"),
+        ({"plant.l1": 0.0}, "plant.l1: must be [0.01, 5]"),
         ({"drive.loop.period_ns": 70_000}, "must be a positive multiple of 50000"),
         ({"sensors.quantise": 1}, "sensors.quantise: expected true or false"),
         ({"wheel.radius": 1.0}, "unknown parameter(s): wheel.radius"),
