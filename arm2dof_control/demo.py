@@ -17,20 +17,20 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import ctypes
 import os
 import random
 import signal
-import subprocess
 import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from datetime import datetime
 from pathlib import Path
-from types import FrameType
 from typing import TextIO
 
-LAWS = ("smc", "nismc", "hnismc")
+from arm2dof_control.laws import LAW_NAMES
+from arm2dof_control.processes import ProcessGroup, module_argv, sigterm_as_interrupt
+
+LAWS = LAW_NAMES
 MODES = ("lockstep", "realtime", "offline")
 
 
@@ -118,12 +118,6 @@ class Progress:
 # --- child processes ------------------------------------------------------------------------
 
 
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child
-    """Ask the kernel to SIGTERM this child when the demo process dies (Linux)."""
-    with contextlib.suppress(Exception):
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-
-
 def child_env(run_dir: Path, domain_id: int) -> dict[str, str]:
     """Environment for the demo's ROS processes (loopback discovery, private domain)."""
     env = dict(os.environ)
@@ -135,96 +129,26 @@ def child_env(run_dir: Path, domain_id: int) -> dict[str, str]:
     return env
 
 
-class Children:
-    """The processes this demo started; ends each one by PID."""
-
-    def __init__(self) -> None:
-        self.procs: list[tuple[str, subprocess.Popen[bytes]]] = []
-
-    def start(
-        self, name: str, args: list[str], env: dict[str, str], log: Path
-    ) -> subprocess.Popen[bytes]:
-        """Start ``args`` with output to ``log``."""
-        log.parent.mkdir(parents=True, exist_ok=True)
-        with open(log, "ab") as out:
-            proc = subprocess.Popen(
-                args,
-                env=env,
-                stdout=out,
-                stderr=subprocess.STDOUT,
-                stdin=subprocess.DEVNULL,
-                preexec_fn=_die_with_parent,  # noqa: PLW1509 (no threads started yet)
-            )
-        self.procs.append((name, proc))
-        return proc
-
-    def stop(self, proc: subprocess.Popen[bytes], grace: float = 10.0) -> int:
-        """SIGINT ``proc``, wait up to ``grace`` s, then SIGKILL; return its exit code."""
-        if proc.poll() is None:
-            with contextlib.suppress(ProcessLookupError):
-                proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=grace)
-            except subprocess.TimeoutExpired:
-                with contextlib.suppress(ProcessLookupError):
-                    proc.kill()
-                proc.wait(timeout=grace)
-        return int(proc.returncode)
-
-    def stop_all(self) -> None:
-        """End every child still running (newest first)."""
-        for _, proc in reversed(self.procs):
-            self.stop(proc, grace=5.0)
-        self.procs.clear()
-
-
-@contextlib.contextmanager
-def _sigterm_as_interrupt() -> Iterator[None]:
-    def handler(signum: int, frame: FrameType | None) -> None:
-        raise KeyboardInterrupt
-
-    old = signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, old)
-
-
 def _ros_run(
     law: str,
     args: argparse.Namespace,
-    run_dir: Path,
     bag: Path,
-    env: dict[str, str],
-    children: Children,
+    children: ProcessGroup,
     progress: Progress,
 ) -> None:
     """One law as ROS processes: recorder + controller + sim; returns when the bag is closed."""
     from arm2dof_control.paths import config_path
 
-    py = sys.executable
-    logs = run_dir / "logs"
     lockstep = args.mode == "lockstep"
     preset = config_path(_preset(law, args.variant))
     sim_cfg = config_path("sim_default")
     rec = children.start(
-        "recorder",
-        [
-            py,
-            "-m",
-            "arm2dof_control.recorder_node",
-            "--ros-args",
-            "-p",
-            f"output:={bag}",
-        ],
-        env,
-        logs / f"{law}-recorder.log",
+        f"{law}-recorder",
+        module_argv("arm2dof_control.recorder_node", "--ros-args", "-p", f"output:={bag}"),
     )
     ctrl = children.start(
-        "controller",
-        [
-            py,
-            "-m",
+        f"{law}-controller",
+        module_argv(
             "arm2dof_control.controller_node",
             "--ros-args",
             "--params-file",
@@ -235,15 +159,11 @@ def _ros_run(
             f"rate_hz:={0.0 if lockstep else 800.0}",
             "-p",
             f"use_sim_time:={str(lockstep).lower()}",
-        ],
-        env,
-        logs / f"{law}-controller.log",
+        ),
     )
     sim = children.start(
-        "sim",
-        [
-            py,
-            "-m",
+        f"{law}-sim",
+        module_argv(
             "arm2dof_sim.sim_node",
             "--ros-args",
             "--params-file",
@@ -254,37 +174,30 @@ def _ros_run(
             f"duration:={args.duration}",
             "-p",
             "start_subscribers:=2",
-        ],
-        env,
-        logs / f"{law}-sim.log",
+        ),
     )
     t0 = time.monotonic()
     try:
-        while sim.poll() is None:
+        while sim.running():
             elapsed = time.monotonic() - t0
             if elapsed > args.timeout:
                 raise DemoError(f"{law}: the sim did not finish within {args.timeout:g} s")
             for name, proc in (("controller", ctrl), ("recorder", rec)):
-                if proc.poll() is not None:
+                code = proc.poll()
+                if code is not None:
                     raise DemoError(
-                        f"{law}: {name} exited early with code {proc.returncode}"
-                        f" (see {logs / f'{law}-{name}.log'})"
+                        f"{law}: {name} exited early with code {code} (see {proc.log_path})"
                     )
             size = bag.stat().st_size / 1e6 if bag.exists() else 0.0
             progress.show(f"  {law:<7} {args.mode}: {elapsed:5.1f} s wall, bag {size:5.1f} MB")
             time.sleep(0.2)
-        if sim.returncode != 0:
-            raise DemoError(
-                f"{law}: sim_node exited with code {sim.returncode} "
-                f"(see {logs / f'{law}-sim.log'})"
-            )
+        if sim.poll() != 0:
+            raise DemoError(f"{law}: sim_node exited with code {sim.poll()} (see {sim.log_path})")
     finally:
-        rc_ctrl = children.stop(ctrl)
-        rc_rec = children.stop(rec)
+        rc_ctrl = ctrl.stop(timeout=10.0)
+        rc_rec = rec.stop(timeout=10.0)
     if rc_rec != 0 or not bag.exists():
-        raise DemoError(
-            f"{law}: the recorder failed (code {rc_rec}; see {logs / f'{law}-recorder.log'})"
-        )
+        raise DemoError(f"{law}: the recorder failed (code {rc_rec}; see {rec.log_path})")
     if rc_ctrl not in (0, -signal.SIGINT):
         progress.show(f"  {law}: controller exited with code {rc_ctrl}", final=True)
     progress.show(
@@ -340,21 +253,17 @@ def run_demo(args: argparse.Namespace) -> Path:
         f"arm2dof demo: {', '.join(laws)} ({args.mode}, {args.duration:g} s each) -> "
         f"{run_dir}" + ("" if args.mode == "offline" else f" [ROS_DOMAIN_ID={domain}]")
     )
-    children = Children()
-    env = child_env(run_dir, domain)
     bags: list[Path] = []
     t0 = time.monotonic()
-    with _sigterm_as_interrupt():
-        try:
-            for law in laws:
-                bag = bags_dir / f"{law}.mcap"
-                if args.mode == "offline":
-                    _offline_run(law, args, bag, progress)
-                else:
-                    _ros_run(law, args, run_dir, bag, env, children, progress)
-                bags.append(bag)
-        finally:
-            children.stop_all()
+    children = ProcessGroup(run_dir / "logs", env=child_env(run_dir, domain))
+    with sigterm_as_interrupt(), children:
+        for law in laws:
+            bag = bags_dir / f"{law}.mcap"
+            if args.mode == "offline":
+                _offline_run(law, args, bag, progress)
+            else:
+                _ros_run(law, args, bag, children, progress)
+            bags.append(bag)
     from arm2dof_control.analysis.cli import summary
     from arm2dof_control.analysis.report import analyze
 
