@@ -25,12 +25,13 @@ import time
 from collections.abc import Sequence
 from datetime import datetime
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
 from arm2dof_control.laws import LAW_NAMES
 from arm2dof_control.processes import ProcessGroup, module_argv, sigterm_as_interrupt
 
 LAWS = LAW_NAMES
+READINGS = ("a", "b")
 MODES = ("lockstep", "realtime", "offline")
 
 
@@ -38,8 +39,29 @@ class DemoError(RuntimeError):
     """A demo run failed; the message says which step and why."""
 
 
-def _preset(law: str, variant: str) -> str:
-    return law if law == "smc" else f"{law}_{variant}"
+def _preset(law: str, reading: str) -> str:
+    return law if law == "smc" else f"{law}_{reading}"
+
+
+class _DeprecatedAlias(argparse.Action):
+    """A hidden old option name: stores into the new one's ``dest``, warns in one line."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, new: str, **kw: Any) -> None:
+        self.new = new
+        super().__init__(option_strings, dest, **kw)
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: Any,
+        option_string: str | None = None,
+    ) -> None:
+        print(
+            f"{parser.prog}: warning: {option_string} is deprecated; use {self.new}",
+            file=sys.stderr,
+        )
+        setattr(namespace, self.dest, values)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -67,10 +89,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="comma-separated subset of smc,nismc,hnismc (default: all three)",
     )
     p.add_argument(
-        "--variant",
-        choices=("a", "b"),
+        "--reading",
+        choices=READINGS,
         default="a",
         help="NISMC/HNISMC gain reading (docs/errata.md E5; default a)",
+    )
+    p.add_argument(  # the old name of --reading
+        "--variant",
+        dest="reading",
+        choices=READINGS,
+        action=_DeprecatedAlias,
+        new="--reading",
+        help=argparse.SUPPRESS,
     )
     p.add_argument(
         "--domain-id",
@@ -140,7 +170,7 @@ def _ros_run(
     from arm2dof_control.paths import config_path
 
     lockstep = args.mode == "lockstep"
-    preset = config_path(_preset(law, args.variant))
+    preset = config_path(_preset(law, args.reading))
     sim_cfg = config_path("sim_default")
     rec = children.start(
         f"{law}-recorder",
@@ -210,7 +240,7 @@ def _offline_run(law: str, args: argparse.Namespace, bag: Path, progress: Progre
 
     t0 = time.monotonic()
     progress.show(f"  {law:<7} offline: running {args.duration:g} s ...", final=False)
-    scenario = engine.default_scenario(law, args.variant, duration=args.duration)
+    scenario = engine.default_scenario(law, args.reading, duration=args.duration)
     recording.write_run(engine.run(scenario), bag)
     progress.show(
         f"  {law:<7} offline: done in {time.monotonic() - t0:.1f} s -> {bag}", final=True

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from arm2dof_control.demo import DemoError, _laws
+from arm2dof_control.demo import DemoError, _laws, build_parser
 
 
 def run_demo(out: Path, *extra: str) -> subprocess.CompletedProcess[str]:
@@ -67,3 +67,16 @@ def test_bad_options_fail_with_a_clear_message(tmp_path: Path) -> None:
     assert not list(tmp_path.glob("*/bags/*.mcap"))
     with pytest.raises(DemoError):
         _laws("")
+
+
+def test_reading_option_and_its_deprecated_alias(capsys: pytest.CaptureFixture[str]) -> None:
+    parser = build_parser()
+    assert parser.parse_args([]).reading == "a"
+    assert parser.parse_args(["--reading", "b"]).reading == "b"
+    assert capsys.readouterr().err == ""
+    assert parser.parse_args(["--variant", "b"]).reading == "b"
+    err = capsys.readouterr().err
+    assert err == "arm2dof demo: warning: --variant is deprecated; use --reading\n"
+    assert "--reading" in parser.format_help() and "--variant" not in parser.format_help()
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--variant", "c"])
