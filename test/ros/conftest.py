@@ -70,7 +70,7 @@ def nodes(
     ros_env: dict[str, str], tmp_path: Path, request: pytest.FixtureRequest
 ) -> Iterator[Nodes]:
     """Node starter; every child is ended by PID at teardown (logs printed on failure)."""
-    n = Nodes(ros_env, tmp_path / "proc_logs", REPO)
+    n = Nodes(tmp_path / "proc_logs", env=ros_env, cwd=REPO)
     try:
         yield n
     finally:

@@ -1,104 +1,17 @@
-"""Start ROS node processes for tests and end them by PID (SIGINT, then SIGKILL).
+"""ROS test helpers: ``Probe`` (an in-process rclpy node) and ``Nodes`` (node processes).
 
-Generic: any console script or ``python -m`` module, with an environment and arguments.
-Every wait is bounded; stdout/stderr go to files so a failing test can show them.
+``Nodes`` is an ``arm2dof_control.processes.ProcessGroup``: every node it starts logs to a
+file and is ended by PID (SIGINT, then SIGKILL after a bounded wait).
 """
 
 from __future__ import annotations
 
-import contextlib
 import os
-import signal
-import subprocess
-import sys
 import time
-from collections.abc import Callable, Mapping, Sequence
-from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
-
-class RosProcess:
-    """One child process (a node), with its output captured to ``log_dir/<name>.log``."""
-
-    def __init__(
-        self,
-        argv: Sequence[str],
-        env: Mapping[str, str],
-        log_dir: Path,
-        name: str,
-        cwd: Path | None = None,
-    ) -> None:
-        self.name = name
-        self.argv = list(argv)
-        self.log_path = Path(log_dir) / f"{name}.log"
-        self.log_path.parent.mkdir(parents=True, exist_ok=True)
-        self._log = self.log_path.open("wb")
-        self.proc = subprocess.Popen(
-            self.argv,
-            env=dict(env),
-            cwd=cwd,
-            stdin=subprocess.DEVNULL,
-            stdout=self._log,
-            stderr=subprocess.STDOUT,
-        )
-        self.pid = self.proc.pid
-
-    def poll(self) -> int | None:
-        """Exit code, or None while running."""
-        return self.proc.poll()
-
-    def wait(self, timeout: float) -> int:
-        """Wait (bounded) for the exit; raises ``subprocess.TimeoutExpired``."""
-        return self.proc.wait(timeout=timeout)
-
-    def output(self) -> str:
-        """Everything the process wrote so far."""
-        if not self._log.closed:
-            self._log.flush()
-        return self.log_path.read_text(errors="replace")
-
-    def send(self, sig: int) -> None:
-        """Send ``sig`` to this process (by its PID) if it still runs."""
-        if self.proc.poll() is None:
-            os.kill(self.pid, sig)
-
-    def kill(self) -> None:
-        """SIGKILL now (by PID) and reap."""
-        self.send(signal.SIGKILL)
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            self.proc.wait(timeout=5.0)
-
-    def stop(self, timeout: float = 5.0, sig: int = signal.SIGINT) -> int | None:
-        """``sig`` (default SIGINT), wait up to ``timeout`` s, then SIGKILL. Returns exit code."""
-        if self.proc.poll() is None:
-            self.send(sig)
-            try:
-                self.proc.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                self.kill()
-        self._log.close()
-        return self.proc.returncode
-
-
-def module_argv(module: str, *args: str) -> list[str]:
-    """``python -m module args...`` with this interpreter."""
-    return [sys.executable, "-m", module, *args]
-
-
-def script_argv(script: str, *args: str) -> list[str]:
-    """A console script from this interpreter's bin/ (where pip puts them)."""
-    return [str(Path(sys.executable).parent / script), *args]
-
-
-def wait_until(pred: Callable[[], bool], timeout: float, step: float = 0.02) -> bool:
-    """Poll ``pred`` until true or ``timeout`` s passed; returns the last value."""
-    deadline = time.monotonic() + timeout
-    while True:
-        if pred():
-            return True
-        if time.monotonic() >= deadline:
-            return False
-        time.sleep(step)
+from arm2dof_control.processes import Process, ProcessGroup, module_argv
 
 
 class Probe:
@@ -201,36 +114,18 @@ class Probe:
         self.rclpy.try_shutdown(context=self.context)
 
 
-class Nodes:
-    """Starts node processes (``python -m module --ros-args ...``); stops all at teardown."""
+class Nodes(ProcessGroup):
+    """A process group that starts nodes as ``python -m module --ros-args ...``."""
 
-    def __init__(self, env: dict[str, str], log_dir: Path, cwd: Path) -> None:
-        self.env = env
-        self.cwd = cwd
-        self.log_dir = log_dir
-        self.procs: list[RosProcess] = []
-
-    def start(self, module: str, *ros_args: str, name: str | None = None) -> RosProcess:
-        """Start ``module`` with ``--ros-args ros_args`` (if any)."""
+    def node(self, module: str, *ros_args: str, name: str | None = None) -> Process:
+        """Start ``module`` with ``--ros-args ros_args`` (if any), named ``name`` or its tail."""
         args = ["--ros-args", *ros_args] if ros_args else []
-        label = name or f"{module.rsplit('.', 1)[-1]}_{len(self.procs)}"
-        proc = RosProcess(module_argv(module, *args), self.env, self.log_dir, label, cwd=self.cwd)
-        self.procs.append(proc)
-        return proc
+        return self.start(name or module.rsplit(".", 1)[-1], module_argv(module, *args))
 
-    def controller(self, *ros_args: str) -> RosProcess:
+    def controller(self, *ros_args: str) -> Process:
         """Start the controller node."""
-        return self.start("arm2dof_control.controller_node", *ros_args, name="controller")
+        return self.node("arm2dof_control.controller_node", *ros_args, name="controller")
 
-    def sim(self, *ros_args: str) -> RosProcess:
+    def sim(self, *ros_args: str) -> Process:
         """Start the sim node."""
-        return self.start("arm2dof_sim.sim_node", *ros_args, name="sim")
-
-    def stop_all(self) -> None:
-        """SIGINT every child, SIGKILL after 5 s."""
-        for p in self.procs:
-            p.stop(timeout=5.0)
-
-    def logs(self) -> str:
-        """All children's output, for failure reports."""
-        return "\n".join(f"----- {p.name} (pid {p.pid}) -----\n{p.output()}" for p in self.procs)
+        return self.node("arm2dof_sim.sim_node", *ros_args, name="sim")

@@ -13,7 +13,7 @@ from typing import Any
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from rosproc import Nodes, Probe, RosProcess
+from rosproc import Nodes, Probe
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -342,8 +342,7 @@ def test_installed_console_script_runs(nodes: Nodes) -> None:
     script = Path(sys.executable).parent / "controller_node"
     if not script.is_file():
         pytest.skip("controller_node is not installed in this interpreter's bin/")
-    proc = RosProcess([str(script), "--ros-args", "-p", "controller:=pd"], nodes.env,
-                      nodes.log_dir, "script")  # fmt: skip
+    proc = nodes.start("script", [str(script), "--ros-args", "-p", "controller:=pd"])
     try:
         assert proc.wait(timeout=20.0) == 2
         assert "arm2dof_controller: bad parameters: controller: 'pd'" in proc.output()

@@ -9,7 +9,7 @@ import sys
 import time
 from pathlib import Path
 
-from rosproc import wait_until
+from arm2dof_control.processes import wait_until
 
 
 def processes_mentioning(text: str) -> list[int]:

@@ -5,7 +5,9 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from rosproc import Nodes, wait_until
+from rosproc import Nodes
+
+from arm2dof_control.processes import wait_until
 
 
 def param(env: dict[str, str], *args: str) -> subprocess.CompletedProcess[str]:

@@ -12,9 +12,10 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from rosproc import Nodes, Probe, RosProcess, wait_until
+from rosproc import Nodes, Probe
 
 from arm2dof_control import bag, cdr
+from arm2dof_control.processes import Process, wait_until
 
 pytestmark = pytest.mark.ros
 RECORDER = "arm2dof_control.recorder_node"
@@ -78,12 +79,12 @@ def _diagnostics(k: int) -> Any:
     return m
 
 
-def _start_recorder(nodes: Nodes, out: Path, *params: str) -> RosProcess:
+def _start_recorder(nodes: Nodes, out: Path, *params: str) -> Process:
     args: list[str] = ["-p", f"output:={out}", "-p", "discovery_period:=0.1", *params]
-    return nodes.start(RECORDER, *args, name="recorder")
+    return nodes.node(RECORDER, *args, name="recorder")
 
 
-def _wait_subscribed(probe: Probe, pubs: list[Any], rec: RosProcess, timeout: float = 20) -> None:
+def _wait_subscribed(probe: Probe, pubs: list[Any], rec: Process, timeout: float = 20) -> None:
     ok = probe.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs), timeout)
     assert ok, f"recorder did not subscribe:\n{rec.output()}"
     probe.spin_for(0.5)  # let the recorder's readers match our writers too (volatile QoS)
@@ -152,9 +153,7 @@ def _type_of(topic: str) -> str:
     }[topic]
 
 
-def test_cli_front_end_and_sigterm(
-    nodes: Nodes, probe: Probe, tmp_path: Path, ros_env: dict[str, str]
-) -> None:
+def test_cli_front_end_and_sigterm(nodes: Nodes, probe: Probe, tmp_path: Path) -> None:
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
@@ -163,8 +162,7 @@ def test_cli_front_end_and_sigterm(
     code += "sys.exit(record_main(sys.argv[1:]))"
     argv = [sys.executable, "-c", code, "-o", f"{out_dir}/", "-e", "^/cl[o]ck$", "--ros-args"]
     argv += ["-p", "discovery_period:=0.1"]
-    rec = RosProcess(argv, ros_env, tmp_path / "logs", "record_cli")
-    nodes.procs.append(rec)
+    rec = nodes.start("record_cli", argv)
     clock = probe.publisher(Clock, "/clock")
     js = probe.publisher(JointState, "/joint_states")  # not in the CLI's topic list
     _wait_subscribed(probe, [clock], rec)

@@ -13,11 +13,12 @@ from pathlib import Path
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from rosproc import Nodes, Probe, RosProcess
+from rosproc import Nodes, Probe
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from arm2dof_control.model import ArmParams, gravity_terms
+from arm2dof_control.processes import Process
 from arm2dof_sim.sim_node import DRIVE_LABELS
 
 pytestmark = pytest.mark.ros
@@ -45,7 +46,7 @@ def diag_of(diag: list[DiagnosticArray], prefix: str) -> dict[str, str]:
 
 def start_loop(
     nodes: Nodes, probe: Probe, ctrl_args: tuple[str, ...] = (), sim_args: tuple[str, ...] = ()
-) -> tuple[RosProcess, RosProcess]:
+) -> tuple[Process, Process]:
     """Controller (smc preset) then sim; returns once commands drive the motors."""
     drive = probe.collect(Float64MultiArray, "/arm2dof_sim/drive_state")
     ctrl = nodes.controller("--params-file", SCENARIO, "--params-file",
