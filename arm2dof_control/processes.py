@@ -23,7 +23,7 @@ import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from types import FrameType, TracebackType
-from typing import Any
+from typing import Any, TypeVar
 
 #: ``prctl`` option that sets the signal a child gets when its parent dies (linux/prctl.h).
 PR_SET_PDEATHSIG = 1
@@ -232,6 +232,9 @@ class Process:
         return self.kill() if code is None else code
 
 
+P = TypeVar("P", bound=Process)
+
+
 class ProcessGroup:
     """Processes started together; all are ended (newest first) when the group is closed.
 
@@ -300,7 +303,7 @@ class ProcessGroup:
         self.procs.append(proc)
         return proc
 
-    def add(self, proc: Process) -> Process:
+    def add(self, proc: P) -> P:
         """Make the group end ``proc`` (started elsewhere) too; return it."""
         self.procs.append(proc)
         return proc

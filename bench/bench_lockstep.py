@@ -18,6 +18,8 @@ from pathlib import Path
 import common
 import numpy as np
 
+from arm2dof_control.processes import ProcessGroup
+
 BENCH = "lockstep"
 CMD = "/arm2dof_controller/command"
 PERIOD_NS = 1_250_000
@@ -64,23 +66,19 @@ def run_pair(
     d = tmp / name
     env = common.ros_env(domain, d)
     obs_file = d / "obs.npz"
-    obs = common.Proc(
-        "observer",
-        common.python_argv(
-            str(common.BENCH_DIR / "observer.py"),
-            "--topic",
-            CMD,
-            "--out",
-            str(obs_file),
-            "--max-seconds",
-            str(timeout + 30),
-        ),
-        env,
-        d / "observer.log",
+    obs_argv = common.python_argv(
+        str(common.BENCH_DIR / "observer.py"),
+        "--topic",
+        CMD,
+        "--out",
+        str(obs_file),
+        "--max-seconds",
+        str(timeout + 30),
     )
-    resp = common.Proc("responder", responder, env, d / "responder.log")
-    drv = common.Proc("driver", driver, env, d / "driver.log")
-    with common.processes(obs, resp, drv):
+    with ProcessGroup(d) as group:
+        obs = group.add(common.Proc("observer", obs_argv, env, d / "observer.log"))
+        resp = group.add(common.Proc("responder", responder, env, d / "responder.log"))
+        drv = group.add(common.Proc("driver", driver, env, d / "driver.log"))
         code = drv.wait_tracking_cpu(timeout, others=(resp, obs))
         if code is None:
             raise TimeoutError(f"{name}: driver still running after {timeout} s\n{drv.tail()}")

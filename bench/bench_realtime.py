@@ -30,6 +30,7 @@ import common
 import numpy as np
 
 from arm2dof_control.analysis.metrics import loop_timing
+from arm2dof_control.processes import ProcessGroup
 
 BENCH = "realtime"
 CMD = "/arm2dof_controller/command"
@@ -128,28 +129,25 @@ def run_one(
     env = common.ros_env(domain, d)
     obs_file = d / "obs.npz"
     limit = settle + window + 30.0
-    obs = common.Proc(
-        "observer",
-        common.python_argv(
-            str(common.BENCH_DIR / "observer.py"),
-            "--topic",
-            CMD,
-            "--out",
-            str(obs_file),
-            "--max-seconds",
-            str(limit),
-        ),
-        env,
-        d / "observer.log",
+    obs_argv = common.python_argv(
+        str(common.BENCH_DIR / "observer.py"),
+        "--topic",
+        CMD,
+        "--out",
+        str(obs_file),
+        "--max-seconds",
+        str(limit),
     )
-    ctl = common.Proc("controller", argv[1], env, d / "controller.log")
-    sim = common.Proc("sim", argv[0], env, d / "sim.log")
-    procs = (obs, ctl, sim)
     load0 = os.getloadavg()[0]
-    with common.processes(*procs):
+    with ProcessGroup(d) as group:
+        procs = (
+            group.add(common.Proc("observer", obs_argv, env, d / "observer.log")),
+            group.add(common.Proc("controller", argv[1], env, d / "controller.log")),
+            group.add(common.Proc("sim", argv[0], env, d / "sim.log")),
+        )
         time.sleep(settle)
         for p in procs:
-            if not p.alive():
+            if not p.running():
                 raise RuntimeError(f"{name}: {p.name} exited early\n{p.tail()}")
             p.sample_cpu()
         t0 = time.time_ns()

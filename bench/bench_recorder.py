@@ -21,6 +21,7 @@ from pathlib import Path
 import common
 
 from arm2dof_control.bag import BagReader
+from arm2dof_control.processes import ProcessGroup
 
 BENCH = "recorder"
 
@@ -62,22 +63,18 @@ def run_one(
     d = tmp / name
     env = common.ros_env(domain, d)
     flood_out = d / "flood.json"
-    reader = common.Proc("reader", reader_argv, env, d / "reader.log")
-    flood = common.Proc(
-        "flood",
-        common.python_argv(
-            str(common.BENCH_DIR / "flood.py"),
-            "--rate",
-            str(rate),
-            "--duration",
-            str(duration),
-            "--out",
-            str(flood_out),
-        ),
-        env,
-        d / "flood.log",
+    flood_argv = common.python_argv(
+        str(common.BENCH_DIR / "flood.py"),
+        "--rate",
+        str(rate),
+        "--duration",
+        str(duration),
+        "--out",
+        str(flood_out),
     )
-    with common.processes(reader, flood):
+    with ProcessGroup(d) as group:
+        reader = group.add(common.Proc("reader", reader_argv, env, d / "reader.log"))
+        flood = group.add(common.Proc("flood", flood_argv, env, d / "flood.log"))
         code = flood.wait_tracking_cpu(duration + 60.0, others=(reader,))
         if code != 0:
             raise RuntimeError(f"{name}: flood exited {code}\n{flood.tail()}\n{reader.tail()}")

@@ -7,7 +7,8 @@ which direction is good). Results go to ``<out>/<bench>.json`` (default ``bench/
 with the machine they came from.
 
 Importing this module puts the repository root first on ``sys.path`` so the benchmarks
-measure the source tree, not a possibly stale installed copy.
+measure the source tree, not a possibly stale installed copy. Child processes are
+``arm2dof_control.processes`` ones; :class:`Proc` adds CPU sampling.
 """
 
 from __future__ import annotations
@@ -20,14 +21,13 @@ import math
 import operator
 import os
 import platform
-import signal
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +36,8 @@ BENCH_DIR = REPO / "bench"
 RESULTS_DIR = BENCH_DIR / "results"
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
+
+from arm2dof_control.processes import Process, module_argv  # noqa: E402 (after the path)
 
 SCHEMA_KEYS: tuple[str, ...] = ("name", "value", "unit", "baseline", "ratio", "goal", "met")
 _OPS: dict[str, Callable[[float, float], bool]] = {
@@ -379,48 +381,19 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / CLK_TCK
 
 
-@dataclass
-class Proc:
-    """A child process started in its own session and ended by its PID only."""
+class Proc(Process):
+    """A benchmark child: started now in its own session, ended by PID, CPU time sampled."""
 
-    name: str
-    argv: list[str]
-    env: dict[str, str]
-    log: Path
-    cwd: Path = REPO
-    popen: subprocess.Popen[bytes] | None = field(default=None, repr=False)
-    cpu_seen: float = math.nan
-    cpu_trace: list[tuple[int, float]] = field(default_factory=list, repr=False)
-
-    def start(self) -> Proc:
-        """Start the process, stdout+stderr to ``log``."""
-        self.log.parent.mkdir(parents=True, exist_ok=True)
-        fh = self.log.open("wb")
-        self.popen = subprocess.Popen(
-            self.argv,
-            env=self.env,
-            cwd=self.cwd,
-            stdout=fh,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            start_new_session=True,
-        )
-        fh.close()
-        return self
-
-    @property
-    def pid(self) -> int:
-        """PID of the running child."""
-        assert self.popen is not None
-        return self.popen.pid
-
-    def alive(self) -> bool:
-        """True while the child runs."""
-        return self.popen is not None and self.popen.poll() is None
+    def __init__(
+        self, name: str, argv: Sequence[str], env: dict[str, str], log: Path, cwd: Path = REPO
+    ) -> None:
+        super().__init__(name, argv, log=log, env=env, cwd=cwd, new_session=True)
+        self.cpu_seen = math.nan
+        self.cpu_trace: list[tuple[int, float]] = []
 
     def cpu(self) -> float:
         """CPU seconds used so far (NaN once reaped)."""
-        return cpu_seconds(self.pid) if self.alive() else math.nan
+        return cpu_seconds(self.pid) if self.running() else math.nan
 
     def wait_tracking_cpu(self, timeout: float, others: Sequence[Proc] = ()) -> int | None:
         """Wait at most ``timeout`` s, sampling CPU of self and ``others`` every 0.1 s.
@@ -456,62 +429,9 @@ class Proc:
 
         return float(numpy.interp(t1_ns, ts, cs) - numpy.interp(t0_ns, ts, cs))
 
-    def wait(self, timeout: float) -> int | None:
-        """Wait at most ``timeout`` s; return the exit code or None if still running."""
-        assert self.popen is not None
-        try:
-            return self.popen.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            return None
-
-    def stop(self, timeout: float = 5.0) -> int | None:
-        """SIGINT, then SIGTERM, then SIGKILL, each with a bounded wait; return exit code."""
-        if self.popen is None:
-            return None
-        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-            if self.popen.poll() is not None:
-                break
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(self.popen.pid, sig)
-            if self.wait(timeout) is not None:
-                break
-        return self.popen.poll()
-
-    def tail(self, n: int = 20) -> str:
-        """Last ``n`` lines of the log (for error messages)."""
-        try:
-            return "\n".join(self.log.read_text(errors="replace").splitlines()[-n:])
-        except OSError:
-            return ""
-
-
-@contextlib.contextmanager
-def processes(*procs: Proc) -> Iterator[tuple[Proc, ...]]:
-    """Start ``procs`` in order and stop them all (reverse order) on exit, whatever happens."""
-    started: list[Proc] = []
-    try:
-        for p in procs:
-            started.append(p.start())
-        yield procs
-    finally:
-        for p in reversed(started):
-            p.stop()
-
-
-def wait_for(
-    predicate: Callable[[], bool], timeout: float, interval: float = 0.05, what: str = ""
-) -> None:
-    """Poll ``predicate`` until true; raise TimeoutError after ``timeout`` s."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return
-        time.sleep(interval)
-    raise TimeoutError(f"timed out after {timeout} s waiting for {what or predicate}")
-
 
 def python_argv(script_or_module: str, *args: str) -> list[str]:
     """``[python, script, *args]`` for a path ending in .py, else ``[python, -m, module]``."""
     if script_or_module.endswith(".py"):
         return [sys.executable, script_or_module, *args]
-    return [sys.executable, "-m", script_or_module, *args]
+    return module_argv(script_or_module, *args)
