@@ -29,9 +29,9 @@ from typing import Any, TextIO
 
 from arm2dof_control.laws import LAW_NAMES
 from arm2dof_control.processes import ProcessGroup, module_argv, sigterm_as_interrupt
+from arm2dof_sim.engine import READINGS
 
 LAWS = LAW_NAMES
-READINGS = ("a", "b")
 MODES = ("lockstep", "realtime", "offline")
 
 

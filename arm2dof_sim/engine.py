@@ -12,8 +12,8 @@ sees no new sample (control period shorter than the sensor period) the previous 
 held. Mid-run law switches are ``(time_s, ControllerConfig)`` events applied through
 :meth:`Controller.reconfigure` at the first tick with ``t_ns >= round(time_s * 1e9)``.
 
-``python -m arm2dof_sim.engine`` prints the RMSE and max |e| per law and joint on the
-default scenario (docs/scenario.md).
+``arm2dof simulate`` (or ``python -m arm2dof_sim.engine``) prints the RMSE and max |e| per
+law and joint on the default scenario (docs/scenario.md).
 """
 
 from __future__ import annotations
@@ -35,6 +35,9 @@ from arm2dof_sim.plant import DisturbanceParams, FrictionParams, PlantParams, de
 from arm2dof_sim.simulator import SimConfig, Simulator
 
 FloatArray = NDArray[np.float64]
+#: The two readings of the paper's NISMC gains (docs/errata.md E5): a = ``NismcGains()``,
+#: b = ``NISMC_B``.
+READINGS: tuple[str, ...] = ("a", "b")
 
 
 class ScenarioError(ValueError):
@@ -185,7 +188,7 @@ def default_law_config(
     """The paper's gains for ``law`` (NISMC/HNISMC gains: reading ``a`` or ``b``)."""
     if law not in LAW_NAMES:
         raise ScenarioError(f"unknown law {law!r}; choose one of {', '.join(LAW_NAMES)}")
-    if reading not in ("a", "b"):
+    if reading not in READINGS:
         raise ScenarioError(f"reading must be 'a' or 'b', got {reading!r}")
     nismc = NismcGains() if reading == "a" else NISMC_B
     return LawConfig(law=law, nismc=nismc, model=model or ArmParams())
@@ -292,13 +295,25 @@ def format_table(rows: Sequence[MetricsRow]) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the default-scenario comparison of SMC, NISMC and HNISMC."""
     ap = argparse.ArgumentParser(
-        prog="python -m arm2dof_sim.engine", description="Offline comparison of the laws."
+        prog="arm2dof simulate", description="Offline comparison of the laws (no ROS)."
     )
-    ap.add_argument("--laws", default="smc,nismc,hnismc", help="comma-separated law names")
-    ap.add_argument("--reading", default="a", choices=("a", "b"), help="NISMC gain reading")
+    ap.add_argument(
+        "--laws",
+        default=",".join(LAW_NAMES),
+        help=f"comma-separated subset of {','.join(LAW_NAMES)} (default: all three)",
+    )
+    ap.add_argument(
+        "--reading",
+        default="a",
+        choices=READINGS,
+        help="NISMC/HNISMC gain reading (docs/errata.md E5; default a)",
+    )
     ap.add_argument("--duration", type=float, default=10.0, help="seconds of simulated time")
     args = ap.parse_args(argv)
     laws = [x.strip() for x in args.laws.split(",") if x.strip()]
+    bad = [x for x in laws if x not in LAW_NAMES]
+    if bad or not laws:
+        ap.error(f"--laws: unknown {bad or args.laws!r}; choose from {','.join(LAW_NAMES)}")
 
     def factory(law: str) -> Scenario:
         return default_scenario(law, args.reading, duration=args.duration)

@@ -173,6 +173,14 @@ def test_compare_table_and_main(capsys: pytest.CaptureFixture[str]) -> None:
     assert "hnismc (a)" in out and "RMSE true" in out
 
 
+def test_main_rejects_unknown_laws_and_readings(capsys: pytest.CaptureFixture[str]) -> None:
+    for bad in (["--laws", "smc,pid"], ["--laws", ","], ["--reading", "c"]):
+        with pytest.raises(SystemExit) as exc:
+            main(bad)
+        assert exc.value.code == 2
+        assert capsys.readouterr().err.startswith("usage: arm2dof simulate")
+
+
 def test_scenario_validation() -> None:
     with pytest.raises(ScenarioError):
         Scenario(duration=0.0)
