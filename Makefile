@@ -10,7 +10,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 .PHONY: help venv install demo test lint typecheck pytest bench lock clean
 
 help:
-	@echo "make demo   - set up .venv and run the three-controller comparison (bags + report)"
+	@echo "make demo   - set up .venv and run SMC vs NISMC vs HNISMC (bags + report)"
 	@echo "make test   - set up .venv, then ruff, mypy and the whole pytest suite"
 	@echo "make bench  - run every benchmark under bench/ (writes bench/results/*.json)"
 

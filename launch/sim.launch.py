@@ -3,7 +3,7 @@
     ros2 launch arm2dof sim.launch.py law:=hnismc reading:=b mode:=lockstep record:=true
 
 Arguments: ``law`` (smc | nismc | hnismc), ``reading`` (a | b: the two readings of the
-NISMC gains, docs/ros_interface.md), ``preset`` (a config/ file stem overriding
+NISMC gains, docs/errata.md E5), ``preset`` (a config/ file stem overriding
 law/reading, e.g. ``nismc_b``), ``scenario`` (config/ file for both nodes, default
 ``sim_default``), ``mode`` (realtime | lockstep), ``duration`` (s, 0 = forever; lockstep
 ends the sim after it), ``record`` (true: also run ``recorder_node``), ``output`` (the
