@@ -12,8 +12,8 @@ sees no new sample (control period shorter than the sensor period) the previous 
 held. Mid-run law switches are ``(time_s, ControllerConfig)`` events applied through
 :meth:`Controller.reconfigure` at the first tick with ``t_ns >= round(time_s * 1e9)``.
 
-``python -m arm2dof_sim.engine`` prints the RMSE and max |e| per law and joint on the
-default scenario (docs/scenario.md).
+``arm2dof simulate`` (or ``python -m arm2dof_sim.engine``) prints the RMSE and max |e| per
+law and joint on the default scenario (docs/scenario.md).
 """
 
 from __future__ import annotations
@@ -303,15 +303,25 @@ def format_table(rows: Sequence[MetricsRow]) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the default-scenario comparison of SMC, NISMC and HNISMC."""
     ap = argparse.ArgumentParser(
-        prog="python -m arm2dof_sim.engine", description="Offline comparison of the laws."
+        prog="arm2dof simulate", description="Offline comparison of the laws (no ROS)."
     )
-    ap.add_argument("--laws", default=",".join(law_names()), help="comma-separated law names")
     ap.add_argument(
-        "--reading", default=DEFAULT_READING, choices=tuple(READINGS), help="NISMC gain reading"
+        "--laws",
+        default=",".join(law_names()),
+        help=f"comma-separated subset of {','.join(law_names())} (default: all)",
+    )
+    ap.add_argument(
+        "--reading",
+        default=DEFAULT_READING,
+        choices=tuple(READINGS),
+        help=f"NISMC/HNISMC gain reading (docs/errata.md E5; default {DEFAULT_READING})",
     )
     ap.add_argument("--duration", type=float, default=10.0, help="seconds of simulated time")
     args = ap.parse_args(argv)
     laws = [x.strip() for x in args.laws.split(",") if x.strip()]
+    bad = [x for x in laws if x not in law_names()]
+    if bad or not laws:
+        ap.error(f"--laws: unknown {bad or args.laws!r}; choose from {','.join(law_names())}")
 
     def factory(law: str) -> Scenario:
         return default_scenario(law, args.reading, duration=args.duration)

@@ -3,7 +3,7 @@
     ros2 launch arm2dof sim.launch.py law:=hnismc reading:=b mode:=lockstep record:=true
 
 Arguments: ``law`` (smc | nismc | hnismc), ``reading`` (a | b: the two readings of the
-NISMC gains, docs/ros_interface.md), ``preset`` (a config/ file stem overriding
+NISMC gains, docs/errata.md E5), ``preset`` (a config/ file stem overriding
 law/reading, e.g. ``nismc_b``), ``scenario`` (config/ file for both nodes, default
 ``sim_default``), ``mode`` (realtime | lockstep), ``duration`` (s, 0 = forever; lockstep
 ends the sim after it), ``record`` (true: also run ``recorder_node``), ``output`` (the
@@ -23,9 +23,9 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from arm2dof_control.laws import DEFAULT_READING, READINGS, law_names
+from arm2dof_control.laws import preset_name as law_preset_name
 from launch import LaunchContext, LaunchDescription
-
-LAWS = ("smc", "nismc", "hnismc")
 
 
 def _config(name: str) -> str:
@@ -43,11 +43,11 @@ def preset_name(law: str, reading: str, preset: str = "") -> str:
     """The config/ preset file stem for ``law`` and NISMC gain ``reading``."""
     if preset:
         return preset
-    if law not in LAWS:
-        raise ValueError(f"law must be one of {', '.join(LAWS)}, got {law!r}")
-    if reading not in ("a", "b"):
-        raise ValueError(f"reading must be a or b, got {reading!r}")
-    return "smc" if law == "smc" else f"{law}_{reading}"
+    if law not in law_names():
+        raise ValueError(f"law must be one of {', '.join(law_names())}, got {law!r}")
+    if reading not in READINGS:
+        raise ValueError(f"reading must be one of {', '.join(READINGS)}, got {reading!r}")
+    return law_preset_name(law, reading)
 
 
 def _nodes(context: LaunchContext, *args: Any, **kwargs: Any) -> list[Any]:
@@ -105,8 +105,10 @@ def generate_launch_description() -> LaunchDescription:
     """The launch arguments and the node set."""
     return LaunchDescription(
         [
-            DeclareLaunchArgument("law", default_value="smc", choices=list(LAWS)),
-            DeclareLaunchArgument("reading", default_value="a", choices=["a", "b"]),
+            DeclareLaunchArgument("law", default_value=law_names()[0], choices=list(law_names())),
+            DeclareLaunchArgument(
+                "reading", default_value=DEFAULT_READING, choices=list(READINGS)
+            ),
             DeclareLaunchArgument("preset", default_value="", description="config/ stem"),
             DeclareLaunchArgument("scenario", default_value="sim_default"),
             DeclareLaunchArgument(
