@@ -91,13 +91,18 @@ class ControllerConfig:
     bumpless_tau: float = schema.nonnegative(
         0.05, "decay time of the bumpless switching offset (0 = off)", "s", high=10.0
     )
-    position_limit: float = schema.positive(
-        10.0, "reject samples with |q| above this (physical bound of the input)", "rad", high=1e3
+    position_limit: float = schema.value(
+        10.0,
+        "reject samples with |q| above this (physical bound of the input)",
+        "rad",
+        low=0.01,
+        high=1e3,
     )
-    velocity_limit: float = schema.positive(
+    velocity_limit: float = schema.value(
         50.0,
         "reject samples with |q'| above this (physical bound of the input)",
         "rad/s",
+        low=0.01,
         high=1e4,
     )
     on_fault: str = schema.value(

@@ -15,7 +15,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
 from arm2dof_control import schema
-from arm2dof_control.controller import CONTROL_PERIOD_NS, ControllerConfig
+from arm2dof_control.controller import CONTROL_PERIOD_NS, SAFE_MODES, ControllerConfig
 from arm2dof_control.laws import LawConfig, presets
 from arm2dof_control.schema import (
     ROS_BUILTIN_PARAMS,
@@ -47,7 +47,7 @@ __all__ = [
 ]
 
 EXECUTORS: tuple[str, ...] = ("single", "events")
-TIMEOUT_MODES: tuple[str, ...] = ("zero", "hold")
+TIMEOUT_MODES: tuple[str, ...] = SAFE_MODES
 #: Default joint names (the order of every joint array).
 DEFAULT_JOINTS: tuple[str, str] = ("shoulder", "elbow")
 
@@ -83,7 +83,7 @@ class ControllerNodeConfig:
         read_only=True,
     )
     input_timeout: float = schema.positive(
-        0.1, "no valid sample for this long -> safe torque (on_timeout)", "s"
+        0.1, "no valid sample for this long -> safe torque (on_timeout)", "s", high=1.0
     )
     on_timeout: str = schema.value(
         "zero",
