@@ -1,0 +1,114 @@
+"""The ROS interface of arm2dof, declared once: node names, topics and their types, joints.
+
+Every name the nodes, the offline recording, the analysis, the launch file, the benchmarks
+and the tests use comes from here; docs/ros_interface.md documents the same values and
+``test/arm2dof_control/test_interface.py`` compares the two. Pure (no rclpy).
+
+A :class:`Topic` holds its name relative to the namespace (so ``__ns`` moves it; ``/clock``
+and ``/diagnostics`` are absolute), its type and, for a topic in a node's private namespace,
+that node: the node publishes it as :attr:`Topic.private` (``~/state``), everyone else
+uses :attr:`Topic.name` (``arm2dof_controller/state``), and :attr:`Topic.path` is the name
+in the root namespace (``/arm2dof_controller/state``), as bags and ``ros2 topic`` show it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from arm2dof_control import controller
+
+CONTROLLER_NODE = "arm2dof_controller"
+SIM_NODE = "arm2dof_sim"
+RECORDER_NODE = "arm2dof_recorder"
+
+#: Joint names of the rig, in the order of every array (parameter ``joints`` defaults).
+DEFAULT_JOINTS: tuple[str, str] = ("shoulder", "elbow")
+
+# Message types, as rosbag2 and the graph name them.
+JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
+FLOAT64_MULTI_ARRAY_TYPE = "std_msgs/msg/Float64MultiArray"
+DIAGNOSTIC_ARRAY_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
+CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+
+
+@dataclass(frozen=True, slots=True)
+class Topic:
+    """One topic: ``name`` relative to the namespace, ``type_name`` (``pkg/msg/Type``) and
+    ``owner``, the node whose private namespace holds it ("" for a public topic)."""
+
+    name: str
+    type_name: str
+    owner: str = ""
+
+    @property
+    def path(self) -> str:
+        """The name in the root namespace, e.g. ``/arm2dof_controller/state``."""
+        return self.name if self.name.startswith("/") else f"/{self.name}"
+
+    @property
+    def private(self) -> str:
+        """How the owner names it: ``~/<leaf>`` (``name`` itself for a public topic)."""
+        if not self.owner:
+            return self.name
+        return "~/" + self.name.removeprefix(f"{self.owner}/")
+
+
+def _private(owner: str, leaf: str, type_name: str) -> Topic:
+    return Topic(f"{owner}/{leaf}", type_name, owner)
+
+
+JOINT_STATES = Topic("joint_states", JOINT_STATE_TYPE)
+EFFORT_COMMANDS = Topic("effort_controller/commands", FLOAT64_MULTI_ARRAY_TYPE)
+COMMAND = _private(CONTROLLER_NODE, "command", JOINT_STATE_TYPE)
+CURRENT_COMMANDS = _private(CONTROLLER_NODE, "current_commands", FLOAT64_MULTI_ARRAY_TYPE)
+REFERENCE = _private(CONTROLLER_NODE, "reference", JOINT_STATE_TYPE)
+STATE = _private(CONTROLLER_NODE, "state", FLOAT64_MULTI_ARRAY_TYPE)
+DIAGNOSTICS = Topic("/diagnostics", DIAGNOSTIC_ARRAY_TYPE)
+TRUE_JOINT_STATES = _private(SIM_NODE, "true_joint_states", JOINT_STATE_TYPE)
+DRIVE_STATE = _private(SIM_NODE, "drive_state", FLOAT64_MULTI_ARRAY_TYPE)
+CLOCK = Topic("/clock", CLOCK_TYPE)
+
+#: Every topic the nodes publish, in the order of docs/ros_interface.md's table.
+ALL_TOPICS: tuple[Topic, ...] = (
+    JOINT_STATES,
+    EFFORT_COMMANDS,
+    COMMAND,
+    CURRENT_COMMANDS,
+    REFERENCE,
+    STATE,
+    DIAGNOSTICS,
+    TRUE_JOINT_STATES,
+    DRIVE_STATE,
+    CLOCK,
+)
+
+#: What the recorder records by default: every topic but ``~/drive_state``.
+RECORDED_TOPICS: tuple[Topic, ...] = (
+    JOINT_STATES,
+    EFFORT_COMMANDS,
+    COMMAND,
+    CURRENT_COMMANDS,
+    REFERENCE,
+    STATE,
+    DIAGNOSTICS,
+    CLOCK,
+    TRUE_JOINT_STATES,
+)
+
+#: Labels of ``~/drive_state`` (Float64MultiArray), in order.
+DRIVE_LABELS: tuple[str, ...] = (
+    "setpoint1",
+    "setpoint2",
+    "current1",
+    "current2",
+    "watchdog_tripped",
+    "t",
+)
+#: Labels of ``~/state`` (Float64MultiArray), in order: defined next to
+#: ``ControlStep.state_vector()``, which fills them (docs/ros_interface.md explains each).
+STATE_LABELS: tuple[str, ...] = controller.STATE_LABELS
+
+
+def layout_label(labels: tuple[str, ...]) -> str:
+    """The ``layout.dim[0].label`` of a labelled array: the labels joined by commas."""
+    return ",".join(labels)
