@@ -21,44 +21,23 @@ import importlib
 import json
 import os
 import re
-import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
-if not os.environ.get("AMENT_PREFIX_PATH") and (Path(sys.prefix) / "share/ament_index").is_dir():
-    # A plain venv with ROS from PyPI: the message packages live under sys.prefix.
-    os.environ["AMENT_PREFIX_PATH"] = sys.prefix
-
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
-from arm2dof_control import bag, cdr, msgdefs
+from arm2dof_control import bag, cdr, msgdefs, rosnode
+from arm2dof_control import interface as ifc
 
-NODE_NAME = "arm2dof_recorder"
-#: Recorded by default: every arm2dof topic plus the joint states and effort commands.
-DEFAULT_TOPICS: tuple[str, ...] = (
-    "/joint_states",
-    "/effort_controller/commands",
-    "/arm2dof_controller/command",
-    "/arm2dof_controller/current_commands",
-    "/arm2dof_controller/reference",
-    "/arm2dof_controller/state",
-    "/diagnostics",
-    "/clock",
-    "/arm2dof_sim/true_joint_states",
-)
 DEPTH = 1000
 #: How often a chunk older than ``chunk_duration`` is closed when messages stop, s.
 FLUSH_PERIOD = 0.25
 
 
-class RecorderError(RuntimeError):
+class RecorderError(rosnode.StartupError):
     """The recorder cannot start (bad parameters, output exists, ...)."""
 
 
@@ -137,9 +116,9 @@ class Recorder(Node):
     """The recorder node; ``close()`` finalises the file (also called by ``destroy_node``)."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__(NODE_NAME, **kwargs)
+        super().__init__(ifc.RECORDER_NODE, **kwargs)
         self.declare_parameter("output", "runs/")
-        self.declare_parameter("topics", list(DEFAULT_TOPICS))
+        self.declare_parameter("topics", [t.path for t in ifc.RECORDED_TOPICS])
         self.declare_parameter("regex", "")
         self.declare_parameter("all", False)
         self.declare_parameter("discovery_period", 0.5)
@@ -308,56 +287,29 @@ class Recorder(Node):
         super().destroy_node()
 
 
-_stop = False
+def _record(node: Recorder, stop: rosnode.StopFlag) -> int:
+    # rclpy 7.1's experimental EventsExecutor fails on raw subscriptions
+    # ("SystemError: null argument to internal routine"), so: the single-threaded one.
+    with rosnode.attached(node, "single") as executor:
+        while not stop() and rosnode.spin_once(executor, 0.1):
+            node.drain()
+        node.drain()
+    return 0
 
 
-def _request_stop(signum: int, frame: FrameType | None) -> None:
-    global _stop
-    _stop = True
+def _finish(node: Recorder) -> None:
+    node.close()
+    print(f"{ifc.RECORDER_NODE}: {node.summary()}", file=sys.stderr, flush=True)
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Entry point of ``recorder_node`` (accepts ``--ros-args``); 2 on startup errors."""
-    global _stop
-    _stop = False
-    # rclpy's own handlers would interrupt a write; ours only ask the loop to stop.
-    rclpy.init(args=list(args) if args is not None else None,
-               signal_handler_options=SignalHandlerOptions.NO)  # fmt: skip
-    previous = {s: signal.signal(s, _request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    node: Recorder | None = None
-    try:
-        try:
-            node = Recorder()
-        except RecorderError as exc:
-            print(f"{NODE_NAME}: {' '.join(str(exc).split())}", file=sys.stderr)
-            return 2
-        # rclpy 7.1's experimental EventsExecutor fails on raw subscriptions
-        # ("SystemError: null argument to internal routine"), so: the single-threaded one.
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        try:
-            while not _stop and rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
-                node.drain()
-            node.drain()
-        finally:
-            executor.remove_node(node)
-            executor.shutdown()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.close()
-            print(f"{NODE_NAME}: {node.summary()}", file=sys.stderr, flush=True)
-            node.destroy_node()
-        try:
-            rclpy.try_shutdown()
-        except RuntimeError:  # a signal handler shut the context down first
-            if rclpy.ok():
-                raise
-        for s, h in previous.items():
-            signal.signal(s, h)
-    return 0
+    """Entry point of ``recorder_node`` (accepts ``--ros-args``); 2 on startup errors.
+
+    SIGINT/SIGTERM only ask the loop to stop (rclpy's own handlers would interrupt a write).
+    """
+    return rosnode.run_node(
+        ifc.RECORDER_NODE, args, Recorder, _record, finish=_finish, own_signals=True
+    )
 
 
 def record_main(argv: Sequence[str]) -> int:

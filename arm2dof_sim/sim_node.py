@@ -26,53 +26,24 @@ simulator's own.
 from __future__ import annotations
 
 import math
-import os
 import sys
 import time
-from pathlib import Path
+from collections.abc import Mapping
 from typing import Any
 
-if not os.environ.get("AMENT_PREFIX_PATH") and (Path(sys.prefix) / "share/ament_index").is_dir():
-    # A plain venv with ROS from PyPI: the message packages live under sys.prefix.
-    os.environ["AMENT_PREFIX_PATH"] = sys.prefix
-
-import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray
 
-from arm2dof_control import params
-from arm2dof_control.controller_node import (
-    QOS,
-    SUB_QOS,
-    ParamBinding,
-    fail,
-    init,
-    make_executor,
-    shutdown,
-    spin,
-    spin_once,
-    stamp_ns,
-)
-from arm2dof_control.params import ParamError, SimNodeConfig
+from arm2dof_control import interface as ifc
+from arm2dof_control import params, rosnode
+from arm2dof_control.params import SimNodeConfig
+from arm2dof_control.rosnode import PUB_QOS, SUB_QOS, spin_once
 from arm2dof_sim.engine import Scenario
 from arm2dof_sim.simulator import Sample, SimError, Simulator
 
-NODE_NAME = "arm2dof_sim"
-#: Labels of ``~/drive_state`` (Float64MultiArray), in order.
-DRIVE_LABELS: tuple[str, ...] = (
-    "setpoint1",
-    "setpoint2",
-    "current1",
-    "current2",
-    "watchdog_tripped",
-    "t",
-)
 _SETTLE_S = 0.3  # lockstep: let both discovery directions settle once the counts are met
 
 
@@ -80,8 +51,9 @@ class SimNode(Node):
     """The ``arm2dof_sim`` node (see the module docstring)."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__(NODE_NAME, **kwargs)
-        self._binding = ParamBinding(self, params.sim_params(), params.sim_config, self._noop)
+        super().__init__(ifc.SIM_NODE, **kwargs)
+        # Every sim parameter is read-only: nothing to apply after startup.
+        self._binding = rosnode.ParamBinding(self, params.sim_params(), params.sim_config)
         cfg: SimNodeConfig = self._binding.config
         self.cfg = cfg
         self.sim = Simulator(cfg.sim)
@@ -101,44 +73,37 @@ class SimNode(Node):
         self._t0_ns = 0
         self._published_stamp: int | None = None
 
-        self.pub_js = self.create_publisher(JointState, "joint_states", QOS)
-        self.pub_true = self.create_publisher(JointState, "~/true_joint_states", QOS)
-        self.pub_drive = self.create_publisher(Float64MultiArray, "~/drive_state", QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", QOS)
-        self.pub_clock = self.create_publisher(ClockMsg, "/clock", QOS) if self.lockstep else None
-        self._drive_dim = MultiArrayDimension(
-            label=",".join(DRIVE_LABELS), size=len(DRIVE_LABELS), stride=len(DRIVE_LABELS)
-        )
+        pub = self.create_publisher
+        self.pub_js = pub(JointState, ifc.JOINT_STATES.name, PUB_QOS)
+        self.pub_true = pub(JointState, ifc.TRUE_JOINT_STATES.private, PUB_QOS)
+        self.pub_drive = pub(Float64MultiArray, ifc.DRIVE_STATE.private, PUB_QOS)
+        self.pub_clock = pub(ClockMsg, ifc.CLOCK.name, PUB_QOS) if self.lockstep else None
         # One message per output, preallocated; its double arrays are overwritten in place
         # before each publish (rclpy serialises synchronously, so a sent message is final).
         z2 = [0.0, 0.0]
         self._msg_js = JointState(name=list(self.joints), position=z2, velocity=z2)
         self._msg_true = JointState(name=list(self.joints), position=z2, velocity=z2, effort=z2)
-        self._msg_drive = Float64MultiArray(data=[0.0] * len(DRIVE_LABELS))
-        self._msg_drive.layout.dim = [self._drive_dim]
+        self._msg_drive = rosnode.labelled_array(ifc.DRIVE_LABELS)
         inp = cfg.command_input
+        sub = self.create_subscription
         self.sub_stamped = None
         if inp == "effort":
-            self.sub_value = self.create_subscription(
-                Float64MultiArray, "effort_controller/commands", self._on_array, SUB_QOS
+            self.sub_value = sub(
+                Float64MultiArray, ifc.EFFORT_COMMANDS.name, self._on_array, SUB_QOS
             )
         elif inp == "current":
-            self.sub_value = self.create_subscription(
-                Float64MultiArray, "arm2dof_controller/current_commands", self._on_array, SUB_QOS
+            self.sub_value = sub(
+                Float64MultiArray, ifc.CURRENT_COMMANDS.name, self._on_array, SUB_QOS
             )
         else:
-            self.sub_value = self.create_subscription(
-                JointState, "arm2dof_controller/command", self._on_command, SUB_QOS
-            )
+            self.sub_value = sub(JointState, ifc.COMMAND.name, self._on_command, SUB_QOS)
         if self.lockstep and inp != "command":
-            self.sub_stamped = self.create_subscription(
-                JointState, "arm2dof_controller/command", self._on_stamp_only, SUB_QOS
-            )
+            self.sub_stamped = sub(JointState, ifc.COMMAND.name, self._on_stamp_only, SUB_QOS)
         self._current_input = inp == "current"
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._steady = steady
         self._wall0 = time.monotonic()
-        self.diag_timer = self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        self.diagnostics = rosnode.Diagnostics(self, "simulator", "arm2dof_sim", self._diagnose)
         self.timer = None
         self._started = False
         if not self.lockstep:
@@ -148,10 +113,6 @@ class SimNode(Node):
             f"{cfg.mode} mode, sensor {1e9 / cfg.sim.sensor_period_ns:g} Hz, "
             f"command input {inp}, duration {cfg.duration:g} s (0 = forever)"
         )
-
-    @staticmethod
-    def _noop(cfg: SimNodeConfig, names: list[str]) -> None:
-        """Sim parameters are read-only: nothing changes after startup."""
 
     # ---------------------------------------------------------------- commands
     def _pair_from(self, msg: JointState) -> tuple[float, float] | None:
@@ -197,7 +158,7 @@ class SimNode(Node):
         if not self.lockstep:
             return True
         self._n_stamped += 1
-        if self._awaited is not None and stamp_ns(msg) == self._awaited:
+        if self._awaited is not None and rosnode.stamp_ns(msg) == self._awaited:
             self._answered = True
             return True
         self.unmatched += 1
@@ -315,11 +276,12 @@ class SimNode(Node):
         """The lockstep loop (module docstring); returns the exit code."""
         cfg = self.cfg
         if not self.wait_for_peers(executor):
-            if not rclpy.ok():
+            if not self.context.ok():
                 return 0  # interrupted while waiting
             print(
-                f"{NODE_NAME}: lockstep: no controller/subscribers after {cfg.start_timeout:g} s"
-                f" (need {cfg.start_subscribers} on joint_states and a command publisher)",
+                f"{ifc.SIM_NODE}: lockstep: no controller/subscribers after "
+                f"{cfg.start_timeout:g} s (need {cfg.start_subscribers} on "
+                f"{ifc.JOINT_STATES.name} and a command publisher)",
                 file=sys.stderr,
             )
             return 1
@@ -389,7 +351,8 @@ class SimNode(Node):
         return self._value
 
     # ---------------------------------------------------------------- diagnostics
-    def _publish_diagnostics(self) -> None:
+    def _diagnose(self) -> tuple[bytes, str, Mapping[str, str]]:
+        """Level, message and values of the /diagnostics status."""
         wall = max(time.monotonic() - self._wall0, 1e-9)
         vals = {
             "mode": self.cfg.mode,
@@ -403,52 +366,22 @@ class SimNode(Node):
             "late_ticks": str(self.late_ticks),
             "watchdog_tripped": str(self.sim.watchdog_tripped).lower(),
         }
-        level = DiagnosticStatus.WARN if self.sim.watchdog_tripped else DiagnosticStatus.OK
-        msg = "watchdog: no commands, current 0" if self.sim.watchdog_tripped else "running"
-        status = DiagnosticStatus(
-            level=level,
-            name=f"{self.get_name()}: simulator",
-            message=msg,
-            hardware_id="arm2dof_sim",
-            values=[KeyValue(key=k, value=v) for k, v in vals.items()],
-        )
-        arr = DiagnosticArray(status=[status])
-        arr.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(arr)
+        if self.sim.watchdog_tripped:
+            return rosnode.WARN, "watchdog: no commands, current 0", vals
+        return rosnode.OK, "running", vals
+
+
+def _run(node: SimNode, stop: rosnode.StopFlag) -> int:
+    if node.lockstep:
+        with rosnode.attached(node, node.cfg.executor) as ex:
+            return node.run_lockstep(ex)
+    rosnode.spin(node, node.cfg.executor, until=lambda: node.finished)
+    return 0
 
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``sim_node`` (accepts ``--ros-args``)."""
-    if not init(NODE_NAME, args):
-        return 2
-    node: SimNode | None = None
-    code = 0
-    try:
-        node = SimNode()
-        if node.lockstep:
-            ex = make_executor(node.cfg.executor)
-            ex.add_node(node)
-            try:
-                code = node.run_lockstep(ex)
-            finally:
-                ex.remove_node(node)
-                ex.shutdown()
-        else:
-            sim_node = node
-            spin(node, node.cfg.executor, until=lambda: sim_node.finished)
-    except (ParamError, ParameterException) as exc:
-        return fail(NODE_NAME, exc)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():
-            raise
-        # else: SIGINT/SIGTERM shut the context down under a publish; a clean stop.
-    finally:
-        if node is not None:
-            node.destroy_node()
-        shutdown()
-    return code
+    return rosnode.run_node(ifc.SIM_NODE, args, SimNode, _run)
 
 
 if __name__ == "__main__":

@@ -1,4 +1,5 @@
-"""The numerical core imports neither rclpy, nor yaml, nor matplotlib (even transitively)."""
+"""The numerical core imports neither rclpy, nor yaml, nor matplotlib (even transitively);
+no node imports another node (what they share lives in rosnode.py and interface.py)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("arm2dof_control", "arm2dof_sim")
 #: The thin shells allowed to import ROS, YAML or matplotlib.
 ADAPTERS = {
+    "arm2dof_control.rosnode",
     "arm2dof_control.controller_node",
     "arm2dof_control.recorder_node",
     "arm2dof_control.cli",
@@ -19,6 +21,12 @@ ADAPTERS = {
     "arm2dof_control.analysis.plots",
     "arm2dof_control.analysis.report",
     "arm2dof_control.analysis.cli",
+    "arm2dof_sim.sim_node",
+}
+#: The node modules (a drive node will join them).
+NODES = {
+    "arm2dof_control.controller_node",
+    "arm2dof_control.recorder_node",
     "arm2dof_sim.sim_node",
 }
 FORBIDDEN = ("rclpy", "yaml", "matplotlib", "rosidl_runtime_py", "sensor_msgs", "std_msgs")
@@ -72,6 +80,28 @@ def test_importing_the_core_loads_no_forbidden_module() -> None:
         "import sys\n"
         "import arm2dof_control.model, arm2dof_control.laws, arm2dof_control.reference\n"
         "import arm2dof_control.controller, arm2dof_control.actuation\n"
+        f"bad = [m for m in sys.modules if m.split('.')[0] in {FORBIDDEN!r}]\n"
+        "assert not bad, bad\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
+
+
+def test_no_node_imports_another_node() -> None:
+    mods = modules()
+    assert mods.keys() >= NODES
+    bad = [
+        f"{node} imports {dep}"
+        for node in sorted(NODES)
+        for dep in sorted(imports_of(mods[node]))
+        if dep != node and (dep in NODES or dep.rsplit(".", 1)[0] in NODES)
+    ]
+    assert not bad, "\n".join(bad)
+
+
+def test_the_interface_is_pure() -> None:
+    code = (
+        "import sys\n"
+        "import arm2dof_control.interface\n"
         f"bad = [m for m in sys.modules if m.split('.')[0] in {FORBIDDEN!r}]\n"
         "assert not bad, bad\n"
     )

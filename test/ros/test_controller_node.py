@@ -17,15 +17,18 @@ from rosproc import Nodes, Probe, RosProcess
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from arm2dof_control import interface as ifc
 from arm2dof_control import params
-from arm2dof_control.controller import STATE_LABELS, Controller
-from arm2dof_control.controller_node import descriptor
+from arm2dof_control.controller import Controller
+from arm2dof_control.interface import STATE_LABELS
 from arm2dof_control.model import mass_matrix_terms
 from arm2dof_control.reference import Sine
+from arm2dof_control.rosnode import descriptor
 
 pytestmark = pytest.mark.ros
 
-NODE = "/arm2dof_controller"
+NODE = f"/{ifc.CONTROLLER_NODE}"
+J1, J2 = ifc.DEFAULT_JOINTS
 PERIOD_NS = 1_000_000
 IX = {name: i for i, name in enumerate(STATE_LABELS)}
 
@@ -35,21 +38,21 @@ class FakeSim:
 
     def __init__(self, probe: Probe) -> None:
         self.probe = probe
-        self.pub = probe.publisher(JointState, "/joint_states")
-        self.cmd = probe.collect(JointState, f"{NODE}/command")
-        self.eff = probe.collect(Float64MultiArray, "/effort_controller/commands")
-        self.cur = probe.collect(Float64MultiArray, f"{NODE}/current_commands")
-        self.ref = probe.collect(JointState, f"{NODE}/reference")
-        self.state = probe.collect(Float64MultiArray, f"{NODE}/state")
-        self.diag = probe.collect(DiagnosticArray, "/diagnostics")
+        self.pub = probe.publisher(JointState, ifc.JOINT_STATES.path)
+        self.cmd = probe.collect(JointState, ifc.COMMAND.path)
+        self.eff = probe.collect(Float64MultiArray, ifc.EFFORT_COMMANDS.path)
+        self.cur = probe.collect(Float64MultiArray, ifc.CURRENT_COMMANDS.path)
+        self.ref = probe.collect(JointState, ifc.REFERENCE.path)
+        self.state = probe.collect(Float64MultiArray, ifc.STATE.path)
+        self.diag = probe.collect(DiagnosticArray, ifc.DIAGNOSTICS.path)
         self.sent: list[tuple[int, tuple[float, float], tuple[float, float]]] = []
         self._ref = Sine()
 
     def connect(self, timeout: float = 15.0) -> None:
         """Wait until the controller subscribes and all its outputs reach us."""
         ok = self.probe.spin_until(lambda: self.pub.get_subscription_count() >= 1, timeout)
-        outputs = [f"{NODE}/{t}" for t in ("command", "current_commands", "reference", "state")]
-        outputs.append("/effort_controller/commands")
+        outputs = [t.path for t in (ifc.COMMAND, ifc.CURRENT_COMMANDS, ifc.REFERENCE, ifc.STATE)]
+        outputs.append(ifc.EFFORT_COMMANDS.path)
         assert ok and self.probe.wait_matched(outputs, timeout), "controller did not come up"
         # Discovery is asymmetric: our writer may see the controller's reader before that
         # reader has matched our writer, and a volatile reader drops what came before its
@@ -68,11 +71,11 @@ class FakeSim:
         st_ns: int,
         q: Any,
         qd: Any,
-        names: tuple[str, ...] = ("elbow", "shoulder"),
+        names: tuple[str, ...] = (J2, J1),
     ) -> None:
         """Publish one JointState (default: joints in reverse order, to test name matching)."""
         msg = JointState(name=list(names))
-        order = {"shoulder": 0, "elbow": 1}
+        order = {J1: 0, J2: 1}
         msg.position = [float(q[order[n]]) if n in order else 0.0 for n in names]
         msg.velocity = [float(qd[order[n]]) if n in order else 0.0 for n in names]
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(st_ns, 1_000_000_000)
@@ -144,7 +147,7 @@ def test_outputs_answer_each_sample_by_name_and_stamp(nodes: Nodes, probe: Probe
     for i, step in enumerate(expected):
         # Exact: the node runs the same core on the same numbers.
         assert list(sim.cmd[i].effort) == list(step.tau)
-        assert list(sim.cmd[i].name) == ["shoulder", "elbow"]
+        assert list(sim.cmd[i].name) == [J1, J2]
         assert list(sim.eff[i].data) == list(step.tau)
         assert list(sim.cur[i].data) == list(step.current)
         assert list(sim.ref[i].position) == list(step.ref.q)
@@ -183,19 +186,19 @@ def test_bad_samples_are_rejected_counted_and_never_reach_outputs(
     sim.step(1)
     st, q, qd = sim.good(2)
     bad = [
-        (st, (math.nan, q[1]), qd, ("shoulder", "elbow")),
-        (st, q, (qd[0], math.inf), ("shoulder", "elbow")),
-        (st, q, qd, ("shoulder", "wrist")),
-        (st, q, qd, ("shoulder", "shoulder")),
-        (sim.sent[1][0], q, qd, ("shoulder", "elbow")),  # same stamp as the previous
-        (sim.sent[0][0], q, qd, ("shoulder", "elbow")),  # older stamp
+        (st, (math.nan, q[1]), qd, (J1, J2)),
+        (st, q, (qd[0], math.inf), (J1, J2)),
+        (st, q, qd, (J1, "wrist")),
+        (st, q, qd, (J1, J1)),
+        (sim.sent[1][0], q, qd, (J1, J2)),  # same stamp as the previous
+        (sim.sent[0][0], q, qd, (J1, J2)),  # older stamp
     ]
     for b in bad:
         sim.publish(*b)
-    wrong_size = JointState(name=["shoulder", "elbow"], position=[0.1], velocity=[0.0, 0.0])
+    wrong_size = JointState(name=[J1, J2], position=[0.1], velocity=[0.0, 0.0])
     wrong_size.header.stamp.nanosec = st
     sim.pub.publish(wrong_size)
-    no_velocity = JointState(name=["shoulder", "elbow"], position=[0.1, 0.2])
+    no_velocity = JointState(name=[J1, J2], position=[0.1, 0.2])
     no_velocity.header.stamp.nanosec = st
     sim.pub.publish(no_velocity)
     probe.spin_for(0.5)
@@ -309,12 +312,12 @@ def test_bad_startup_parameters_exit_nonzero_with_one_line(
     nodes: Nodes, tmp_path: Path, yaml_body: str, fragment: str
 ) -> None:
     f = tmp_path / "bad.yaml"
-    f.write_text(f"arm2dof_controller:\n  ros__parameters:\n    {yaml_body}\n")
+    f.write_text(f"{ifc.CONTROLLER_NODE}:\n  ros__parameters:\n    {yaml_body}\n")
     proc = nodes.controller("--params-file", str(f))
     assert proc.wait(timeout=20.0) == 2
     lines = [ln for ln in proc.output().splitlines() if "bad parameters" in ln]
     assert len(lines) == 1, proc.output()
-    assert lines[0].startswith("arm2dof_controller: bad parameters:")
+    assert lines[0].startswith(f"{ifc.CONTROLLER_NODE}: bad parameters:")
     assert fragment in lines[0]
 
 
@@ -329,7 +332,7 @@ def test_presets_and_scenario_file_load(nodes: Nodes, probe: Probe) -> None:
         "rate_hz:=0.0",
     )
     names = ["controller", "nismc.alpha", "nismc.beta", "model.rotor_inertia", "torque_limit"]
-    assert probe.spin_until(lambda: probe.node.count_publishers(f"{NODE}/state") >= 1, 15.0)
+    assert probe.spin_until(lambda: probe.node.count_publishers(ifc.STATE.path) >= 1, 15.0)
     got = probe.get_parameters(NODE, names)
     assert got[:3] == ["hnismc", [800.0, 800.0], [50.0, 50.0]]
     assert got[3] == pytest.approx([0.181, 0.181], rel=1e-12)
@@ -346,6 +349,6 @@ def test_installed_console_script_runs(nodes: Nodes) -> None:
                       nodes.log_dir, "script")  # fmt: skip
     try:
         assert proc.wait(timeout=20.0) == 2
-        assert "arm2dof_controller: bad parameters: controller: 'pd'" in proc.output()
+        assert f"{ifc.CONTROLLER_NODE}: bad parameters: controller: 'pd'" in proc.output()
     finally:
         proc.stop()

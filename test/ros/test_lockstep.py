@@ -16,12 +16,12 @@ from rosproc import Nodes, Probe
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from arm2dof_control import interface as ifc
 from arm2dof_sim.engine import RunResult, default_scenario, run
-from arm2dof_sim.sim_node import DRIVE_LABELS
 
 pytestmark = pytest.mark.ros
 
-DRIVE_T = DRIVE_LABELS.index("t")
+DRIVE_T = ifc.DRIVE_LABELS.index("t")
 CONFIG = Path(__file__).resolve().parents[2] / "config"
 SCENARIO = str(CONFIG / "sim_default.yaml")
 PRESETS = {"smc": ("smc", "a"), "nismc_a": ("nismc", "a"), "hnismc_a": ("hnismc", "a"),
@@ -36,15 +36,15 @@ class Streams:
     """What a lockstep or realtime run published, as arrays."""
 
     def __init__(self, probe: Probe) -> None:
-        self.js = probe.collect(JointState, "/joint_states", depth=5000)
-        self.true = probe.collect(JointState, "/arm2dof_sim/true_joint_states", depth=5000)
-        self.cmd = probe.collect(JointState, "/arm2dof_controller/command", depth=5000)
-        self.ref = probe.collect(JointState, "/arm2dof_controller/reference", depth=5000)
+        self.js = probe.collect(JointState, ifc.JOINT_STATES.path, depth=5000)
+        self.true = probe.collect(JointState, ifc.TRUE_JOINT_STATES.path, depth=5000)
+        self.cmd = probe.collect(JointState, ifc.COMMAND.path, depth=5000)
+        self.ref = probe.collect(JointState, ifc.REFERENCE.path, depth=5000)
 
     @staticmethod
     def wait_controller(probe: Probe, log: Callable[[], str] = str) -> None:
         """Until the controller's outputs reach this probe (discovery can take seconds)."""
-        topics = ["/arm2dof_controller/command", "/arm2dof_controller/reference"]
+        topics = [ifc.COMMAND.path, ifc.REFERENCE.path]
         assert probe.wait_matched(topics, 20.0), log()
 
     @staticmethod
@@ -146,11 +146,11 @@ def test_realtime_closed_loop_converges(nodes: Nodes, probe: Probe, preset: str)
 def test_namespace_and_remaps_move_every_topic(nodes: Nodes, probe: Probe) -> None:
     # Both nodes in /rig2, joint states remapped to /rig2/sensors/joints: lockstep still
     # closes the loop (0 timeouts) and the outputs appear under the namespace.
-    cmd = probe.collect(JointState, "/rig2/arm2dof_controller/command", depth=5000)
+    cmd = probe.collect(JointState, f"/rig2/{ifc.COMMAND.name}", depth=5000)
     js = probe.collect(JointState, "/rig2/sensors/joints", depth=5000)
-    ns = ("-r", "__ns:=/rig2", "-r", "joint_states:=sensors/joints")
+    ns = ("-r", "__ns:=/rig2", "-r", f"{ifc.JOINT_STATES.name}:=sensors/joints")
     nodes.controller(*ns, "-p", "rate_hz:=0.0", "-p", "use_sim_time:=true")
-    assert probe.wait_matched(["/rig2/arm2dof_controller/command"], 20.0)
+    assert probe.wait_matched([f"/rig2/{ifc.COMMAND.name}"], 20.0)
     sim = nodes.sim(
         *ns, "-p", "mode:=lockstep", "-p", "duration:=0.1", "-p", "start_subscribers:=2",
     )  # fmt: skip
@@ -159,14 +159,14 @@ def test_namespace_and_remaps_move_every_topic(nodes: Nodes, probe: Probe) -> No
     assert " 0 timeouts" in sim.output(), sim.output()
     assert probe.spin_until(lambda: len(cmd) >= 81 and len(js) >= 81, 10.0)
     assert [stamp(m) for m in cmd] == [stamp(m) for m in js]
-    assert probe.node.count_publishers("/joint_states") == 0
+    assert probe.node.count_publishers(ifc.JOINT_STATES.path) == 0
 
 
 def test_lockstep_with_current_commands_closes_the_loop(nodes: Nodes, probe: Probe) -> None:
     # command_input current: the stamped command synchronises, the value is the matching
     # /arm2dof_controller/current_commands message (not the engine's torque path).
-    cur = probe.collect(Float64MultiArray, "/arm2dof_controller/current_commands", depth=5000)
-    drive = probe.collect(Float64MultiArray, "/arm2dof_sim/drive_state", depth=5000)
+    cur = probe.collect(Float64MultiArray, ifc.CURRENT_COMMANDS.path, depth=5000)
+    drive = probe.collect(Float64MultiArray, ifc.DRIVE_STATE.path, depth=5000)
     s = run_lockstep(nodes, probe, "smc", 0.25, "-p", "command_input:=current")
     n = round(0.25 * 800) + 1
     assert probe.spin_until(lambda: len(cur) >= n and len(drive) >= n // 2, 10.0)

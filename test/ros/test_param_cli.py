@@ -7,6 +7,10 @@ import sys
 
 from rosproc import Nodes, wait_until
 
+from arm2dof_control import interface
+
+NODE = f"/{interface.CONTROLLER_NODE}"
+
 
 def param(env: dict[str, str], *args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
@@ -22,31 +26,29 @@ def param(env: dict[str, str], *args: str) -> subprocess.CompletedProcess[str]:
 def test_set_get_and_reject(nodes: Nodes, ros_env: dict[str, str]) -> None:
     ctrl = nodes.controller()
     assert wait_until(
-        lambda: param(ros_env, "--timeout", "1", "list", "/arm2dof_controller").returncode == 0,
+        lambda: param(ros_env, "--timeout", "1", "list", NODE).returncode == 0,
         timeout=30,
     )
-    ok = param(ros_env, "set", "/arm2dof_controller", "controller", "hnismc")
+    ok = param(ros_env, "set", NODE, "controller", "hnismc")
     assert ok.returncode == 0 and "successful" in ok.stdout, ok.stderr
     both = param(
         ros_env,
         "set",
-        "/arm2dof_controller",
+        NODE,
         "smc.lambda",
         "[60.0, 61.0]",
         "smc.gamma",
         "[8.0, 8.0]",
     )
     assert both.returncode == 0, both.stderr
-    got = param(ros_env, "get", "/arm2dof_controller", "controller", "smc.lambda")
+    got = param(ros_env, "get", NODE, "controller", "smc.lambda")
     assert "controller: 'hnismc'" in got.stdout and "[60.0, 61.0]" in got.stdout
-    bad = param(ros_env, "set", "/arm2dof_controller", "controller", "pid")
+    bad = param(ros_env, "set", NODE, "controller", "pid")
     assert bad.returncode == 1 and "failed" in bad.stderr
     # Atomic: one bad value rejects the whole set and changes nothing.
-    mixed = param(
-        ros_env, "set", "/arm2dof_controller", "controller", "smc", "smc.lambda", "[-1.0, 1.0]"
-    )
+    mixed = param(ros_env, "set", NODE, "controller", "smc", "smc.lambda", "[-1.0, 1.0]")
     assert mixed.returncode == 1
-    after = param(ros_env, "get", "/arm2dof_controller", "controller", "smc.lambda")
+    after = param(ros_env, "get", NODE, "controller", "smc.lambda")
     assert "controller: 'hnismc'" in after.stdout and "[60.0, 61.0]" in after.stdout
     assert ctrl.poll() is None
 

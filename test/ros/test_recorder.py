@@ -15,6 +15,7 @@ pytest.importorskip("rclpy")
 from rosproc import Nodes, Probe, RosProcess, wait_until
 
 from arm2dof_control import bag, cdr
+from arm2dof_control import interface as ifc
 
 pytestmark = pytest.mark.ros
 RECORDER = "arm2dof_control.recorder_node"
@@ -46,7 +47,7 @@ def _joint_state(k: int) -> Any:
     m = JointState()
     m.header.stamp.sec, m.header.stamp.nanosec = 1000 + k // 1000, (k % 1000) * 1_000_000
     m.header.frame_id = "" if k % 2 else "base"
-    m.name = ["shoulder", "elbow"]
+    m.name = list(ifc.DEFAULT_JOINTS)
     m.position = [0.001 * k, -0.5 * k]
     m.velocity = [1.0 / (k + 1), 2.0]
     m.effort = [] if k % 3 else [0.25, -k * 1e-6]
@@ -69,7 +70,7 @@ def _diagnostics(k: int) -> Any:
     m.status = [
         DiagnosticStatus(
             level=bytes([k % 3]),
-            name="arm2dof_controller",
+            name=ifc.CONTROLLER_NODE,
             message=f"tick {k}",
             hardware_id="sim",
             values=[KeyValue(key="k", value=str(k))],
@@ -100,9 +101,9 @@ def test_records_exactly_what_was_published_and_finalises_on_sigint(
     out = tmp_path / "run.mcap"
     rec = _start_recorder(nodes, out)
     makers = {
-        "/joint_states": (JointState, _joint_state, 300),
-        "/effort_controller/commands": (Float64MultiArray, _command, 240),
-        "/diagnostics": (DiagnosticArray, _diagnostics, 5),
+        ifc.JOINT_STATES.path: (JointState, _joint_state, 300),
+        ifc.EFFORT_COMMANDS.path: (Float64MultiArray, _command, 240),
+        ifc.DIAGNOSTICS.path: (DiagnosticArray, _diagnostics, 5),
     }
     pubs = {t: probe.publisher(cls, t, depth=1000) for t, (cls, _m, _n) in makers.items()}
     ignored = probe.publisher(String, "/not_recorded")
@@ -145,11 +146,7 @@ def test_records_exactly_what_was_published_and_finalises_on_sigint(
 
 
 def _type_of(topic: str) -> str:
-    return {
-        "/joint_states": "sensor_msgs/msg/JointState",
-        "/effort_controller/commands": "std_msgs/msg/Float64MultiArray",
-        "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
-    }[topic]
+    return {t.path: t.type_name for t in ifc.ALL_TOPICS}[topic]
 
 
 def test_cli_front_end_and_sigterm(
@@ -165,8 +162,8 @@ def test_cli_front_end_and_sigterm(
     argv += ["-p", "discovery_period:=0.1"]
     rec = RosProcess(argv, ros_env, tmp_path / "logs", "record_cli")
     nodes.procs.append(rec)
-    clock = probe.publisher(Clock, "/clock")
-    js = probe.publisher(JointState, "/joint_states")  # not in the CLI's topic list
+    clock = probe.publisher(Clock, ifc.CLOCK.path)
+    js = probe.publisher(JointState, ifc.JOINT_STATES.path)  # not in the CLI's topic list
     _wait_subscribed(probe, [clock], rec)
     for k in range(50):
         clock.publish(Clock(clock=_joint_state(k).header.stamp))
@@ -177,7 +174,7 @@ def test_cli_front_end_and_sigterm(
     assert len(files) == 1, rec.output()
     with bag.read_bag(files[0]) as r:
         assert r.truncated is None
-        assert list(r.topics) == ["/clock"]
+        assert list(r.topics) == [ifc.CLOCK.path]
         stamps = [m.message.clock for m in r.messages()]
     assert stamps == [
         as_cdr("builtin_interfaces/msg/Time", _joint_state(k).header.stamp) for k in range(50)
@@ -191,9 +188,9 @@ def test_sigkill_mid_run_leaves_a_file_readable_up_to_the_last_chunk(
 
     out = tmp_path / "killed.mcap"
     rec = _start_recorder(
-        nodes, out, "-p", "chunk_duration:=0.2", "-p", "topics:=['/joint_states']"
+        nodes, out, "-p", "chunk_duration:=0.2", "-p", f"topics:=['{ifc.JOINT_STATES.path}']"
     )
-    pub = probe.publisher(JointState, "/joint_states", depth=1000)
+    pub = probe.publisher(JointState, ifc.JOINT_STATES.path, depth=1000)
     _wait_subscribed(probe, [pub], rec)
     sent_at: list[float] = []
     t0 = time.monotonic()

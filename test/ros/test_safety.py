@@ -17,15 +17,14 @@ from rosproc import Nodes, Probe, RosProcess
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from arm2dof_control import interface as ifc
 from arm2dof_control.model import ArmParams, gravity_terms
-from arm2dof_sim.sim_node import DRIVE_LABELS
 
 pytestmark = pytest.mark.ros
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
 SCENARIO = str(CONFIG / "sim_default.yaml")
-D = {name: i for i, name in enumerate(DRIVE_LABELS)}
-CTRL = "/arm2dof_controller"
+D = {name: i for i, name in enumerate(ifc.DRIVE_LABELS)}
 #: Second element of the injected NaN commands, so this probe can skip its own messages.
 SENTINEL = 0.123456789
 
@@ -47,12 +46,12 @@ def start_loop(
     nodes: Nodes, probe: Probe, ctrl_args: tuple[str, ...] = (), sim_args: tuple[str, ...] = ()
 ) -> tuple[RosProcess, RosProcess]:
     """Controller (smc preset) then sim; returns once commands drive the motors."""
-    drive = probe.collect(Float64MultiArray, "/arm2dof_sim/drive_state")
+    drive = probe.collect(Float64MultiArray, ifc.DRIVE_STATE.path)
     ctrl = nodes.controller("--params-file", SCENARIO, "--params-file",
                             str(CONFIG / "smc.yaml"), *ctrl_args)  # fmt: skip
-    assert probe.spin_until(lambda: probe.node.count_subscribers("/joint_states") >= 1, 20.0)
+    assert probe.spin_until(lambda: probe.node.count_subscribers(ifc.JOINT_STATES.path) >= 1, 20.0)
     sim = nodes.sim("--params-file", SCENARIO, "-p", "duration:=0.0", *sim_args)
-    assert probe.wait_matched(["/arm2dof_sim/drive_state"], 20.0), sim.output()
+    assert probe.wait_matched([ifc.DRIVE_STATE.path], 20.0), sim.output()
     assert probe.spin_until(
         lambda: len(drive) > 50 and drive[-1].data[D["watchdog_tripped"]] == 0.0, 20.0
     ), ctrl.output() + sim.output()
@@ -63,7 +62,7 @@ def start_loop(
 def test_kill_9_controller_zeroes_the_drive_within_command_timeout(
     nodes: Nodes, probe: Probe
 ) -> None:
-    drive = probe.collect(Float64MultiArray, "/arm2dof_sim/drive_state")
+    drive = probe.collect(Float64MultiArray, ifc.DRIVE_STATE.path)
     ctrl, _sim = start_loop(nodes, probe, sim_args=("-p", "command_timeout:=0.1"))
     running = drive[-200:]
     assert all(m.data[D["watchdog_tripped"]] == 0.0 for m in running)
@@ -92,9 +91,9 @@ def test_kill_9_controller_zeroes_the_drive_within_command_timeout(
 def test_silenced_sim_makes_the_controller_safe_within_input_timeout(
     nodes: Nodes, probe: Probe, mode: str
 ) -> None:
-    cmd = probe.collect(JointState, f"{CTRL}/command", depth=10000)
-    js = probe.collect(JointState, "/joint_states", depth=10000)
-    diag = probe.collect(DiagnosticArray, "/diagnostics")
+    cmd = probe.collect(JointState, ifc.COMMAND.path, depth=10000)
+    js = probe.collect(JointState, ifc.JOINT_STATES.path, depth=10000)
+    diag = probe.collect(DiagnosticArray, ifc.DIAGNOSTICS.path)
     _ctrl, sim = start_loop(
         nodes, probe, ctrl_args=("-p", "input_timeout:=0.2", "-p", f"on_timeout:={mode}")
     )
@@ -129,10 +128,10 @@ def test_silenced_sim_makes_the_controller_safe_within_input_timeout(
         for m in safe:
             assert list(m.effort) == pytest.approx(expected, abs=1e-12)
         assert probe.spin_until(
-            lambda: diag_of(diag, "arm2dof_controller").get("stale") == "true", 3.0
+            lambda: diag_of(diag, ifc.CONTROLLER_NODE).get("stale") == "true", 3.0
         )
         # >= 1: a loaded machine may also stall the sim for 0.2 s before the SIGSTOP.
-        assert int(diag_of(diag, "arm2dof_controller")["stale_events"]) >= 1
+        assert int(diag_of(diag, ifc.CONTROLLER_NODE)["stale_events"]) >= 1
     finally:
         sim.send(signal.SIGCONT)
     # Samples again: control resumes (commands answer samples).
@@ -144,19 +143,19 @@ def test_silenced_sim_makes_the_controller_safe_within_input_timeout(
 
 def test_injected_nan_never_reaches_any_output(nodes: Nodes, probe: Probe) -> None:
     topics = {
-        "/effort_controller/commands": Float64MultiArray,
-        f"{CTRL}/command": JointState,
-        f"{CTRL}/current_commands": Float64MultiArray,
-        f"{CTRL}/reference": JointState,
-        f"{CTRL}/state": Float64MultiArray,
-        "/arm2dof_sim/true_joint_states": JointState,
-        "/arm2dof_sim/drive_state": Float64MultiArray,
+        ifc.EFFORT_COMMANDS.path: Float64MultiArray,
+        ifc.COMMAND.path: JointState,
+        ifc.CURRENT_COMMANDS.path: Float64MultiArray,
+        ifc.REFERENCE.path: JointState,
+        ifc.STATE.path: Float64MultiArray,
+        ifc.TRUE_JOINT_STATES.path: JointState,
+        ifc.DRIVE_STATE.path: Float64MultiArray,
     }
     outputs = {t: probe.collect(kind, t) for t, kind in topics.items()}
-    diag = probe.collect(DiagnosticArray, "/diagnostics")
+    diag = probe.collect(DiagnosticArray, ifc.DIAGNOSTICS.path)
     start_loop(nodes, probe)
-    bad_js = probe.publisher(JointState, "/joint_states")
-    bad_cmd = probe.publisher(Float64MultiArray, "/effort_controller/commands")
+    bad_js = probe.publisher(JointState, ifc.JOINT_STATES.path)
+    bad_cmd = probe.publisher(Float64MultiArray, ifc.EFFORT_COMMANDS.path)
     assert probe.spin_until(
         lambda: bad_js.get_subscription_count() >= 1 and bad_cmd.get_subscription_count() >= 1,
         20.0,
@@ -166,7 +165,7 @@ def test_injected_nan_never_reaches_any_output(nodes: Nodes, probe: Probe) -> No
     n_js = n_cmd = 0
     for i in range(60):
         x = values[i % 3]
-        m = JointState(name=["shoulder", "elbow"], position=[x, 0.0], velocity=[0.0, 0.0])
+        m = JointState(name=list(ifc.DEFAULT_JOINTS), position=[x, 0.0], velocity=[0.0, 0.0])
         if i % 2:
             m.position, m.velocity = [0.0, 0.0], [0.0, x]
         m.header.stamp = probe.node.get_clock().now().to_msg()
@@ -182,15 +181,15 @@ def test_injected_nan_never_reaches_any_output(nodes: Nodes, probe: Probe) -> No
                 continue  # our own injection on /effort_controller/commands (sim's input)
             data = list(m.data) if hasattr(m, "data") else [*m.position, *m.velocity, *m.effort]
             assert all(math.isfinite(v) for v in data), topic
-    assert diag_of(diag, "arm2dof_controller")["rejected_nonfinite"] == str(n_js)
-    assert diag_of(diag, "arm2dof_sim")["rejected_commands"] == str(n_cmd)
+    assert diag_of(diag, ifc.CONTROLLER_NODE)["rejected_nonfinite"] == str(n_js)
+    assert diag_of(diag, ifc.SIM_NODE)["rejected_commands"] == str(n_cmd)
 
 
 def test_torque_and_current_limits_always_hold(nodes: Nodes, probe: Probe) -> None:
-    cmd = probe.collect(JointState, f"{CTRL}/command")
-    cur = probe.collect(Float64MultiArray, f"{CTRL}/current_commands")
-    drive = probe.collect(Float64MultiArray, "/arm2dof_sim/drive_state")
-    diag = probe.collect(DiagnosticArray, "/diagnostics")
+    cmd = probe.collect(JointState, ifc.COMMAND.path)
+    cur = probe.collect(Float64MultiArray, ifc.CURRENT_COMMANDS.path)
+    drive = probe.collect(Float64MultiArray, ifc.DRIVE_STATE.path)
+    diag = probe.collect(DiagnosticArray, ifc.DIAGNOSTICS.path)
     # 0.3 rad off the reference: the law asks for more than the limits allow.
     start_loop(
         nodes, probe,
@@ -208,4 +207,4 @@ def test_torque_and_current_limits_always_hold(nodes: Nodes, probe: Probe) -> No
     for m in drive:
         assert abs(m.data[D["setpoint1"]]) <= 0.6 and abs(m.data[D["setpoint2"]]) <= 0.6
     assert any(abs(m.effort[0]) == pytest.approx(lim[0], rel=1e-12) for m in cmd)
-    assert int(diag_of(diag, "arm2dof_controller")["saturation_joint1"]) > 0
+    assert int(diag_of(diag, ifc.CONTROLLER_NODE)["saturation_joint1"]) > 0

@@ -14,12 +14,12 @@ from rosproc import Nodes, Probe
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from arm2dof_control import interface as ifc
 from arm2dof_control.actuation import DriveConstants
-from arm2dof_sim.sim_node import DRIVE_LABELS
 
 pytestmark = pytest.mark.ros
 
-D = {name: i for i, name in enumerate(DRIVE_LABELS)}
+D = {name: i for i, name in enumerate(ifc.DRIVE_LABELS)}
 TPA = DriveConstants().torque_per_amp  # the sim's default drive: 2.7675 N m/A
 
 
@@ -32,19 +32,19 @@ def wait_for(probe: Probe, box: list, n: int, timeout: float = 15.0) -> None:
 
 
 def test_realtime_publishes_samples_on_the_sensor_grid(nodes: Nodes, probe: Probe) -> None:
-    js = probe.collect(JointState, "/joint_states")
-    true = probe.collect(JointState, "/arm2dof_sim/true_joint_states")
-    drive = probe.collect(Float64MultiArray, "/arm2dof_sim/drive_state")
+    js = probe.collect(JointState, ifc.JOINT_STATES.path)
+    true = probe.collect(JointState, ifc.TRUE_JOINT_STATES.path)
+    drive = probe.collect(Float64MultiArray, ifc.DRIVE_STATE.path)
     nodes.sim("-p", "initial.q:=[0.3, -0.2]", "-p", "command_timeout:=.inf")
     wait_for(probe, js, 200)
     wait_for(probe, drive, 5)
-    assert all(list(m.name) == ["shoulder", "elbow"] for m in js)
+    assert all(list(m.name) == list(ifc.DEFAULT_JOINTS) for m in js)
     stamps = [stamp(m) for m in js]
     assert all(b > a for a, b in itertools.pairwise(stamps))
     # Every stamp is t_start + a whole number of 1 ms sensor periods.
     assert all((s - stamps[0]) % 1_000_000 == 0 for s in stamps)
     assert {stamp(m) for m in true[: len(js)]} <= set(stamps)
-    assert drive[0].layout.dim[0].label == ",".join(DRIVE_LABELS)
+    assert drive[0].layout.dim[0].label == ",".join(ifc.DRIVE_LABELS)
     # No command yet: zero set-points; the unactuated arm falls under gravity from q0.
     assert all(m.data[D["setpoint1"]] == 0.0 for m in drive)
     # (q0 = 0.3 rad from the upward vertical: gravity beats Coulomb friction, q1 grows.)
@@ -59,15 +59,15 @@ def test_realtime_publishes_samples_on_the_sensor_grid(nodes: Nodes, probe: Prob
 @pytest.mark.parametrize(
     ("command_input", "topic"),
     [
-        ("effort", "/effort_controller/commands"),
-        ("command", "/arm2dof_controller/command"),
-        ("current", "/arm2dof_controller/current_commands"),
+        ("effort", ifc.EFFORT_COMMANDS.path),
+        ("command", ifc.COMMAND.path),
+        ("current", ifc.CURRENT_COMMANDS.path),
     ],
 )
 def test_command_inputs_set_the_drive_and_the_watchdog_clears_them(
     nodes: Nodes, probe: Probe, command_input: str, topic: str
 ) -> None:
-    drive = probe.collect(Float64MultiArray, "/arm2dof_sim/drive_state")
+    drive = probe.collect(Float64MultiArray, ifc.DRIVE_STATE.path)
     nodes.sim(
         "-p", f"command_input:={command_input}", "-p", "command_timeout:=0.2",
         "-p", "start_subscribers:=0",
@@ -78,7 +78,8 @@ def test_command_inputs_set_the_drive_and_the_watchdog_clears_them(
     value = [1.0, -0.5]  # N m, or A for current
     for _ in range(15):  # 15 commands 10 ms apart: well inside the 0.2 s watchdog
         if msg_type is JointState:
-            pub.publish(JointState(name=["elbow", "shoulder"], effort=value[::-1]))
+            names = list(reversed(ifc.DEFAULT_JOINTS))
+            pub.publish(JointState(name=names, effort=value[::-1]))
         else:
             pub.publish(Float64MultiArray(data=value))
         probe.spin_for(0.01)
@@ -99,10 +100,10 @@ def test_command_inputs_set_the_drive_and_the_watchdog_clears_them(
 
 
 def test_bad_commands_are_rejected_and_counted(nodes: Nodes, probe: Probe) -> None:
-    drive = probe.collect(Float64MultiArray, "/arm2dof_sim/drive_state")
-    diag = probe.collect(DiagnosticArray, "/diagnostics")
+    drive = probe.collect(Float64MultiArray, ifc.DRIVE_STATE.path)
+    diag = probe.collect(DiagnosticArray, ifc.DIAGNOSTICS.path)
     nodes.sim("-p", "command_timeout:=.inf", "-p", "start_subscribers:=0")
-    pub = probe.publisher(Float64MultiArray, "/effort_controller/commands")
+    pub = probe.publisher(Float64MultiArray, ifc.EFFORT_COMMANDS.path)
     assert probe.spin_until(lambda: pub.get_subscription_count() >= 1 and len(drive) > 0, 15.0)
     probe.spin_for(0.5)  # the sim's reader must match our writer too (volatile QoS)
     pub.publish(Float64MultiArray(data=[2.0, 1.0]))
@@ -133,12 +134,12 @@ def test_lockstep_without_a_controller_gives_up_after_start_timeout(nodes: Nodes
 def test_sigterm_and_sigint_shut_down_cleanly(nodes: Nodes, probe: Probe) -> None:
     import signal
 
-    js = probe.collect(JointState, "/joint_states")
+    js = probe.collect(JointState, ifc.JOINT_STATES.path)
     a = nodes.sim()
     wait_for(probe, js, 10)
     assert a.stop(sig=signal.SIGTERM) == 0
     b = nodes.controller()
-    assert probe.spin_until(lambda: probe.node.count_subscribers("/joint_states") >= 2, 15.0)
+    assert probe.spin_until(lambda: probe.node.count_subscribers(ifc.JOINT_STATES.path) >= 2, 15.0)
     assert b.stop(sig=signal.SIGINT) == 0
     assert "Traceback" not in a.output() + b.output()
 
@@ -158,7 +159,7 @@ def test_bad_startup_parameters_exit_nonzero(
     proc = nodes.sim("-p", arg)
     assert proc.wait(timeout=20.0) == 2
     lines = [ln for ln in proc.output().splitlines() if "bad parameters" in ln]
-    assert len(lines) == 1 and lines[0].startswith("arm2dof_sim: bad parameters:")
+    assert len(lines) == 1 and lines[0].startswith(f"{ifc.SIM_NODE}: bad parameters:")
     assert fragment in lines[0]
 
 
