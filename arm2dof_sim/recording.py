@@ -13,21 +13,23 @@ from __future__ import annotations
 from pathlib import Path
 
 from arm2dof_control import cdr
+from arm2dof_control import interface as ifc
 from arm2dof_control.bag import BagWriter
-from arm2dof_control.controller import STATE_LABELS
 from arm2dof_sim.engine import RunResult
 
-JOINTS: tuple[str, str] = ("shoulder", "elbow")
-
+#: The topics of an offline run (path -> type), in the order a lockstep tick publishes them.
 TOPICS: dict[str, str] = {
-    "/clock": "rosgraph_msgs/msg/Clock",
-    "/joint_states": "sensor_msgs/msg/JointState",
-    "/arm2dof_sim/true_joint_states": "sensor_msgs/msg/JointState",
-    "/arm2dof_controller/command": "sensor_msgs/msg/JointState",
-    "/effort_controller/commands": "std_msgs/msg/Float64MultiArray",
-    "/arm2dof_controller/current_commands": "std_msgs/msg/Float64MultiArray",
-    "/arm2dof_controller/reference": "sensor_msgs/msg/JointState",
-    "/arm2dof_controller/state": "std_msgs/msg/Float64MultiArray",
+    t.path: t.type_name
+    for t in (
+        ifc.CLOCK,
+        ifc.JOINT_STATES,
+        ifc.TRUE_JOINT_STATES,
+        ifc.COMMAND,
+        ifc.EFFORT_COMMANDS,
+        ifc.CURRENT_COMMANDS,
+        ifc.REFERENCE,
+        ifc.STATE,
+    )
 }
 
 
@@ -39,7 +41,7 @@ def _joint_state(
 ) -> cdr.JointState:
     return cdr.JointState(
         header=cdr.Header(stamp=cdr.Time.from_ns(stamp_ns), frame_id=""),
-        name=list(JOINTS),
+        name=list(ifc.DEFAULT_JOINTS),
         position=list(position),
         velocity=list(velocity),
         effort=list(effort),
@@ -56,8 +58,8 @@ def write_run(result: RunResult, path: str | Path) -> Path:
     path = Path(path)
     sc = result.scenario
     tpa = [d.constants.torque_per_amp for d in sc.sim.drives]
-    state_label = ",".join(STATE_LABELS)
-    joints_label = ",".join(JOINTS)
+    state_label = ifc.layout_label(ifc.STATE_LABELS)
+    joints_label = ifc.layout_label(ifc.DEFAULT_JOINTS)
     with BagWriter(path) as bag:
         for topic, type_name in TOPICS.items():
             bag.add_topic(topic, type_name)
@@ -68,10 +70,10 @@ def write_run(result: RunResult, path: str | Path) -> Path:
             tau = [float(x) for x in result.tau[j]]
             motor = result.motor_current[j]
             msgs: list[tuple[str, object]] = [
-                ("/clock", cdr.Clock(clock=cdr.Time.from_ns(t_ns))),
-                ("/joint_states", _joint_state(stamp_ns, q, qd)),
+                (ifc.CLOCK.path, cdr.Clock(clock=cdr.Time.from_ns(t_ns))),
+                (ifc.JOINT_STATES.path, _joint_state(stamp_ns, q, qd)),
                 (
-                    "/arm2dof_sim/true_joint_states",
+                    ifc.TRUE_JOINT_STATES.path,
                     _joint_state(
                         stamp_ns,
                         tuple(result.q_true[j]),
@@ -79,18 +81,18 @@ def write_run(result: RunResult, path: str | Path) -> Path:
                         (motor[0] * tpa[0], motor[1] * tpa[1]),
                     ),
                 ),
-                ("/arm2dof_controller/command", _joint_state(stamp_ns, effort=tuple(tau))),
-                ("/effort_controller/commands", _array(tau, joints_label)),
+                (ifc.COMMAND.path, _joint_state(stamp_ns, effort=tuple(tau))),
+                (ifc.EFFORT_COMMANDS.path, _array(tau, joints_label)),
                 (
-                    "/arm2dof_controller/current_commands",
+                    ifc.CURRENT_COMMANDS.path,
                     _array([float(x) for x in result.current[j]], joints_label),
                 ),
                 (
-                    "/arm2dof_controller/reference",
+                    ifc.REFERENCE.path,
                     _joint_state(stamp_ns, tuple(result.q_d[j]), tuple(result.qd_d[j])),
                 ),
                 (
-                    "/arm2dof_controller/state",
+                    ifc.STATE.path,
                     _array([float(x) for x in result.state[j]], state_label),
                 ),
             ]

@@ -43,8 +43,9 @@ import numpy as np
 import numpy.typing as npt
 
 from arm2dof_control import cdr
+from arm2dof_control import interface as ifc
 from arm2dof_control.analysis.metrics import LoopTiming, MetricError, loop_timing
-from arm2dof_control.controller import STATE_LABELS
+from arm2dof_control.interface import STATE_LABELS
 from arm2dof_control.laws import LAW_IDS, LAW_NAMES
 
 FloatArray = npt.NDArray[np.float64]
@@ -52,17 +53,17 @@ IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
 Record = tuple[str, str, int, int, Any]
 
-JOINTS: tuple[str, str] = ("shoulder", "elbow")
-TOPIC_JOINT_STATES = "/joint_states"
-TOPIC_EFFORT = "/effort_controller/commands"
-TOPIC_COMMAND = "/arm2dof_controller/command"
-TOPIC_CURRENT = "/arm2dof_controller/current_commands"
-TOPIC_REFERENCE = "/arm2dof_controller/reference"
-TOPIC_STATE = "/arm2dof_controller/state"
-TOPIC_DIAGNOSTICS = "/diagnostics"
-TOPIC_TRUE = "/arm2dof_sim/true_joint_states"
-JOINT_STATE = "sensor_msgs/msg/JointState"
-MULTI_ARRAY = "std_msgs/msg/Float64MultiArray"
+JOINTS: tuple[str, str] = ifc.DEFAULT_JOINTS
+TOPIC_JOINT_STATES = ifc.JOINT_STATES.path
+TOPIC_EFFORT = ifc.EFFORT_COMMANDS.path
+TOPIC_COMMAND = ifc.COMMAND.path
+TOPIC_CURRENT = ifc.CURRENT_COMMANDS.path
+TOPIC_REFERENCE = ifc.REFERENCE.path
+TOPIC_STATE = ifc.STATE.path
+TOPIC_DIAGNOSTICS = ifc.DIAGNOSTICS.path
+TOPIC_TRUE = ifc.TRUE_JOINT_STATES.path
+JOINT_STATE = ifc.JOINT_STATE_TYPE
+MULTI_ARRAY = ifc.FLOAT64_MULTI_ARRAY_TYPE
 
 #: Topics the analysis reads and the type each must have.
 EXPECTED_TYPES: dict[str, str] = {

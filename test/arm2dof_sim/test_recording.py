@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from arm2dof_control import interface as ifc
 from arm2dof_control.bag import BagError, read_bag
 from arm2dof_sim import engine, recording
 
@@ -29,13 +30,13 @@ def test_every_topic_has_one_message_per_tick(short_run: engine.RunResult, tmp_p
         js: list[Any] = [
             reader.deserialize(raw, c.msgtype)
             for c, _, raw in reader.messages(
-                [c for c in reader.connections if c.topic == "/joint_states"]
+                [c for c in reader.connections if c.topic == ifc.JOINT_STATES.path]
             )
         ]
         tau: list[Any] = [
             reader.deserialize(raw, c.msgtype)
             for c, _, raw in reader.messages(
-                [c for c in reader.connections if c.topic == "/effort_controller/commands"]
+                [c for c in reader.connections if c.topic == ifc.EFFORT_COMMANDS.path]
             )
         ]
     np.testing.assert_array_equal([m.position for m in js], short_run.q)
@@ -48,7 +49,7 @@ def test_state_topic_round_trips_through_our_reader(
     short_run: engine.RunResult, tmp_path: Path
 ) -> None:
     path = recording.write_run(short_run, tmp_path / "run.mcap")
-    rows = [rec.message.data for rec in read_bag(path).messages(["/arm2dof_controller/state"])]
+    rows = [rec.message.data for rec in read_bag(path).messages([ifc.STATE.path])]
     np.testing.assert_array_equal(np.array(rows), short_run.state)
 
 

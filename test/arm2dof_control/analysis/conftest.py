@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 from mcap_ros2.writer import Writer
 
-from arm2dof_control.controller import STATE_LABELS
+from arm2dof_control import interface as ifc
+from arm2dof_control.interface import STATE_LABELS
 
 SEP = "=" * 80
 TIME_DEF = "int32 sec\nuint32 nanosec\n"
@@ -52,12 +53,12 @@ class Spec:
     switch_amp_scale: float = 0.5  # error amplitude after the switch, relative
     origin_offset_ns: int = 7 * SAMPLE_NS  # controller started before the recording
     topics: tuple[str, ...] = (
-        "/joint_states",
-        "/effort_controller/commands",
-        "/arm2dof_controller/command",
-        "/arm2dof_controller/reference",
-        "/arm2dof_controller/state",
-        "/arm2dof_sim/true_joint_states",
+        ifc.JOINT_STATES.path,
+        ifc.EFFORT_COMMANDS.path,
+        ifc.COMMAND.path,
+        ifc.REFERENCE.path,
+        ifc.STATE.path,
+        ifc.TRUE_JOINT_STATES.path,
     )
     reversed_names: bool = True  # publish joints as (elbow, shoulder): match by name
     true_offset: float = 0.001  # rad: true q = measured q + this
@@ -71,7 +72,7 @@ def _time(ns: int) -> dict[str, int]:
 def _js(
     stamp: int, pos: Sequence[float], vel: Sequence[float], eff: Sequence[float], rev: bool
 ) -> dict[str, Any]:
-    names = ["shoulder", "elbow"]
+    names = list(ifc.DEFAULT_JOINTS)
     p, v, f = list(pos), list(vel), list(eff)
     if rev:
         names, p, v, f = names[::-1], p[::-1], v[::-1], f[::-1]
@@ -135,7 +136,7 @@ def events(spec: Spec) -> list[tuple[int, int, str, dict[str, Any]]]:
             (
                 stamp + 100_000,
                 stamp + 50_000,
-                "/joint_states",
+                ifc.JOINT_STATES.path,
                 _js(stamp, q, qd, [], spec.reversed_names),
             )
         )
@@ -144,7 +145,7 @@ def events(spec: Spec) -> list[tuple[int, int, str, dict[str, Any]]]:
             (
                 stamp + 100_000,
                 stamp + 50_000,
-                "/arm2dof_sim/true_joint_states",
+                ifc.TRUE_JOINT_STATES.path,
                 _js(stamp, qt, qd, [], spec.reversed_names),
             )
         )
@@ -162,15 +163,13 @@ def events(spec: Spec) -> list[tuple[int, int, str, dict[str, Any]]]:
         sent, recv = stamp + 200_000, stamp + 300_000
         if not spec.transport:
             recv = sent
-        out.append((recv, sent, "/effort_controller/commands", _array(s["tau"])))
-        out.append(
-            (recv, sent, "/arm2dof_controller/command", _js(stamp, [], [], s["tau"], False))
-        )
+        out.append((recv, sent, ifc.EFFORT_COMMANDS.path, _array(s["tau"])))
+        out.append((recv, sent, ifc.COMMAND.path, _js(stamp, [], [], s["tau"], False)))
         out.append(
             (
                 recv,
                 sent,
-                "/arm2dof_controller/reference",
+                ifc.REFERENCE.path,
                 _js(stamp, s["q_d"], s["qd_d"], [], spec.reversed_names),
             )
         )
@@ -187,8 +186,8 @@ def events(spec: Spec) -> list[tuple[int, int, str, dict[str, Any]]]:
             (
                 recv,
                 sent,
-                "/arm2dof_controller/state",
-                _array([vals[k] for k in STATE_LABELS], ",".join(STATE_LABELS)),
+                ifc.STATE.path,
+                _array([vals[k] for k in STATE_LABELS], ifc.layout_label(STATE_LABELS)),
             )
         )
     return out

@@ -36,7 +36,7 @@ def test_engine_bag_arrays_match_the_run_result(engine_run, tmp_path: Path) -> N
     np.testing.assert_allclose(run.e_true, result.q_d - result.q_true, atol=1e-12)
     doc = report.analyze([path], tmp_path / "out")
     vals = doc["runs"][0]["segments"][0]["joints"]
-    for j, joint in enumerate(("shoulder", "elbow")):
+    for j, joint in enumerate(ex.JOINTS):
         e = result.q_d[:, j] - result.q[:, j]
         assert vals[joint]["rmse"] == pytest.approx(m.rmse(stamps, e), rel=1e-12)
         assert vals[joint]["max_abs_error"] == pytest.approx(float(np.max(np.abs(e))))

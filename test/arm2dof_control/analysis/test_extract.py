@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from arm2dof_control import interface as ifc
 from arm2dof_control.analysis import extract as ex
 from arm2dof_control.analysis import metrics as m
 
@@ -72,7 +73,7 @@ def test_true_state_gives_the_true_error(synth, tmp_path: Path) -> None:
 def test_ros2_bag_record_folder_with_three_topics(synth, tmp_path: Path) -> None:
     spec = synth.Spec(
         law="nismc",
-        topics=("/joint_states", "/effort_controller/commands", "/arm2dof_controller/reference"),
+        topics=(ifc.JOINT_STATES.path, ifc.EFFORT_COMMANDS.path, ifc.REFERENCE.path),
     )
     folder = tmp_path / "rosbag2_nismc_run"
     synth.write_run(folder / "rosbag2_nismc_run_0.mcap", spec)
@@ -90,7 +91,7 @@ def test_ros2_bag_record_folder_with_three_topics(synth, tmp_path: Path) -> None
 
 
 def test_state_without_reference_gives_q_d_from_e(synth, tmp_path: Path) -> None:
-    spec = synth.Spec(topics=("/joint_states", "/arm2dof_controller/state"))
+    spec = synth.Spec(topics=(ifc.JOINT_STATES.path, ifc.STATE.path))
     run = ex.load_run(synth.write_run(tmp_path / "x.mcap", spec), label="other")
     assert run.law == "smc" and run.law_source == "state"  # state wins over the label
     assert m.rmse(run.t, run.e[:, 1]) == pytest.approx(spec.amp[1] / math.sqrt(2), rel=REL)
@@ -98,7 +99,7 @@ def test_state_without_reference_gives_q_d_from_e(synth, tmp_path: Path) -> None
 
 
 def test_label_names_the_law_when_the_bag_does_not(synth, tmp_path: Path) -> None:
-    spec = synth.Spec(topics=("/joint_states", "/arm2dof_controller/reference"))
+    spec = synth.Spec(topics=(ifc.JOINT_STATES.path, ifc.REFERENCE.path))
     run = ex.load_run(synth.write_run(tmp_path / "x.mcap", spec), label="HNISMC-trial")
     assert (run.law, run.law_source, run.name) == ("hnismc", "label", "HNISMC-trial")
     run = ex.load_run(tmp_path / "x.mcap")
@@ -138,14 +139,16 @@ def test_empty_bag(synth, tmp_path: Path) -> None:
 
 
 def test_no_joint_state_topic(synth, tmp_path: Path) -> None:
-    spec = synth.Spec(topics=("/effort_controller/commands", "/arm2dof_controller/command"))
+    spec = synth.Spec(topics=(ifc.EFFORT_COMMANDS.path, ifc.COMMAND.path))
     with pytest.raises(ex.ExtractError, match="no JointState topic"):
         ex.load_run(synth.write_run(tmp_path / "n.mcap", spec))
 
 
 def test_unknown_schema_on_joint_states(synth, tmp_path: Path) -> None:
-    evts = [e for e in synth.events(synth.Spec()) if e[2] == "/joint_states"]
-    p = synth.write_bag(tmp_path / "u.mcap", evts, types={"/joint_states": "my_msgs/msg/Odd"})
+    evts = [e for e in synth.events(synth.Spec()) if e[2] == ifc.JOINT_STATES.path]
+    p = synth.write_bag(
+        tmp_path / "u.mcap", evts, types={ifc.JOINT_STATES.path: "my_msgs/msg/Odd"}
+    )
     with pytest.raises(ex.ExtractError, match="unknown schema"):
         ex.load_run(p)
 
@@ -174,11 +177,11 @@ def test_crash_truncated_bag_is_read_up_to_the_cut(synth, tmp_path: Path) -> Non
 
 
 def test_effort_columns_follow_the_layout_labels(synth, tmp_path: Path) -> None:
-    spec = synth.Spec(topics=("/joint_states", "/effort_controller/commands"))
+    spec = synth.Spec(topics=(ifc.JOINT_STATES.path, ifc.EFFORT_COMMANDS.path))
     evts = []
     for log_ns, pub_ns, topic, msg in synth.events(spec):
         out = msg
-        if topic == "/effort_controller/commands":
+        if topic == ifc.EFFORT_COMMANDS.path:
             dim = dict(msg["layout"]["dim"][0], label="elbow,shoulder")
             out = {"layout": dict(msg["layout"], dim=[dim]), "data": msg["data"][::-1]}
         if topic in spec.topics:

@@ -14,7 +14,7 @@ import pytest
 
 from arm2dof_control import bag, cdr
 from arm2dof_control.analysis import extract as ex
-from arm2dof_control.controller import STATE_LABELS
+from arm2dof_control.interface import STATE_LABELS
 from arm2dof_control.laws import LAW_IDS
 
 Record = tuple[str, str, int, int, Any]
@@ -70,14 +70,16 @@ def irregular(n: int, seed: int) -> list[Record]:
             vals = vals[:1]
         frame = "base" if rng.random() < 0.01 else ""
         log = stamp + 100_000 + rng.randrange(1000)
-        out.append(("/joint_states", js, log, log - 50_000, raw(_js(stamp, nm, vals, frame))))
+        out.append(
+            (ex.TOPIC_JOINT_STATES, js, log, log - 50_000, raw(_js(stamp, nm, vals, frame)))
+        )
         ref = tuple(v + 0.01 for v in vals)
-        out.append(("/arm2dof_controller/reference", js, log + 1, log, raw(_js(stamp, nm, ref))))
+        out.append((ex.TOPIC_REFERENCE, js, log + 1, log, raw(_js(stamp, nm, ref))))
         tau = (0.5 * vals[0] if math.isfinite(vals[0]) else 0.0, -0.2)
         if rng.random() < 0.01:
             tau = (NAN, 1.0)
         cmd = cdr.JointState(cdr.Header(cdr.Time.from_ns(stamp)), (), (), (), tau)
-        out.append(("/arm2dof_controller/command", js, log + 2, log + 1, raw(cmd)))
+        out.append((ex.TOPIC_COMMAND, js, log + 2, log + 1, raw(cmd)))
         dims = (cdr.MultiArrayDimension("elbow,shoulder", 2, 1),)
         eff = cdr.Float64MultiArray(cdr.MultiArrayLayout(dims), tau[::-1])
         out.append((ex.TOPIC_EFFORT, ma, log + 2, log + 1, raw(eff)))
@@ -127,7 +129,7 @@ def test_mixed_raw_and_decoded_records_keep_their_order() -> None:
 
 
 def test_effort_topic_raw_equals_decoded() -> None:
-    keep = ("/joint_states", ex.TOPIC_EFFORT, ex.TOPIC_REFERENCE)
+    keep = (ex.TOPIC_JOINT_STATES, ex.TOPIC_EFFORT, ex.TOPIC_REFERENCE)
     recs = [r for r in irregular(5000, 5) if r[0] in keep]
     run = ex.extract_run(recs, name="x")
     assert_same_run(run, ex.extract_run(decoded(recs), name="x"))
@@ -141,7 +143,7 @@ def _cut(data: bytes) -> bytes:
 def test_the_earliest_undecodable_message_is_reported() -> None:
     recs = irregular(6000, 6)
     i_ref = next(i for i, r in enumerate(recs) if r[0] == ex.TOPIC_REFERENCE and i > 8000)
-    i_js = next(i for i, r in enumerate(recs) if r[0] == "/joint_states" and i > 20000)
+    i_js = next(i for i, r in enumerate(recs) if r[0] == ex.TOPIC_JOINT_STATES and i > 20000)
     for i in (i_ref, i_js):
         t, ty, lg, pb, m = recs[i]
         recs[i] = (t, ty, lg, pb, _cut(m))

@@ -14,11 +14,13 @@ from typing import Any
 
 import pytest
 
+from arm2dof_control import interface as ifc
 from arm2dof_control.analysis import cli, report
 from arm2dof_control.analysis.metrics import METRIC_NAMES
 
 REPO = Path(__file__).resolve().parents[3]
 # 4 of 5 samples, gaps of 1-2 ms: trapezoid error on sin^2 <= (w h)^2 / 6 ~ 3e-4 relative.
+J1, J2 = ifc.DEFAULT_JOINTS
 REL = 1e-3
 AMPS = {"smc": (0.02, 0.01), "nismc": (0.01, 0.005), "hnismc": (0.008, 0.004)}
 
@@ -53,13 +55,13 @@ def test_figures_are_valid_pngs_of_sane_size(analysed: Path) -> None:
 def test_metrics_json_schema_and_known_values(analysed: Path) -> None:
     doc = json.loads((analysed / "metrics.json").read_text())
     assert doc["schema"] == report.SCHEMA
-    assert doc["joints"] == ["shoulder", "elbow"]
+    assert doc["joints"] == [J1, J2]
     assert {r["law"] for r in doc["runs"]} == {"smc", "nismc", "hnismc"}
     for r in doc["runs"]:
         assert r["law_source"] == "state" and r["lost"] is None
         assert r["timing"] is not None and r["timing"]["latency_p50"] == pytest.approx(2e-4)
         (seg,) = r["segments"]
-        for j, joint in enumerate(("shoulder", "elbow")):
+        for j, joint in enumerate((J1, J2)):
             vals = seg["joints"][joint]
             assert set(METRIC_NAMES) | {"true_error"} == set(vals)
             a = AMPS[r["law"]][j]
@@ -72,7 +74,7 @@ def test_metrics_json_schema_and_known_values(analysed: Path) -> None:
             assert all(vals[k] is not None for k in METRIC_NAMES)
         # Shoulder torque 1 + 0.5 sin(2 pi 5 t), clipped at 1.4: a 5 Hz signal, harmonics of
         # the clip only; elbow -0.5 + 0.2 sin(2 pi t) never saturates.
-        sh, el = seg["joints"]["shoulder"], seg["joints"]["elbow"]
+        sh, el = seg["joints"][J1], seg["joints"][J2]
         assert sh["peak_torque"] == pytest.approx(1.4)
         assert sh["saturation_fraction"] == pytest.approx(0.2048, abs=0.01)
         assert el["saturation_fraction"] == 0.0
@@ -96,7 +98,7 @@ def test_csv_has_one_row_per_run_segment_joint(analysed: Path) -> None:
     with open(analysed / "metrics.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 6
-    smc = [r for r in rows if r["law"] == "smc" and r["joint"] == "shoulder"]
+    smc = [r for r in rows if r["law"] == "smc" and r["joint"] == J1]
     assert float(smc[0]["rmse"]) == pytest.approx(0.02 / math.sqrt(2), rel=REL)
 
 
@@ -107,8 +109,8 @@ def test_transient_window_and_switch_segments(synth, tmp_path: Path) -> None:
     assert [s["law"] for s in segs] == ["smc", "hnismc"]
     assert segs[0]["t_from"] == pytest.approx(0.5, abs=2e-3)
     # 0.5 .. 1.0 s is one whole period of the 2 Hz error: rmse = A / sqrt(2).
-    assert segs[0]["joints"]["shoulder"]["rmse"] == pytest.approx(0.02 / math.sqrt(2), rel=5e-3)
-    assert segs[1]["joints"]["shoulder"]["rmse"] == pytest.approx(0.01 / math.sqrt(2), rel=REL)
+    assert segs[0]["joints"][J1]["rmse"] == pytest.approx(0.02 / math.sqrt(2), rel=5e-3)
+    assert segs[1]["joints"][J1]["rmse"] == pytest.approx(0.01 / math.sqrt(2), rel=REL)
     # One SMC and one HNISMC segment: ordering judged on them.
     assert doc["ordering"]["holds"] is True
 
@@ -118,7 +120,7 @@ def _seg(law: str, rmse: tuple[float, float]) -> dict[str, Any]:
         "law": law,
         "t_from": 0.0,
         "t_to": 1.0,
-        "joints": {"shoulder": {"rmse": rmse[0]}, "elbow": {"rmse": rmse[1]}},
+        "joints": {J1: {"rmse": rmse[0]}, J2: {"rmse": rmse[1]}},
     }
 
 
@@ -163,14 +165,14 @@ def test_error_empty_bag(synth, tmp_path: Path, capsys: pytest.CaptureFixture[st
 
 
 def test_error_no_joint_state(synth, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    p = synth.write_run(tmp_path / "cmd.mcap", synth.Spec(topics=("/effort_controller/commands",)))
+    p = synth.write_run(tmp_path / "cmd.mcap", synth.Spec(topics=(ifc.EFFORT_COMMANDS.path,)))
     _fails_cleanly([str(p)], tmp_path / "out", capsys, "no JointState topic")
 
 
 def test_error_unknown_schema(synth, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     evts = synth.events(synth.Spec())
     p = synth.write_bag(
-        tmp_path / "odd.mcap", evts, types={"/arm2dof_controller/reference": "odd_msgs/msg/Ref"}
+        tmp_path / "odd.mcap", evts, types={ifc.REFERENCE.path: "odd_msgs/msg/Ref"}
     )
     _fails_cleanly([str(p)], tmp_path / "out", capsys, "unknown schema")
 
