@@ -29,13 +29,6 @@ TILE_S = 12
 PERIOD_NS = 1_250_000
 _STAMP = struct.Struct("<iI")
 _DOUBLE = struct.Struct("<d")
-STAMPED = {
-    "/clock",
-    "/joint_states",
-    "/arm2dof_sim/true_joint_states",
-    "/arm2dof_controller/command",
-    "/arm2dof_controller/reference",
-}
 
 
 def _shift_stamp(data: bytes, offset_ns: int) -> bytes:
@@ -53,9 +46,14 @@ def _shift_law_time(data: bytes, offset_s: float) -> bytes:
 
 def generate(path: Path, seconds: float, tmp: Path) -> dict[str, int | float]:
     """Write the tiled bag to ``path``; return its message count, size and the time taken."""
+    from arm2dof_control import interface as ifc
     from arm2dof_control.bag import BagReader, BagWriter
     from arm2dof_sim import engine
     from arm2dof_sim.recording import TOPICS, write_run
+
+    # Topics whose first field is a stamp (header.stamp or clock).
+    stamped = {t.path for t in (ifc.CLOCK, ifc.JOINT_STATES, ifc.TRUE_JOINT_STATES)}
+    stamped |= {ifc.COMMAND.path, ifc.REFERENCE.path}
 
     t0 = time.perf_counter()
     result = engine.run(engine.default_scenario("smc", duration=float(TILE_S)))
@@ -79,9 +77,9 @@ def generate(path: Path, seconds: float, tmp: Path) -> dict[str, int | float]:
             for topic, log, pub, raw in msgs:
                 data = raw
                 if rep:
-                    if topic in STAMPED:
+                    if topic in stamped:
                         data = _shift_stamp(raw, off)
-                    elif topic == "/arm2dof_controller/state":
+                    elif topic == ifc.STATE.path:
                         data = _shift_law_time(raw, off_s)
                 bag.write(chan[topic], data, log + off, pub + off, n & 0xFFFFFFFF)
                 n += 1
@@ -147,9 +145,11 @@ def _peak_rss_mb() -> float:
 
 
 def _first_rmse(entry: dict) -> float:
-    """RMSE of the shoulder in the first segment of a report run entry (a sanity value)."""
+    """RMSE of joint 1 in the first segment of a report run entry (a sanity value)."""
+    from arm2dof_control.interface import DEFAULT_JOINTS
+
     try:
-        return float(entry["segments"][0]["joints"]["shoulder"]["rmse"])
+        return float(entry["segments"][0]["joints"][DEFAULT_JOINTS[0]]["rmse"])
     except (KeyError, IndexError, TypeError):
         return float("nan")
 

@@ -18,8 +18,10 @@ from pathlib import Path
 import common
 import numpy as np
 
+from arm2dof_control import interface
+
 BENCH = "lockstep"
-CMD = "/arm2dof_controller/command"
+CMD = interface.COMMAND.path
 PERIOD_NS = 1_250_000
 
 

@@ -29,10 +29,11 @@ from pathlib import Path
 import common
 import numpy as np
 
+from arm2dof_control import interface
 from arm2dof_control.analysis.metrics import loop_timing
 
 BENCH = "realtime"
-CMD = "/arm2dof_controller/command"
+CMD = interface.COMMAND.path
 CONTROL_PERIOD_NS = 1_250_000
 
 

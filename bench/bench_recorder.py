@@ -20,6 +20,7 @@ from pathlib import Path
 
 import common
 
+from arm2dof_control import interface
 from arm2dof_control.bag import BagReader
 
 BENCH = "recorder"
@@ -133,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         lag = [
             (m.log_time_ns - (m.message.header.stamp.sec * 10**9 + m.message.header.stamp.nanosec))
             * 1e-9
-            for m in reader.messages("/joint_states")
+            for m in reader.messages(interface.JOINT_STATES.path)
         ]
         reader.close()
         rec.bag_bytes = bag_path.stat().st_size
@@ -189,7 +190,7 @@ def main(argv: list[str] | None = None) -> int:
             common.percentile(lag, 99) * 1e3,
             "ms",
             None,
-            note="/joint_states; stamp = publish schedule",
+            note=f"{interface.JOINT_STATES.path}; stamp = publish schedule",
         ),
         common.Figure("publisher CPU (recorder run)", rec.publisher_cpu, "% core", None),
         common.Figure(

@@ -9,22 +9,19 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import signal
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-if not os.environ.get("AMENT_PREFIX_PATH") and (Path(sys.prefix) / "share/ament_index").is_dir():
-    os.environ["AMENT_PREFIX_PATH"] = sys.prefix
-
 import rclpy
 from flood import TOPICS
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+
+from arm2dof_control import rosnode
 
 QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -55,11 +52,7 @@ def main(argv: list[str] | None = None) -> int:
 
     for name, cls, _ in TOPICS:
         node.create_subscription(cls, name, counter(name), QOS, raw=True)
-    ex: Any = SingleThreadedExecutor()
-    if args.executor == "events":
-        from rclpy.experimental import EventsExecutor
-
-        ex = EventsExecutor()
+    ex = rosnode.make_executor(args.executor)
     ex.add_node(node)
     end = time.monotonic() + args.max_seconds
     try:

@@ -13,14 +13,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
 from typing import Any
-
-if not os.environ.get("AMENT_PREFIX_PATH") and (Path(sys.prefix) / "share/ament_index").is_dir():
-    os.environ["AMENT_PREFIX_PATH"] = sys.prefix
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -29,21 +25,24 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from arm2dof_control import interface as ifc
+from arm2dof_control import rosnode  # noqa: F401 (sets AMENT_PREFIX_PATH in a plain venv)
+
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 TOPICS: tuple[tuple[str, Any, int], ...] = (
-    ("/joint_states", JointState, 2),
-    ("/arm2dof_controller/command", JointState, 2),
-    ("/arm2dof_controller/reference", JointState, 2),
-    ("/effort_controller/commands", Float64MultiArray, 2),
-    ("/arm2dof_controller/current_commands", Float64MultiArray, 2),
-    ("/arm2dof_controller/state", Float64MultiArray, 25),
+    (ifc.JOINT_STATES.path, JointState, 2),
+    (ifc.COMMAND.path, JointState, 2),
+    (ifc.REFERENCE.path, JointState, 2),
+    (ifc.EFFORT_COMMANDS.path, Float64MultiArray, 2),
+    (ifc.CURRENT_COMMANDS.path, Float64MultiArray, 2),
+    (ifc.STATE.path, Float64MultiArray, len(ifc.STATE_LABELS)),
 )
 
 
 def make_message(cls: Any, n: int) -> Any:
     """A message like the nodes send (joints shoulder/elbow, or ``n`` doubles)."""
     if cls is JointState:
-        return JointState(name=["shoulder", "elbow"], position=[0.1, 0.2], velocity=[0.3, 0.4])
+        return JointState(name=list(ifc.DEFAULT_JOINTS), position=[0.1, 0.2], velocity=[0.3, 0.4])
     msg = Float64MultiArray(data=[0.5] * n)
     if n > 2:
         msg.layout.dim = [MultiArrayDimension(label="x", size=n, stride=n)]

@@ -21,15 +21,14 @@ from array import array
 from pathlib import Path
 from typing import Any
 
-if not os.environ.get("AMENT_PREFIX_PATH") and (Path(sys.prefix) / "share/ament_index").is_dir():
-    os.environ["AMENT_PREFIX_PATH"] = sys.prefix
-
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+
+from arm2dof_control import rosnode
 
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 _STAMP = struct.Struct("<iI")
@@ -92,11 +91,7 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, on_term)
     node = Observer(args.topic)
-    ex: Any = SingleThreadedExecutor()
-    if args.executor == "events":
-        from rclpy.experimental import EventsExecutor
-
-        ex = EventsExecutor()
+    ex = rosnode.make_executor(args.executor)
     ex.add_node(node)
     end = time.monotonic() + args.max_seconds
     try:

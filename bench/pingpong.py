@@ -18,35 +18,28 @@ timer, the latest unanswered sample at ``--rate`` Hz.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
-from pathlib import Path
 from typing import Any
-
-if not os.environ.get("AMENT_PREFIX_PATH") and (Path(sys.prefix) / "share/ament_index").is_dir():
-    os.environ["AMENT_PREFIX_PATH"] = sys.prefix
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from arm2dof_control import interface as ifc
+from arm2dof_control import rosnode
+
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-JOINTS = ["shoulder", "elbow"]
-N_STATE = 25  # len(arm2dof_control.controller.STATE_LABELS)
-CMD_TOPIC = "/arm2dof_controller/command"
-EFFORT_TOPIC = "/effort_controller/commands"
-
-
-def stamp_of(msg: JointState) -> int:
-    """Header stamp in integer ns."""
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+JOINTS = list(ifc.DEFAULT_JOINTS)
+N_STATE = len(ifc.STATE_LABELS)
+CMD_TOPIC = ifc.COMMAND.path
+EFFORT_TOPIC = ifc.EFFORT_COMMANDS.path
 
 
 def set_stamp(msg: Any, t_ns: int) -> None:
@@ -54,21 +47,12 @@ def set_stamp(msg: Any, t_ns: int) -> None:
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
 
 
-def make_executor(name: str) -> Any:
-    """The executor the real nodes would use for ``name``."""
-    if name == "events":
-        from rclpy.experimental import EventsExecutor
-
-        return EventsExecutor()
-    return SingleThreadedExecutor()
-
-
 class Diag:
     """1 Hz /diagnostics like the real nodes (mirror mode only)."""
 
     def __init__(self, node: Node) -> None:
         self.node = node
-        self.pub = node.create_publisher(DiagnosticArray, "/diagnostics", QOS)
+        self.pub = node.create_publisher(DiagnosticArray, ifc.DIAGNOSTICS.path, QOS)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         node.create_timer(1.0, self.publish, clock=steady)
 
@@ -91,31 +75,28 @@ class Ping(Node):
         super().__init__("bench_ping")
         self.args = args
         self.mirror = args.mirror
-        self.pub_js = self.create_publisher(JointState, "/joint_states", QOS)
+        self.pub_js = self.create_publisher(JointState, ifc.JOINT_STATES.path, QOS)
         self.sub_cmd = self.create_subscription(JointState, CMD_TOPIC, self._on_cmd, QOS)
         self.answered: int | None = None
         self.n_cmd = 0
         self.n_eff = 0
         self.timeouts = 0
         if self.mirror:
-            self.pub_true = self.create_publisher(
-                JointState, "/arm2dof_sim/true_joint_states", QOS
-            )
-            self.pub_drive = self.create_publisher(
-                Float64MultiArray, "/arm2dof_sim/drive_state", QOS
-            )
-            self.pub_clock = self.create_publisher(ClockMsg, "/clock", QOS)
+            self.pub_true = self.create_publisher(JointState, ifc.TRUE_JOINT_STATES.path, QOS)
+            self.pub_drive = self.create_publisher(Float64MultiArray, ifc.DRIVE_STATE.path, QOS)
+            self.pub_clock = self.create_publisher(ClockMsg, ifc.CLOCK.path, QOS)
             self.sub_eff = self.create_subscription(
                 Float64MultiArray, EFFORT_TOPIC, self._on_eff, QOS
             )
-            self.dim = MultiArrayDimension(label="a,b,c,d,e", size=5, stride=5)
+            n_drive = len(ifc.DRIVE_LABELS)
+            self.dim = MultiArrayDimension(label="a,b,c,d,e", size=n_drive, stride=n_drive)
             Diag(self)
         self.finished = False
         self._published: int | None = None
 
     def _on_cmd(self, msg: JointState) -> None:
         self.n_cmd += 1
-        self.answered = stamp_of(msg)
+        self.answered = rosnode.stamp_ns(msg)
 
     def _on_eff(self, msg: Float64MultiArray) -> None:
         self.n_eff += 1
@@ -136,7 +117,7 @@ class Ping(Node):
     def publish_drive(self) -> None:
         """The per-tick drive state (mirror only)."""
         if self.mirror:
-            msg = Float64MultiArray(data=[0.0, 0.0, 0.0, 0.0, 0.0])
+            msg = Float64MultiArray(data=[0.0] * len(ifc.DRIVE_LABELS))
             msg.layout.dim = [self.dim]
             self.pub_drive.publish(msg)
 
@@ -216,16 +197,12 @@ class Pong(Node):
         self.pub_cmd = self.create_publisher(JointState, CMD_TOPIC, QOS)
         if self.mirror:
             self.pub_eff = self.create_publisher(Float64MultiArray, EFFORT_TOPIC, QOS)
-            self.pub_cur = self.create_publisher(
-                Float64MultiArray, "/arm2dof_controller/current_commands", QOS
-            )
-            self.pub_ref = self.create_publisher(JointState, "/arm2dof_controller/reference", QOS)
-            self.pub_state = self.create_publisher(
-                Float64MultiArray, "/arm2dof_controller/state", QOS
-            )
+            self.pub_cur = self.create_publisher(Float64MultiArray, ifc.CURRENT_COMMANDS.path, QOS)
+            self.pub_ref = self.create_publisher(JointState, ifc.REFERENCE.path, QOS)
+            self.pub_state = self.create_publisher(Float64MultiArray, ifc.STATE.path, QOS)
             self.dim = MultiArrayDimension(label=",".join(["x"] * N_STATE), size=N_STATE)
             Diag(self)
-        self.sub = self.create_subscription(JointState, "/joint_states", self._on_js, QOS)
+        self.sub = self.create_subscription(JointState, ifc.JOINT_STATES.path, self._on_js, QOS)
         self._latest: int | None = None
         self._fresh = False
         self.rate = args.rate
@@ -234,7 +211,7 @@ class Pong(Node):
             self.create_timer(1.0 / args.rate, self._on_timer, clock=steady)
 
     def _on_js(self, msg: JointState) -> None:
-        self._latest = stamp_of(msg)
+        self._latest = rosnode.stamp_ns(msg)
         self._fresh = True
         if self.rate <= 0.0:
             self._answer()
@@ -281,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
     node: Node | None = None
     code = 0
     try:
-        ex = make_executor(args.executor)
+        ex = rosnode.make_executor(args.executor)
         if args.role == "ping":
             ping = Ping(args)
             node = ping

@@ -23,6 +23,7 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from arm2dof_control import interface
 from launch import LaunchContext, LaunchDescription
 
 LAWS = ("smc", "nismc", "hnismc")
@@ -63,7 +64,7 @@ def _nodes(context: LaunchContext, *args: Any, **kwargs: Any) -> list[Any]:
     sim = Node(
         package="arm2dof",
         executable="sim_node",
-        name="arm2dof_sim",
+        name=interface.SIM_NODE,
         output="screen",
         parameters=[
             scenario,
@@ -74,7 +75,7 @@ def _nodes(context: LaunchContext, *args: Any, **kwargs: Any) -> list[Any]:
         Node(
             package="arm2dof",
             executable="controller_node",
-            name="arm2dof_controller",
+            name=interface.CONTROLLER_NODE,
             output="screen",
             parameters=[
                 scenario,
@@ -93,7 +94,7 @@ def _nodes(context: LaunchContext, *args: Any, **kwargs: Any) -> list[Any]:
             Node(
                 package="arm2dof",
                 executable="recorder_node",
-                name="arm2dof_recorder",
+                name=interface.RECORDER_NODE,
                 output="screen",
                 parameters=[{"output": arg("output")}],
             )
