@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, fields, is_dataclass, replace
 from enum import Enum
 from typing import Any
 
+from arm2dof_control import interface
 from arm2dof_control.actuation import DriveConstants
 from arm2dof_control.controller import ControllerConfig
 from arm2dof_control.laws import (
@@ -201,7 +202,7 @@ class ControllerNodeConfig:
     """
 
     core: ControllerConfig = field(default_factory=ControllerConfig)
-    joints: tuple[str, str] = ("shoulder", "elbow")
+    joints: tuple[str, str] = interface.DEFAULT_JOINTS
     rate_hz: float = 800.0
     input_timeout: float = 0.1
     on_timeout: str = "zero"
@@ -694,7 +695,7 @@ class SimNodeConfig:
     """
 
     sim: Any = None  # SimConfig; Any keeps this module importable without arm2dof_sim typing
-    joints: tuple[str, str] = ("shoulder", "elbow")
+    joints: tuple[str, str] = interface.DEFAULT_JOINTS
     mode: str = "realtime"
     command_input: str = "effort"
     control_period_ns: int = field(default_factory=_default_control_period_ns)
@@ -1293,8 +1294,8 @@ SCENARIO_CONTROLLER_KEYS: tuple[str, ...] = (
     "torque_limit",
     "bumpless_tau",
 )
-CONTROLLER_NODE = "arm2dof_controller"
-SIM_NODE = "arm2dof_sim"
+CONTROLLER_NODE = interface.CONTROLLER_NODE
+SIM_NODE = interface.SIM_NODE
 
 
 def _yaml_scalar(x: object) -> str:
