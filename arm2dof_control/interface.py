@@ -13,6 +13,7 @@ in the root namespace (``/arm2dof_controller/state``), as bags and ``ros2 topic`
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from arm2dof_control import controller
@@ -109,6 +110,6 @@ DRIVE_LABELS: tuple[str, ...] = (
 STATE_LABELS: tuple[str, ...] = controller.STATE_LABELS
 
 
-def layout_label(labels: tuple[str, ...]) -> str:
+def layout_label(labels: Sequence[str]) -> str:
     """The ``layout.dim[0].label`` of a labelled array: the labels joined by commas."""
     return ",".join(labels)

@@ -59,8 +59,6 @@ from arm2dof_control import interface
 PUB_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 #: QoS of every subscription of the control loop: reliable, keep last 100.
 SUB_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-#: Executors a node can spin with (its ``executor`` parameter).
-EXECUTORS: tuple[str, ...] = ("single", "events")
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 N = TypeVar("N", bound=Node)
@@ -389,8 +387,7 @@ def labelled_array(labels: Sequence[str]) -> Float64MultiArray:
     """A Float64MultiArray of ``len(labels)`` zeros whose layout carries the labels."""
     n = len(labels)
     msg = Float64MultiArray(data=[0.0] * n)
-    label = interface.layout_label(tuple(labels))
-    msg.layout.dim = [MultiArrayDimension(label=label, size=n, stride=n)]
+    msg.layout.dim = [MultiArrayDimension(label=interface.layout_label(labels), size=n, stride=n)]
     return msg
 
 
