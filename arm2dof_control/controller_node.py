@@ -28,7 +28,6 @@ from std_msgs.msg import Float64MultiArray
 from arm2dof_control import interface as ifc
 from arm2dof_control import params, rosnode
 from arm2dof_control.controller import Controller, ControlStep, InputRejected
-from arm2dof_control.params import ControllerNodeConfig
 from arm2dof_control.rosnode import PUB_QOS, SUB_QOS
 
 #: Reasons a joint-state sample is rejected (diagnostics keys ``rejected_<reason>``).
@@ -53,7 +52,7 @@ class ControllerNode(Node):
         self._binding = rosnode.ParamBinding(
             self, params.CONTROLLER_PARAMS, params.controller_config, self._reconfigure
         )
-        cfg: ControllerNodeConfig = self._binding.config
+        cfg: params.ControllerNodeConfig = self._binding.config
         self.cfg = cfg
         self.controller = Controller(cfg.core)
         self.joints = cfg.joints
@@ -109,7 +108,7 @@ class ControllerNode(Node):
         )
 
     # ---------------------------------------------------------------- parameters
-    def _reconfigure(self, cfg: ControllerNodeConfig, names: list[str]) -> None:
+    def _reconfigure(self, cfg: params.ControllerNodeConfig, names: list[str]) -> None:
         old = self.cfg
         self.cfg = cfg
         if cfg.core != old.core:

@@ -39,7 +39,6 @@ from std_msgs.msg import Float64MultiArray
 
 from arm2dof_control import interface as ifc
 from arm2dof_control import params, rosnode
-from arm2dof_control.params import SimNodeConfig
 from arm2dof_control.rosnode import PUB_QOS, SUB_QOS, spin_once
 from arm2dof_sim.engine import Scenario
 from arm2dof_sim.simulator import Sample, SimError, Simulator
@@ -54,7 +53,7 @@ class SimNode(Node):
         super().__init__(ifc.SIM_NODE, **kwargs)
         # Every sim parameter is read-only: nothing to apply after startup.
         self._binding = rosnode.ParamBinding(self, params.sim_params(), params.sim_config)
-        cfg: SimNodeConfig = self._binding.config
+        cfg: params.SimNodeConfig = self._binding.config
         self.cfg = cfg
         self.sim = Simulator(cfg.sim)
         self.joints = cfg.joints
