@@ -210,7 +210,7 @@ class ParamBinding:
         return [p.name for p in ours], {**self.values, **{p.name: plain(p.value) for p in ours}}
 
     def _validate(self, changes: list[Parameter]) -> SetParametersResult:
-        """On-set callback: accept or reject ``changes`` as a whole; never changes state."""
+        """On-set callback: accept or reject ``changes`` as a whole; applies nothing."""
         try:
             for p in changes:
                 if p.name not in self._specs:
@@ -228,7 +228,8 @@ class ParamBinding:
         return SetParametersResult(successful=True)
 
     def _apply_accepted(self, changes: list[Parameter]) -> None:
-        """Post-set callback: the accepted ``changes`` are stored; make them the configuration."""
+        """Post-set callback: the accepted ``changes`` are stored; make them the configuration
+        (``build`` of the very set :meth:`_validate` accepted) and apply it."""
         names, values = self._changes(changes)
         if not names:
             return
