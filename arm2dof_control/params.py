@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
-from arm2dof_control import schema
+from arm2dof_control import interface, schema
 from arm2dof_control.controller import CONTROL_PERIOD_NS, SAFE_MODES, ControllerConfig
 from arm2dof_control.laws import LawConfig, presets
 from arm2dof_control.schema import (
@@ -48,8 +48,6 @@ __all__ = [
 
 EXECUTORS: tuple[str, ...] = ("single", "events")
 TIMEOUT_MODES: tuple[str, ...] = SAFE_MODES
-#: Default joint names (the order of every joint array).
-DEFAULT_JOINTS: tuple[str, str] = ("shoulder", "elbow")
 
 
 def executor_param(default: str = "events") -> str:
@@ -71,7 +69,7 @@ class ControllerNodeConfig:
     """
 
     joints: tuple[str, str] = schema.value(
-        DEFAULT_JOINTS,
+        interface.DEFAULT_JOINTS,
         "joint names, in the order of every array (matched by name in input)",
         read_only=True,
     )

@@ -15,11 +15,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from arm2dof_control import schema
+from arm2dof_control import interface, schema
 from arm2dof_control.controller import CONTROL_PERIOD_NS
 from arm2dof_control.laws import presets
 from arm2dof_control.params import (
-    DEFAULT_JOINTS,
     SCENARIO_CONTROLLER_KEYS,
     ControllerNodeConfig,
     controller_params,
@@ -33,8 +32,8 @@ from arm2dof_sim.simulator import SimConfig
 
 SIM_MODES: tuple[str, ...] = ("realtime", "lockstep")
 COMMAND_INPUTS: tuple[str, ...] = ("effort", "command", "current")
-CONTROLLER_NODE = "arm2dof_controller"
-SIM_NODE = "arm2dof_sim"
+CONTROLLER_NODE = interface.CONTROLLER_NODE
+SIM_NODE = interface.SIM_NODE
 
 
 @dataclass(frozen=True)
@@ -49,7 +48,8 @@ class SimNodeConfig:
     """
 
     joints: tuple[str, str] = schema.value(
-        DEFAULT_JOINTS, "joint names published on /joint_states (and the order of command arrays)"
+        interface.DEFAULT_JOINTS,
+        "joint names published on /joint_states (and the order of command arrays)",
     )
     mode: str = schema.value(
         "realtime",

@@ -18,10 +18,11 @@ from pathlib import Path
 import common
 import numpy as np
 
+from arm2dof_control import interface
 from arm2dof_control.processes import ProcessGroup
 
 BENCH = "lockstep"
-CMD = "/arm2dof_controller/command"
+CMD = interface.COMMAND.path
 PERIOD_NS = 1_250_000
 
 

@@ -23,18 +23,19 @@ PACKAGES = ("arm2dof_control", "arm2dof_sim")
 
 #: Layer name -> module patterns (fnmatch), lowest layer first.
 LAYERS: dict[str, tuple[str, ...]] = {
-    # Plain definitions that everything may use: parameter metadata, the ROS interface's
-    # names (pure constants), where share data lives, the ROS import guard.
+    # Plain definitions that everything may use: parameter metadata, where share data
+    # lives, the ROS import guard.
     "base": (
         "arm2dof_control",
         "arm2dof_sim",
         "arm2dof_control.schema",
-        "arm2dof_control.interface",
         "arm2dof_control.paths",
         "arm2dof_control.rosenv",
     ),
-    # The pure numerical core: model, laws, references, actuation, controller, its params.
+    # The pure numerical core: model, laws, references, actuation, controller, its params,
+    # and the ROS interface's names and layouts (pure constants; ~/state is the controller's).
     "core": (
+        "arm2dof_control.interface",
         "arm2dof_control.model",
         "arm2dof_control.laws",
         "arm2dof_control.reference",
@@ -251,6 +252,7 @@ def test_importing_the_core_loads_no_ros_yaml_or_matplotlib() -> None:
     code = (
         "import sys\n"
         "import arm2dof_control.model, arm2dof_control.laws, arm2dof_control.reference\n"
+        "import arm2dof_control.interface, arm2dof_control.schema\n"
         "import arm2dof_control.controller, arm2dof_control.actuation, arm2dof_control.params\n"
         "import arm2dof_sim.engine, arm2dof_sim.params, arm2dof_control.bag\n"
         f"bad = [m for m in sys.modules if m.split('.')[0] in {forbidden!r}]\n"
