@@ -81,7 +81,7 @@ class ControllerNodeConfig:
         read_only=True,
     )
     input_timeout: float = schema.positive(
-        0.1, "no valid sample for this long -> safe torque (on_timeout)", "s", high=1.0
+        0.1, "no valid sample for this long -> safe torque (on_timeout)", "s", high=10.0
     )
     on_timeout: str = schema.value(
         "zero",

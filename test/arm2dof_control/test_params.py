@@ -101,7 +101,7 @@ def test_values_round_trip(law: str) -> None:
         ({"joints": ["a", "a"]}, "joints: names must be distinct"),
         ({"joints": ["a"]}, "joints: expected 2 elements"),
         ({"rate_hz": -1.0}, "rate_hz: must be >= 0"),
-        ({"input_timeout": 0.0}, "input_timeout: must be (0, 1]"),
+        ({"input_timeout": 0.0}, "input_timeout: must be (0, 10]"),
         ({"on_timeout": "brake"}, "on_timeout"),
         ({"reference.sine.frequency": [0.0, 1.0]}, "reference.sine.frequency: must be (0, 1000]"),
         ({"reference.type": "square"}, "reference.type"),

@@ -105,7 +105,7 @@ class FakeSim:
 
 def start(nodes: Nodes, *args: str) -> None:
     """The controller stepping on each sample, never stale in these tests (see test_safety)."""
-    nodes.controller("-p", "rate_hz:=0.0", "-p", "input_timeout:=30.0", *args)
+    nodes.controller("-p", "rate_hz:=0.0", "-p", "input_timeout:=10.0", *args)
 
 
 def stamp(msg: Any) -> int:
@@ -128,7 +128,7 @@ def test_descriptors_carry_type_range_and_read_only() -> None:
     spec = {s.name: s for s in params.controller_params()}
     d = descriptor(spec["input_timeout"])
     assert d.floating_point_range[0].from_value == 0.0
-    assert math.isinf(d.floating_point_range[0].to_value)
+    assert d.floating_point_range[0].to_value == 10.0  # bounded (safety: no "never stale")
     assert "[s]" in d.description
     assert descriptor(spec["rate_hz"]).read_only
     assert not descriptor(spec["smc.lambda"]).floating_point_range  # arrays: checked by us
@@ -159,7 +159,7 @@ def test_outputs_answer_each_sample_by_name_and_stamp(nodes: Nodes, probe: Probe
 
 
 def test_timer_mode_uses_each_sample_at_most_once(nodes: Nodes, probe: Probe) -> None:
-    nodes.controller("-p", "input_timeout:=30.0")  # rate_hz 800
+    nodes.controller("-p", "input_timeout:=10.0")  # rate_hz 800
     sim = FakeSim(probe)
     sim.connect()
     stamps = []

@@ -1,0 +1,57 @@
+"""The recorder's parameters: one dataclass, declared once (no rclpy).
+
+``recorder_node`` declares these through :class:`arm2dof_control.rosnode.ParamBinding`;
+the parameter docs and ``arm2dof record --help`` read the same fields. Every parameter
+is fixed at startup (a recording does not change its file or chunking mid-run).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from arm2dof_control import bag, schema
+from arm2dof_control import interface as ifc
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    """What to record, where, and how the bag is chunked."""
+
+    output: str = schema.value(
+        "runs/",
+        "bag path: a file name (.mcap), or a directory for a new time-stamped bag",
+    )
+    topics: tuple[str, ...] = schema.value(
+        tuple(t.path for t in ifc.RECORDED_TOPICS),
+        "topics to record ('' entries are ignored: [''] = only regex/all)",
+        fixed_length=False,
+    )
+    regex: str = schema.value("", "also record every topic whose name matches this regex")
+    all: bool = schema.value(False, "record every non-hidden topic")
+    discovery_period: float = schema.positive(
+        0.5, "how often the graph is searched for new topics", "s", high=60.0
+    )
+    compression: str = schema.value(
+        "zstd", "chunk compression ('' = none)", choices=bag.COMPRESSIONS
+    )
+    chunk_duration: float = schema.positive(
+        1.0, "a chunk closes after this much log time: a crash loses at most this", "s", high=60.0
+    )
+    chunk_size: int = schema.value(
+        bag.DEFAULT_CHUNK_SIZE, "a chunk closes at this many bytes", "B", low=1024.0
+    )
+    verify_cdr: bool = schema.value(True, "check each message's CDR framing before writing it")
+
+    def __post_init__(self) -> None:
+        schema.check(self)
+
+
+def recorder_params() -> tuple[schema.ParamSpec, ...]:
+    """The recorder node's parameter specs (all read-only)."""
+    return schema.specs(RecorderConfig(), read_only=True)
+
+
+def recorder_config(values: dict[str, object]) -> RecorderConfig:
+    """Validate a whole recorder parameter set and build it."""
+    cfg: RecorderConfig = schema.build(RecorderConfig(), values)
+    return cfg
