@@ -10,9 +10,16 @@ controllers every current-loop period, exact electrical step, RK4 with friction 
 disturbance) for ``n`` sub-steps in one call; the watchdog, the seeded noise cells and the
 sensor samples stay in Python at the chunk boundaries (docs/architecture.md).
 
-Compilation is cached on disk (``cache=True``). numba checks only the cached function's own
-source file; :class:`_DependencyLocator` makes the stamp of every kernel function the hash
-of all kernel sources, so editing e.g. ``model.py`` recompiles ``advance_substeps`` too.
+Compilation uses numba's documented disk cache (``cache=True``): next to each source in
+``__pycache__``, or numba's user-wide cache directory when that is read-only (an installed
+venv, a colcon install), or ``NUMBA_CACHE_DIR`` when set. numba checks only a function's
+own source file ("cache invalidation fails to recognize changes in symbols defined in a
+different file", numba's caching notes), while every kernel function is linked with its
+callees from other files. One piece is therefore ours: :func:`warm_up` keeps a stamp, the
+SHA-256 of all kernel sources (:data:`DIGEST`), next to the cached kernel, and when it
+differs removes the kernel's cache files (numba's documented way to clear a cache) before
+compiling, so editing e.g. ``model.py`` recompiles ``advance_substeps`` too
+(docs/architecture.md, "Fast kernel and its cache").
 """
 
 from __future__ import annotations
@@ -20,8 +27,10 @@ from __future__ import annotations
 import hashlib
 import os
 import sys
+import time
 import types
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numba
@@ -48,64 +57,10 @@ def sources_digest(paths: tuple[str, ...] = _SOURCES) -> str:
     return h.hexdigest()
 
 
-_DIGEST = sources_digest()
-
-
-def _install_locator() -> bool:
-    """Put :class:`_DependencyLocator` first in numba's cache locators; False if impossible."""
-    try:
-        from numba.core import caching, config
-    except ImportError:  # pragma: no cover - other numba layout
-        return False
-    base: Any = getattr(caching, "_CacheLocator", None)
-    impl: Any = getattr(caching, "CacheImpl", None)
-    cache_dir: str = getattr(config, "CACHE_DIR", "")
-    if base is None or impl is None or not hasattr(impl, "_locator_classes"):
-        return False  # pragma: no cover
-
-    class _DependencyLocator(base):
-        """In-tree (else user-wide) cache whose source stamp covers all kernel sources."""
-
-        def __init__(self, py_func: Any, py_file: str, path: str) -> None:
-            self._py_file = py_file
-            self._lineno = py_func.__code__.co_firstlineno
-            self._path = path
-
-        def get_cache_path(self) -> str:
-            return self._path
-
-        def get_source_stamp(self) -> str:
-            return _DIGEST
-
-        def get_disambiguator(self) -> str:
-            return str(self._lineno)
-
-        @classmethod
-        def from_function(cls, py_func: Any, py_file: str) -> Any:
-            if os.path.realpath(py_file) not in _SOURCES:
-                return None
-            sub = base.get_suitable_cache_subpath(py_file)
-            dirs = [os.path.join(os.path.dirname(py_file), "__pycache__")]
-            if cache_dir:
-                dirs.insert(0, os.path.join(cache_dir, sub))
-            from numba.misc.appdirs import AppDirs
-
-            dirs.append(os.path.join(AppDirs(appname="numba").user_cache_dir, sub))
-            for path in dirs:
-                locator = cls(py_func, py_file, path)
-                try:
-                    locator.ensure_cache_path()
-                except OSError:
-                    continue
-                return locator
-            return None
-
-    if not any(c.__name__ == "_DependencyLocator" for c in impl._locator_classes):
-        impl._locator_classes.insert(0, _DependencyLocator)
-    return True
-
-
-DEPENDENCY_AWARE_CACHE = _install_locator()
+#: Digest of the kernel sources this process imported (the stamp of a fresh cache).
+DIGEST = sources_digest()
+#: File next to ``advance_substeps``' cache holding the digest its cache was compiled from.
+STAMP_NAME = "arm2dof_kernel.sha256"
 
 _compiled: dict[Callable[..., Any], Any] = {}
 
@@ -414,11 +369,59 @@ def unpack_state(
     d1.ticks = ints[K_TICKS1]
 
 
-def warm_up() -> float:
-    """Compile (or load from the cache) every kernel function; return the seconds taken."""
-    import time
+def _cache_dir(dispatcher: Any) -> Path:
+    """The directory numba caches ``dispatcher`` in (chosen when it was decorated)."""
+    return Path(str(dispatcher.stats.cache_path))
 
+
+def _stamp_path() -> Path:
+    """The stamp file, next to ``advance_substeps``' cache."""
+    return _cache_dir(advance_substeps) / STAMP_NAME
+
+
+def _cache_dirs() -> set[Path]:
+    """The directories numba caches the kernel functions in (one per source directory)."""
+    kernel = (*_compiled.values(), _drive_period, _drive_torque, advance_substeps)
+    return {_cache_dir(d) for d in kernel}
+
+
+def cache_is_fresh() -> bool:
+    """True if the kernel's cache stamp equals :data:`DIGEST` (cached code is current)."""
+    try:
+        return _stamp_path().read_text().strip() == DIGEST
+    except OSError:
+        return False
+
+
+def _clear_cache() -> None:
+    """Remove the kernel's cache files (``*.nbi`` index, ``*.nbc`` code) and its stamp."""
+    for directory in _cache_dirs():
+        for path in (*directory.glob("*.nbi"), *directory.glob("*.nbc")):
+            path.unlink(missing_ok=True)
+    _stamp_path().unlink(missing_ok=True)
+
+
+def _write_stamp() -> None:
+    """Record :data:`DIGEST` as the sources of the cache just written (atomic replace)."""
+    stamp = _stamp_path()
+    tmp = stamp.with_name(f"{STAMP_NAME}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(DIGEST + "\n")
+        os.replace(tmp, stamp)
+    except OSError:  # pragma: no cover - the next start recompiles
+        tmp.unlink(missing_ok=True)
+
+
+def warm_up() -> float:
+    """Compile (or load from the cache) every kernel function; return the seconds taken.
+
+    A stale stamp (some kernel source changed since the cache was written) clears the cache
+    first, so nothing compiled from older sources is ever loaded.
+    """
     t0 = time.perf_counter()
+    fresh = cache_is_fresh()
+    if not fresh:
+        _clear_cache()
     c = np.zeros(N_CONST)
     c[0:4] = 1.0  # lengths, masses: a regular mass matrix
     c[DRIVE0 + CTRL + 5] = c[DRIVE0 + DRIVE_SIZE + CTRL + 5] = 1.0  # resistances
@@ -428,4 +431,6 @@ def warm_up() -> float:
     k[K_TICKS0] = k[K_TICKS1] = k[K_TRIPPED] = 0
     k[K_TRIP] = -1
     advance_substeps(c, k, np.zeros(N_STATE), 0, 1, np.zeros((2, 1)), 0, np.zeros((1, 4)))
+    if not fresh:
+        _write_stamp()
     return time.perf_counter() - t0

@@ -12,6 +12,7 @@ import importlib.util
 import inspect
 import math
 import os
+import shutil
 import subprocess
 import sys
 from collections.abc import Callable
@@ -286,21 +287,12 @@ def test_without_numba_the_simulator_warns_once_and_runs_in_python() -> None:
 # --- the disk cache follows every source ---------------------------------------------------------
 
 
-def test_the_cache_stamp_of_every_kernel_function_covers_all_kernel_sources(
-    kernel: ModuleType,
-) -> None:
-    names = {Path(p).name for p in kernel._SOURCES}
-    assert names == {"model.py", "plant.py", "actuator.py", "sensors.py", "_fast.py"}
-    assert kernel.DEPENDENCY_AWARE_CACHE
-    stamp = kernel.sources_digest()
-    for name in ("rk4_step", "plant_substep", "advance_substeps", "forward_dynamics_scalar"):
-        locator = getattr(kernel, name)._cache._impl.locator
-        assert locator.get_source_stamp() == stamp, name
-
-
 def test_the_sources_digest_changes_with_any_one_source(
     kernel: ModuleType, tmp_path: Path
 ) -> None:
+    names = {Path(p).name for p in kernel._SOURCES}
+    assert names == {"model.py", "plant.py", "actuator.py", "sensors.py", "_fast.py"}
+    assert kernel.sources_digest() == kernel.DIGEST
     paths = []
     for i in range(3):
         p = tmp_path / f"m{i}.py"
@@ -309,6 +301,46 @@ def test_the_sources_digest_changes_with_any_one_source(
     before = kernel.sources_digest(tuple(paths))
     Path(paths[1]).write_text("x = 10\n")
     assert kernel.sources_digest(tuple(paths)) != before
+
+
+def _start_kernel(pkg: Path, cache: Path) -> tuple[int, int]:
+    """(cache hits, cache misses) of ``advance_substeps`` in a fresh process on ``pkg``."""
+    code = (
+        "from arm2dof_sim.simulator import fast_kernel\n"
+        "s = fast_kernel().advance_substeps.stats\n"
+        "print(sum(s.cache_hits.values()), sum(s.cache_misses.values()))\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "ARM2DOF_SIM_FAST"}
+    env.update(NUMBA_CACHE_DIR=str(cache), PYTHONPATH=str(pkg))
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        check=False,
+        cwd=pkg,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
+    assert out.returncode == 0, out.stderr
+    hits, misses = out.stdout.split()
+    return int(hits), int(misses)
+
+
+@pytest.mark.slow
+def test_editing_a_callee_source_recompiles_the_kernel(kernel: ModuleType, tmp_path: Path) -> None:
+    # numba alone would load advance_substeps from its cache after model.py changes (its own
+    # file, _fast.py, did not), with the old model code linked in; the stamp must prevent it.
+    pkg, cache = tmp_path / "pkg", tmp_path / "cache"
+    for name in ("arm2dof_control", "arm2dof_sim"):
+        shutil.copytree(ROOT / name, pkg / name, ignore=shutil.ignore_patterns("__pycache__"))
+    assert _start_kernel(pkg, cache) == (0, 1)  # cold: compiled
+    assert _start_kernel(pkg, cache) == (1, 0)  # loaded from the cache
+    with (pkg / "arm2dof_control" / "model.py").open("a") as f:
+        f.write("# edited\n")
+    assert _start_kernel(pkg, cache) == (0, 1)  # a callee's source changed: compiled again
+    # NUMBA_CACHE_DIR holds the whole cache and the stamp; nothing lands in the package.
+    assert len(list(cache.rglob(kernel.STAMP_NAME))) == 1
+    assert not list(pkg.rglob("*.nbi"))
 
 
 # --- the existing simulator tests, on the Python path -------------------------------------------
