@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from arm2dof_control.analysis.metrics import max_abs_error, rmse
 from arm2dof_control.controller import (
     CONTROL_PERIOD_NS,
     STATE_LABELS,
@@ -256,23 +257,28 @@ class MetricsRow:
 
 
 def metrics(result: RunResult) -> list[MetricsRow]:
-    """RMSE and max |e| per joint, of the true and of the measured position vs q_d."""
-    rows = []
-    et = result.error()
-    em = result.error(measured=True)
-    for j in range(2):
-        rows.append(
-            MetricsRow(
-                result.scenario.name,
-                j + 1,
-                float(np.sqrt(np.mean(et[:, j] ** 2))),
-                float(np.max(np.abs(et[:, j]))),
-                float(np.sqrt(np.mean(em[:, j] ** 2))),
-                float(np.max(np.abs(em[:, j]))),
-                result.wall_time,
-            )
+    """RMSE and max |e| per joint, of the true and of the measured position vs q_d.
+
+    The analysis' definitions (:func:`~arm2dof_control.analysis.metrics.rmse`, time-weighted,
+    docs/metrics.md) on the samples' stamps, each sample once (a tick that saw no new sample
+    repeats the previous one), so a bag of the run analyses to the same numbers.
+    """
+    _, first = np.unique(result.stamp, return_index=True)
+    t = result.stamp[first]
+    et = result.error()[first]
+    em = result.error(measured=True)[first]
+    return [
+        MetricsRow(
+            result.scenario.name,
+            j + 1,
+            rmse(t, et[:, j]),
+            max_abs_error(t, et[:, j]),
+            rmse(t, em[:, j]),
+            max_abs_error(t, em[:, j]),
+            result.wall_time,
         )
-    return rows
+        for j in range(2)
+    ]
 
 
 def compare(

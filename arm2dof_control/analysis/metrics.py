@@ -1,13 +1,12 @@
 """Tracking, torque and loop-timing metrics on raw arrays (numpy only).
 
-Conventions (all functions):
+The one definition of every metric the analysis and the offline engine report; what each
+means and why the averages are over time: docs/metrics.md. Conventions (all functions):
 
 - ``t`` holds sample times in seconds, strictly increasing, possibly unevenly spaced
   (a real-time controller at 800 Hz answers 4 of every 5 samples of a 1 kHz sensor).
 - Integrals use the trapezoid rule on the actual stamps. The mean-type metrics (RMSE, MAE,
-  RMS torque) are *time* averages, integral / duration, so a gap in the data is not
-  under-weighted; on uniform stamps they equal the sample averages up to the half-weight
-  of the two end points, i.e. a relative difference of O(1/N).
+  RMS torque) are *time* averages, integral / duration.
 - A series is 1-D (one joint). Too short, mismatched or non-finite input raises
   :class:`MetricError` with a one-line reason.
 - :func:`window` selects the samples after a transient to exclude.

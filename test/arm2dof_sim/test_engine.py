@@ -157,6 +157,45 @@ def test_halving_the_sub_step_leaves_the_default_metrics_unchanged() -> None:
     assert np.abs(a.q_true - b.q_true).max() < 3 * HALL
 
 
+def _with_error(res: RunResult, stamp: np.ndarray, e_true: np.ndarray) -> RunResult:
+    """``res`` with its rows replaced by ``stamp``, q_d = 0, true error ``e_true`` (both
+    joints) and a measured error of twice that."""
+    zeros = np.zeros((stamp.size, 2))
+    e = np.column_stack([e_true, e_true])
+    return replace(res, t=stamp, stamp=stamp, q_d=zeros, q_true=-e, q=-2.0 * e)
+
+
+def test_metrics_of_a_cosine_error_are_the_time_rms_a_over_sqrt2() -> None:
+    res = run(default_scenario("smc", duration=0.01))
+    a, w, dt = 0.01, 2.0 * math.pi * 2.0, 1.25e-3
+    stamp = np.arange(801) * dt  # 1 s: two whole periods, e = +-a at both ends
+    rows = metrics(_with_error(res, stamp, a * np.cos(w * stamp)))
+    # Trapezoid rule on e^2 (|(e^2)''| <= 2 a^2 w^2): relative RMSE error <= (w dt)^2 / 6.
+    # A sample mean would count the two end points fully: + 1 / (2 * 801), 15x that.
+    tol = (w * dt) ** 2 / 6.0
+    sample_mean_rms = math.sqrt(np.mean((a * np.cos(w * stamp)) ** 2))
+    assert abs(sample_mean_rms / (a / math.sqrt(2.0)) - 1.0) > 10.0 * tol
+    for r in rows:
+        assert r.rmse_true == pytest.approx(a / math.sqrt(2.0), rel=tol)
+        assert r.rmse_measured == pytest.approx(2.0 * a / math.sqrt(2.0), rel=tol)
+        assert r.max_true == pytest.approx(a, rel=1e-12)
+        assert r.max_measured == pytest.approx(2.0 * a, rel=1e-12)
+
+
+def test_metrics_weigh_time_not_ticks_and_count_a_repeated_sample_once() -> None:
+    res = run(default_scenario("smc", duration=0.01))
+    # 1 s of zero error sampled every ms, then 1 s of 0.01 rad every 100 ms; each sample
+    # appears twice, as when the control period is shorter than the sensor period.
+    stamp = np.concatenate([np.arange(1000) * 1e-3, 1.0 + np.arange(11) * 0.1])
+    e = np.concatenate([np.zeros(1000), np.full(11, 0.01)])
+    twice = _with_error(res, np.repeat(stamp, 2), np.repeat(e, 2))
+    # Trapezoid: e^2 integrates to 1e-4 (1 + 0.5e-3) over 2 s (one 1 ms ramp interval).
+    expected = math.sqrt(1e-4 * (1.0 + 0.5e-3) / 2.0)
+    for r in metrics(twice):
+        assert r.rmse_true == pytest.approx(expected, rel=1e-12)  # sample mean: 0.0010 rad
+        assert r.max_true == 0.01
+
+
 def test_compare_table_and_main(capsys: pytest.CaptureFixture[str]) -> None:
     rows = compare(["smc", "nismc"], lambda law: default_scenario(law, duration=0.05))
     assert [(r.law, r.joint) for r in rows] == [

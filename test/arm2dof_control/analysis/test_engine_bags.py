@@ -36,9 +36,12 @@ def test_engine_bag_arrays_match_the_run_result(engine_run, tmp_path: Path) -> N
     np.testing.assert_allclose(run.e_true, result.q_d - result.q_true, atol=1e-12)
     doc = report.analyze([path], tmp_path / "out")
     vals = doc["runs"][0]["segments"][0]["joints"]
+    rows = pytest.importorskip("arm2dof_sim.engine").metrics(result)  # one RMSE definition
     for j, joint in enumerate(ex.JOINTS):
         e = result.q_d[:, j] - result.q[:, j]
         assert vals[joint]["rmse"] == pytest.approx(m.rmse(stamps, e), rel=1e-12)
+        assert vals[joint]["rmse"] == pytest.approx(rows[j].rmse_measured, rel=1e-12)
+        assert vals[joint]["true_error"]["rmse"] == pytest.approx(rows[j].rmse_true, rel=1e-12)
         assert vals[joint]["max_abs_error"] == pytest.approx(float(np.max(np.abs(e))))
         assert vals[joint]["peak_torque"] == pytest.approx(float(np.max(np.abs(result.tau[:, j]))))
         col = {k: i for i, k in enumerate(result.labels)}

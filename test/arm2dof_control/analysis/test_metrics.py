@@ -28,6 +28,19 @@ def test_sine_error_rmse_is_amplitude_over_sqrt2() -> None:
     assert m.ise(t, e) == pytest.approx(A * A * T / 2.0, rel=1e-9)
 
 
+@pytest.mark.parametrize("dt", [1e-3, 1.25e-3, 2e-3])
+def test_rmse_of_a_part_period_sine_is_exact_within_the_trapezoid_bound(dt: float) -> None:
+    t = np.arange(round(1.3 / dt) + 1) * dt  # 2.6 periods: the tail is no whole period
+    e = A * np.sin(W * t)
+    span = float(t[-1])
+    exact = A * math.sqrt(0.5 - math.sin(2.0 * W * span) / (4.0 * W * span))
+    # Trapezoid rule on e^2 (|(e^2)''| <= 2 A^2 w^2): |mean-square error| <= dt^2 A^2 w^2 / 6,
+    # and d(rmse) = d(mean square) / (2 rmse).
+    tol = dt**2 * A * A * W * W / 6.0 / (2.0 * exact)
+    assert m.rmse(t, e) == pytest.approx(exact, abs=tol)
+    assert abs(exact - A / math.sqrt(2.0)) > 10.0 * tol  # the tail really matters here
+
+
 def test_sine_error_mae_and_iae_match_2a_over_pi() -> None:
     t, e = _sine()
     # |sin| has a kink at each zero crossing: the trapezoid rule errs by at most
