@@ -3,7 +3,7 @@
 The controller node and the offline engine both drive this class, so a lockstep ROS run
 and an offline run of the same scenario compute bit-identical commands.
 
-Bumpless switching (law or gains changed mid-run, see docs/ros_interface.md): at the switch
+Bumpless switching (law or gains changed; docs/ros_interface.md#the-bumpless-bound): at the switch
 step both the old and the new law are evaluated on the same sample; the difference of their
 *continuous* torques (everything but the switching terms ``M (u_r + u_h)``) becomes an
 offset added to the new law's torque and decays as ``exp(-(t - t_s)/bumpless_tau)``.

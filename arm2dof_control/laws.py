@@ -1,6 +1,6 @@
 """The three sliding-mode laws of the paper: SMC (Eqs. 6-12), NISMC (19-25), HNISMC (31-32).
 
-Notation (paper-notes): ``e = q_d - q``, ``e' = q_d' - q'``. Every law works at the
+Notation (docs/errata.md E2): ``e = q_d - q``, ``e' = q_d' - q'``. Every law works at the
 acceleration level ``U = M^-1 tau`` (Eqs. 4-5) and sends the joint torque ``tau = M(q) U``.
 The lumped uncertainty ``d(t)`` is unknown to the controller and drops out of ``u_eq``.
 

@@ -83,7 +83,7 @@ def test_closed_loop_converges_to_the_hall_resolution_on_the_nominal_plant(
 def test_reading_a_converges_along_its_slow_sliding_dynamics(law: str) -> None:
     # On the nominal plant reading (a) gives e'' + beta e' + alpha e + Gamma sw(e) = 0 with
     # beta = 800: after a ~5 ms fast mode, beta e' = -(alpha e + Gamma), so from e0 = 0.1:
-    # |e|(t) = (|e0| + Gamma/alpha) exp(-alpha t / beta) - Gamma/alpha (paper-notes' tail).
+    # |e|(t) = (|e0| + Gamma/alpha) exp(-alpha t / beta) - Gamma/alpha (docs/errata.md, E5).
     res = _nominal(law, "a", IDEAL, 3.0)
     alpha, beta, gamma = 50.0, 800.0, 10.0
     predicted = (0.1 + gamma / alpha) * np.exp(-alpha * res.stamp / beta) - gamma / alpha

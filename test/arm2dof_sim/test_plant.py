@@ -35,7 +35,7 @@ def _coast(plant: Plant, seconds: float, h_ns: int) -> list[float]:
 
 
 def test_unforced_frictionless_plant_conserves_energy() -> None:
-    # Paper-notes: from rest at q = (2.5, 0.7), RK4 h = 1e-4, 5 s. RK4's local energy error
+    # docs/errata.md E1: from rest at q = (2.5, 0.7), RK4 h = 1e-4, 5 s. RK4's local energy error
     # is O(h^5) ~ 1e-20 J per step here; 1e-9 J leaves room for rounding over 5e4 steps.
     plant = Plant(_free(ArmParams()), (2.5, 0.7), (0.0, 0.0))
     e0 = plant.energy()
@@ -45,7 +45,7 @@ def test_unforced_frictionless_plant_conserves_energy() -> None:
 
 
 def test_paper_coriolis_row_does_not_conserve_energy() -> None:
-    # Appendix A's literal second row of N: E(5 s) - E(0) ~ 1e-3 J (paper-notes), and on the
+    # Appendix A's literal second row of N: E(5 s) - E(0) ~ 1e-3 J (docs/errata.md E1), and on the
     # way the energy swings by ~0.2 J; the corrected model stays within 1e-9 J (above).
     arm = ArmParams(coriolis=CoriolisForm.PAPER)
     plant = Plant(_free(arm), (2.5, 0.7), (0.0, 0.0))

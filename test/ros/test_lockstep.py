@@ -99,7 +99,7 @@ def test_lockstep_equals_the_offline_engine(nodes: Nodes, probe: Probe, preset: 
 @pytest.mark.parametrize("preset", ["smc", "nismc_b", "hnismc_b"])
 def test_lockstep_converges_from_an_offset(nodes: Nodes, probe: Probe, preset: str) -> None:
     # Reading (b) of the NISMC gains: reading (a) leaves a tail of several seconds from an
-    # offset start (paper-notes), too long for a test. Engine: max |e| over the last 0.25 s
+    # offset start (docs/errata.md, E5), too long for a test. Engine: max |e| over the last 0.25 s
     # is 1.7 mrad for all three; 5 mrad leaves room and still shows 20x convergence.
     s = run_lockstep(
         nodes, probe, preset, 1.0, "-p", "initial.q:=[0.1, -0.1]", "-p", "command_input:=command"
