@@ -83,7 +83,7 @@ def test_closed_loop_converges_to_the_hall_resolution_on_the_nominal_plant(
 def test_reading_a_converges_along_its_slow_sliding_dynamics(law: str) -> None:
     # On the nominal plant reading (a) gives e'' + beta e' + alpha e + Gamma sw(e) = 0 with
     # beta = 800: after a ~5 ms fast mode, beta e' = -(alpha e + Gamma), so from e0 = 0.1:
-    # |e|(t) = (|e0| + Gamma/alpha) exp(-alpha t / beta) - Gamma/alpha (paper-notes' tail).
+    # |e|(t) = (|e0| + Gamma/alpha) exp(-alpha t / beta) - Gamma/alpha (docs/errata.md, E5).
     res = _nominal(law, "a", IDEAL, 3.0)
     alpha, beta, gamma = 50.0, 800.0, 10.0
     predicted = (0.1 + gamma / alpha) * np.exp(-alpha * res.stamp / beta) - gamma / alpha
@@ -155,6 +155,45 @@ def test_halving_the_sub_step_leaves_the_default_metrics_unchanged() -> None:
     for ma, mb in zip(metrics(a), metrics(b), strict=True):
         assert mb.rmse_true == pytest.approx(ma.rmse_true, rel=0.10)
     assert np.abs(a.q_true - b.q_true).max() < 3 * HALL
+
+
+def _with_error(res: RunResult, stamp: np.ndarray, e_true: np.ndarray) -> RunResult:
+    """``res`` with its rows replaced by ``stamp``, q_d = 0, true error ``e_true`` (both
+    joints) and a measured error of twice that."""
+    zeros = np.zeros((stamp.size, 2))
+    e = np.column_stack([e_true, e_true])
+    return replace(res, t=stamp, stamp=stamp, q_d=zeros, q_true=-e, q=-2.0 * e)
+
+
+def test_metrics_of_a_cosine_error_are_the_time_rms_a_over_sqrt2() -> None:
+    res = run(default_scenario("smc", duration=0.01))
+    a, w, dt = 0.01, 2.0 * math.pi * 2.0, 1.25e-3
+    stamp = np.arange(801) * dt  # 1 s: two whole periods, e = +-a at both ends
+    rows = metrics(_with_error(res, stamp, a * np.cos(w * stamp)))
+    # Trapezoid rule on e^2 (|(e^2)''| <= 2 a^2 w^2): relative RMSE error <= (w dt)^2 / 6.
+    # A sample mean would count the two end points fully: + 1 / (2 * 801), 15x that.
+    tol = (w * dt) ** 2 / 6.0
+    sample_mean_rms = math.sqrt(np.mean((a * np.cos(w * stamp)) ** 2))
+    assert abs(sample_mean_rms / (a / math.sqrt(2.0)) - 1.0) > 10.0 * tol
+    for r in rows:
+        assert r.rmse_true == pytest.approx(a / math.sqrt(2.0), rel=tol)
+        assert r.rmse_measured == pytest.approx(2.0 * a / math.sqrt(2.0), rel=tol)
+        assert r.max_true == pytest.approx(a, rel=1e-12)
+        assert r.max_measured == pytest.approx(2.0 * a, rel=1e-12)
+
+
+def test_metrics_weigh_time_not_ticks_and_count_a_repeated_sample_once() -> None:
+    res = run(default_scenario("smc", duration=0.01))
+    # 1 s of zero error sampled every ms, then 1 s of 0.01 rad every 100 ms; each sample
+    # appears twice, as when the control period is shorter than the sensor period.
+    stamp = np.concatenate([np.arange(1000) * 1e-3, 1.0 + np.arange(11) * 0.1])
+    e = np.concatenate([np.zeros(1000), np.full(11, 0.01)])
+    twice = _with_error(res, np.repeat(stamp, 2), np.repeat(e, 2))
+    # Trapezoid: e^2 integrates to 1e-4 (1 + 0.5e-3) over 2 s (one 1 ms ramp interval).
+    expected = math.sqrt(1e-4 * (1.0 + 0.5e-3) / 2.0)
+    for r in metrics(twice):
+        assert r.rmse_true == pytest.approx(expected, rel=1e-12)  # sample mean: 0.0010 rad
+        assert r.max_true == 0.01
 
 
 def test_compare_table_and_main(capsys: pytest.CaptureFixture[str]) -> None:
