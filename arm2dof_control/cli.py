@@ -39,6 +39,8 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     ),
     "presets": ("arm2dof_control.cli", "presets_main", "list the installed parameter files"),
 }
+#: Subcommands that always need ROS (``demo`` checks for itself: its offline mode does not).
+NEEDS_ROS = frozenset({"record", "param"})
 
 
 def presets_main(argv: Sequence[str]) -> int:
@@ -76,6 +78,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if name not in COMMANDS:
         print(f"arm2dof: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
         return 2
+    if name in NEEDS_ROS:
+        from arm2dof_control.rosenv import require_ros
+
+        require_ros(f"arm2dof {name}")
     module, func, _ = COMMANDS[name]
     fn: Callable[[Sequence[str]], int] = getattr(importlib.import_module(module), func)
     return int(fn(args[1:]) or 0)

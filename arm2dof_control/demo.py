@@ -370,6 +370,10 @@ def run_demo(args: argparse.Namespace) -> Path:
 def demo_main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``arm2dof demo``; returns the exit code."""
     args = build_parser().parse_args(argv)
+    if args.mode != "offline":
+        from arm2dof_control.rosenv import require_ros
+
+        require_ros("arm2dof demo", hint="or run --mode offline, which needs no ROS")
     try:
         run_demo(args)
     except KeyboardInterrupt:

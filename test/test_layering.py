@@ -16,6 +16,7 @@ ADAPTERS = {
     "arm2dof_control.cli",
     "arm2dof_control.demo",
     "arm2dof_control.param_cli",
+    "arm2dof_control.rosenv",
     "arm2dof_control.analysis.plots",
     "arm2dof_control.analysis.report",
     "arm2dof_control.analysis.cli",
