@@ -24,7 +24,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
-  <!-- pip-only dependencies (rosdep pip keys); in a venv: pip install -c constraints.txt -r requirements.txt -->
+  <!-- pip-only dependencies (rosdep pip keys); in a venv: pip install -c constraints.txt . (setup.py) -->
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-numba</exec_depend>
 

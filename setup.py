@@ -1,10 +1,40 @@
-"""ament_python package setup for arm2dof (works with pip and colcon)."""
+"""ament_python package setup for arm2dof (works with pip and colcon).
+
+The one list of Python dependencies (pins: constraints.txt; ``make`` installs these extras):
+
+- ``pip install .``: everything that runs without ROS (offline engine, analysis, sweeps).
+- ``pip install '.[ros]'``: adds ROS 2 Jazzy from PyPI wheels, for a plain venv. On a ROS 2
+  install rclpy and the messages come from the system (package.xml, rosdep) and ``[ros]``
+  is not used; colcon ignores install_requires, so no second ROS is pulled in.
+- ``pip install '.[ros,dev]'``: adds the test, lint and build tools (``make test``).
+"""
 
 from glob import glob
 
 from setuptools import find_packages, setup
 
 PACKAGE = "arm2dof"
+
+#: Imported by the package at run time, with or without ROS (bags are read and written by
+#: arm2dof_control.bag itself; the mcap library is only the tests' independent reader).
+RUNTIME = ["numpy", "numba", "zstandard", "lz4", "matplotlib"]
+#: ROS 2 Jazzy for a plain venv (the nodes, ``arm2dof demo`` in a ROS mode, record, param).
+ROS = ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"]
+#: Tests, linters, type checker and the colcon build test.
+DEV = [
+    "rosbags",
+    "mcap",
+    "mcap-ros2-support",
+    "scipy",
+    "pytest",
+    "pytest-timeout",
+    "ruff",
+    "mypy",
+    "colcon-common-extensions",
+    "colcon-ros",
+    "setuptools",
+    "wheel",
+]
 
 setup(
     name=PACKAGE,
@@ -18,7 +48,8 @@ setup(
         (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml"))),
         (f"share/{PACKAGE}/launch", sorted(glob("launch/*.py"))),
     ],
-    install_requires=["setuptools"],
+    install_requires=RUNTIME,
+    extras_require={"ros": ROS, "dev": DEV},
     zip_safe=True,
     python_requires=">=3.10",
     maintainer="arm2dof developers",
@@ -27,9 +58,10 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "controller_node = arm2dof_control.controller_node:main",
-            "sim_node = arm2dof_sim.sim_node:main",
-            "recorder_node = arm2dof_control.recorder_node:main",
+            # The ROS entry points check that ROS imports before loading the node module.
+            "controller_node = arm2dof_control.rosenv:controller_node",
+            "sim_node = arm2dof_control.rosenv:sim_node",
+            "recorder_node = arm2dof_control.rosenv:recorder_node",
             "arm2dof = arm2dof_control.cli:main",
         ],
     },

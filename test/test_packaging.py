@@ -7,14 +7,18 @@ package prefix the way it does, through ament_index_python).
 
 from __future__ import annotations
 
+import ast
 import os
 import shutil
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
+from importlib.metadata import packages_distributions
 from pathlib import Path
 
 import pytest
+
+from arm2dof_control import rosenv
 
 ROOT = Path(__file__).resolve().parent.parent
 EXECUTABLES = ("controller_node", "sim_node", "recorder_node", "arm2dof")
@@ -85,6 +89,60 @@ def test_pip_install_puts_config_and_scripts_in_the_venv(tmp_path: Path) -> None
         check=True,
     )
     assert "demo" in help_out.stdout and "analyze" in help_out.stdout
+    # Every console script resolves to a callable (the ROS ones through rosenv's check).
+    from importlib.metadata import distribution
+
+    scripts = {
+        ep.name: ep for ep in distribution("arm2dof").entry_points if ep.group == "console_scripts"
+    }
+    assert set(scripts) == set(EXECUTABLES)
+    assert all(callable(ep.load()) for ep in scripts.values())
+    assert {ep.value.split(":")[0] for n, ep in scripts.items() if n != "arm2dof"} == {
+        "arm2dof_control.rosenv"
+    }
+
+
+def setup_list(name: str) -> list[str]:
+    """The literal list assigned to ``name`` in setup.py (the one dependency list)."""
+    for node in ast.parse((ROOT / "setup.py").read_text()).body:
+        if isinstance(node, ast.Assign) and any(
+            isinstance(t, ast.Name) and t.id == name for t in node.targets
+        ):
+            return list(ast.literal_eval(node.value))
+    raise AssertionError(f"setup.py assigns no {name}")
+
+
+def third_party_imports() -> set[str]:
+    """Top-level modules the package imports that are neither stdlib, ours, nor ROS."""
+    ros = {m.split(".")[0] for m in rosenv.ROS_MODULES}
+    own = {"arm2dof_control", "arm2dof_sim"}
+    found: set[str] = set()
+    for pkg in own:
+        for path in (ROOT / pkg).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.Import):
+                    found.update(a.name.split(".")[0] for a in node.names)
+                elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                    found.add(node.module.split(".")[0])
+    return found - set(sys.stdlib_module_names) - own - ros - {"__future__"}
+
+
+def test_install_requires_covers_every_import_and_keeps_ros_in_the_extra() -> None:
+    # pip, make and colcon all read setup.py; no requirements file may drift from it.
+    assert not list(ROOT.glob("requirements*.txt"))
+    runtime = {r.lower() for r in setup_list("RUNTIME")}
+    ros = setup_list("ROS")
+    assert not [r for r in runtime if r.startswith(("ros-", "rclpy"))]
+    assert {r.split("[")[0] for r in ros} == {"ros-jazzy-rclpy", "ros-jazzy-common-interfaces"}
+    dists = packages_distributions()
+    missing = {
+        mod: dists.get(mod)
+        for mod in third_party_imports()
+        if not runtime & {d.lower() for d in dists.get(mod, [])}
+    }
+    assert not missing, f"imported but not in setup.py RUNTIME (module: distributions): {missing}"
+    imported = {d.lower() for mod in third_party_imports() for d in dists.get(mod, [])}
+    assert runtime <= imported, f"in RUNTIME but never imported: {runtime - imported}"
 
 
 @pytest.mark.slow
