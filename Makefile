@@ -1,38 +1,49 @@
 # arm2dof developer entry points. Needs only python3 (with venv) and make.
+# The dependency lists live in setup.py (extras: ros, dev); the pins in constraints.txt.
 PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
+PIP    := $(BIN)/python -m pip install -q -c constraints.txt --build-constraint constraints.txt
 SRC    := $(shell find arm2dof_control arm2dof_sim -name '*.py') setup.py setup.cfg package.xml \
-          $(wildcard config/*.yaml) $(wildcard launch/*.py)
+          $(wildcard config/*.yaml) $(wildcard launch/*.py) resource/arm2dof
 export AMENT_PREFIX_PATH ?= $(abspath $(VENV))
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: help venv install demo test lint typecheck pytest bench lock clean
+.PHONY: help venv install run-env demo test lint typecheck pytest bench lock clean
 
 help:
-	@echo "make demo   - set up .venv and run the three-controller comparison (bags + report)"
-	@echo "make test   - set up .venv, then ruff, mypy and the whole pytest suite"
+	@echo "make demo   - set up .venv with what running needs, run the three-controller comparison"
+	@echo "make test   - set up .venv with the dev tools too, then ruff, mypy and the whole pytest suite"
 	@echo "make bench  - run every benchmark under bench/ (writes bench/results/*.json)"
 
-$(BIN)/.deps: constraints.txt requirements.txt requirements-dev.txt
-	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q -c constraints.txt pip
-	$(BIN)/python -m pip install -q -c constraints.txt -r requirements-dev.txt
+
+# What running needs (make demo): the package and its [ros] extra. pip reinstalls the
+# package itself every time (a local directory), so this also follows every source change.
+$(BIN)/.run: $(BIN)/python constraints.txt $(SRC)
+	$(PIP) '.[ros]'
 	touch $@
 
-venv: $(BIN)/.deps
+# The dev tools on top (make test, make bench); a venv with them serves `make demo` too.
+$(BIN)/.dev: $(BIN)/python constraints.txt $(SRC)
+	$(PIP) '.[ros,dev]'
+	touch $@ $(BIN)/.run
 
-$(BIN)/.installed: $(BIN)/.deps $(SRC)
-	$(BIN)/python -m pip install -q --no-deps --no-build-isolation --force-reinstall .
-	@# Compile the numba simulator kernel once (source tree and installed copy) so the first
-	@# sim start does not pay it.
-	$(BIN)/python -c "from arm2dof_sim.simulator import fast_kernel; fast_kernel()"
-	cd / && $(abspath $(BIN))/python -c "from arm2dof_sim.simulator import fast_kernel; fast_kernel()"
-	touch $@
+# Compile the numba simulator kernel once per venv (one cache shared by the installed copy
+# and the source tree; later starts load it in well under a second).
+$(BIN)/.kernel: $(BIN)/.run
+	@cd / && $(abspath $(BIN))/python -c "from arm2dof_sim import _fast; print(_fast.warm_up_report())"
+	@touch $@
 
-install: $(BIN)/.installed
+run-env: $(BIN)/.run $(BIN)/.kernel
 
-demo: install
+venv: $(BIN)/.dev
+
+install: venv $(BIN)/.kernel
+
+demo: run-env
 	$(BIN)/arm2dof demo $(DEMO_ARGS)
 
 lint: venv
@@ -52,7 +63,7 @@ bench: install
 
 lock:
 	rm -rf /tmp/arm2dof-lock && $(PYTHON) -m venv /tmp/arm2dof-lock
-	/tmp/arm2dof-lock/bin/pip install -q -r requirements-dev.txt
+	/tmp/arm2dof-lock/bin/pip install -q '.[ros,dev]'
 	/tmp/arm2dof-lock/bin/pip freeze | grep -v '^arm2dof' > constraints.txt
 	/tmp/arm2dof-lock/bin/pip list --format=freeze | grep -E '^(pip|setuptools|wheel)==' >> constraints.txt
 

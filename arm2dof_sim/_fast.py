@@ -13,6 +13,9 @@ sensor samples stay in Python at the chunk boundaries (docs/architecture.md).
 Compilation is cached on disk (``cache=True``). numba checks only the cached function's own
 source file; :class:`_DependencyLocator` makes the stamp of every kernel function the hash
 of all kernel sources, so editing e.g. ``model.py`` recompiles ``advance_substeps`` too.
+In a venv the cache is :data:`VENV_CACHE_DIR` (keyed by that hash, not by the sources'
+location), so the installed copy and a source checkout run in the same venv share one
+compilation; elsewhere it sits next to the sources (else in the user's cache).
 """
 
 from __future__ import annotations
@@ -49,6 +52,12 @@ def sources_digest(paths: tuple[str, ...] = _SOURCES) -> str:
 
 
 _DIGEST = sources_digest()
+#: Per-venv cache of the compiled kernel (None outside a venv); see the module docstring.
+VENV_CACHE_DIR: str | None = (
+    os.path.join(sys.prefix, "var", "cache", "arm2dof-numba", _DIGEST[:16])
+    if sys.prefix != sys.base_prefix
+    else None
+)
 
 
 def _install_locator() -> bool:
@@ -86,6 +95,8 @@ def _install_locator() -> bool:
                 return None
             sub = base.get_suitable_cache_subpath(py_file)
             dirs = [os.path.join(os.path.dirname(py_file), "__pycache__")]
+            if VENV_CACHE_DIR:
+                dirs.insert(0, VENV_CACHE_DIR)
             if cache_dir:
                 dirs.insert(0, os.path.join(cache_dir, sub))
             from numba.misc.appdirs import AppDirs
@@ -412,6 +423,21 @@ def unpack_state(
     ints = k.tolist()
     d0.ticks = ints[K_TICKS0]
     d1.ticks = ints[K_TICKS1]
+
+
+def cache_path() -> str:
+    """The directory the kernel is cached in (as chosen for :func:`advance_substeps`)."""
+    dispatcher: Any = advance_substeps
+    return str(dispatcher._cache._impl.locator.get_cache_path())
+
+
+def warm_up_report() -> str:
+    """Compile or load the kernel (:func:`warm_up`); one line saying which, how long, where."""
+    where = cache_path()
+    cached = os.path.isdir(where) and any(f.endswith(".nbi") for f in os.listdir(where))
+    seconds = warm_up()
+    how = "loaded from the cache" if cached else "compiled once for this venv"
+    return f"numba simulator kernel {how} in {seconds:.1f} s ({where})"
 
 
 def warm_up() -> float:
