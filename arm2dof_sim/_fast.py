@@ -434,3 +434,12 @@ def warm_up() -> float:
     if not fresh:
         _write_stamp()
     return time.perf_counter() - t0
+
+
+def warm_up_report() -> str:
+    """Compile or load the kernel (:func:`warm_up`); one line saying which, how long, where."""
+    cached = cache_is_fresh() and any(d.is_dir() and any(d.glob("*.nbi")) for d in _cache_dirs())
+    seconds = warm_up()
+    how = "loaded from the cache" if cached else "compiled once"
+    where = _cache_dir(advance_substeps)
+    return f"numba simulator kernel {how} in {seconds:.1f} s ({where})"
