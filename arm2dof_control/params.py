@@ -72,6 +72,7 @@ class ControllerNodeConfig:
         interface.DEFAULT_JOINTS,
         "joint names, in the order of every array (matched by name in input)",
         read_only=True,
+        unique=True,
     )
     core: ControllerConfig = schema.group(ControllerConfig, name="")
     rate_hz: float = schema.nonnegative(

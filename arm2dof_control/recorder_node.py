@@ -31,6 +31,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from arm2dof_control import bag, cdr, msgdefs, rosnode
 from arm2dof_control import interface as ifc
+from arm2dof_control.record_config import RecorderConfig, recorder_config, recorder_params
 
 DEPTH = 1000
 #: How often a chunk older than ``chunk_duration`` is closed when messages stop, s.
@@ -117,35 +118,25 @@ class Recorder(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(ifc.RECORDER_NODE, **kwargs)
-        self.declare_parameter("output", "runs/")
-        self.declare_parameter("topics", [t.path for t in ifc.RECORDED_TOPICS])
-        self.declare_parameter("regex", "")
-        self.declare_parameter("all", False)
-        self.declare_parameter("discovery_period", 0.5)
-        self.declare_parameter("compression", "zstd")
-        self.declare_parameter("chunk_duration", 1.0)
-        self.declare_parameter("chunk_size", bag.DEFAULT_CHUNK_SIZE)
-        self.declare_parameter("verify_cdr", True)
-        p = {n: self.get_parameter(n).value for n in self._parameters}
-        self.wanted = {t for t in (p["topics"] or []) if t}
+        self._binding = rosnode.ParamBinding(self, recorder_params(), recorder_config)
+        cfg: RecorderConfig = self._binding.config
+        self.config = cfg
+        self.wanted = {t for t in cfg.topics if t}
         try:
-            self.regex = re.compile(p["regex"]) if p["regex"] else None
+            self.regex = re.compile(cfg.regex) if cfg.regex else None
         except re.error as exc:
-            raise RecorderError(f"regex {p['regex']!r} is invalid: {exc}") from None
-        self.record_all = bool(p["all"])
-        self.verify = bool(p["verify_cdr"])
-        period = float(p["discovery_period"])
-        chunk_duration = float(p["chunk_duration"])
-        if not period > 0.0 or not chunk_duration > 0.0 or int(p["chunk_size"]) <= 0:
-            raise RecorderError("discovery_period, chunk_duration and chunk_size must be > 0")
-        self.path = resolve_output(str(p["output"]))
+            raise RecorderError(f"regex {cfg.regex!r} is invalid: {exc}") from None
+        self.record_all = cfg.all
+        self.verify = cfg.verify_cdr
+        period = cfg.discovery_period
+        self.path = resolve_output(cfg.output)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self.writer = bag.BagWriter(
                 self.path,
-                compression=str(p["compression"]),
-                chunk_size=int(p["chunk_size"]),
-                chunk_duration_ns=int(chunk_duration * 1e9),
+                compression=cfg.compression,
+                chunk_size=cfg.chunk_size,
+                chunk_duration_ns=int(cfg.chunk_duration * 1e9),
             )
         except (bag.BagError, OSError) as exc:
             raise RecorderError(str(exc)) from None

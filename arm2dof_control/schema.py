@@ -84,8 +84,9 @@ class ParamSpec:
     """One flat parameter: name, type, default, range (``low``/``high``, per element), doc.
 
     ``low_open`` makes the lower bound strict (``> low``); ``allow_inf`` admits ``inf`` (e.g.
-    "no limit"); ``length`` is the exact array length; ``choices`` the allowed strings;
-    ``read_only`` parameters can only be set at startup.
+    "no limit"); ``length`` is the exact array length (None: any); ``choices`` the allowed
+    strings; ``unique`` string arrays hold distinct, non-empty names; ``read_only``
+    parameters can only be set at startup.
     """
 
     name: str
@@ -100,6 +101,7 @@ class ParamSpec:
     length: int | None = None
     choices: tuple[str, ...] = ()
     read_only: bool = False
+    unique: bool = False
 
     def __post_init__(self) -> None:
         self.check(self.default)  # a spec with an invalid default is a programming error
@@ -152,6 +154,8 @@ class ParamSpec:
         if t is ParamType.DOUBLE_ARRAY:
             return [self._number(v) for v in self._items(value)]
         out = [self._string(v) for v in self._items(value)]
+        if not self.unique:
+            return out
         if len(set(out)) != len(out):
             raise ParamError(f"{self.name}: names must be distinct, got {out}")
         if any(not s for s in out):
@@ -218,6 +222,8 @@ class _Info:
     name: str | None = None
     shared: bool = False
     codec: Codec | None = None
+    fixed_length: bool = True
+    unique: bool = False
     label: str = ""
     types: Callable[[], Mapping[str, type]] | None = None
 
@@ -236,11 +242,15 @@ def value(
     name: str | None = None,
     shared: bool = False,
     codec: Codec | None = None,
+    fixed_length: bool = True,
+    unique: bool = False,
 ) -> Any:
     """A parameter field: its default, description, unit and range, declared once.
 
     ``low_open`` makes ``low`` strict; ``shared`` (in a :func:`joints` group) offers one
     value for both joints; ``codec`` offers the field in another unit (see :class:`Codec`).
+    An array keeps its default's length unless ``fixed_length=False``; ``unique`` string
+    arrays must hold distinct, non-empty names (joint names).
     ``description`` and ``choices`` may be callables, read whenever specs are made (e.g.
     from a registry that grows).
     """
@@ -257,6 +267,8 @@ def value(
         name,
         shared,
         codec,
+        fixed_length,
+        unique,
     )
     return field(default=default, metadata={META: info})
 
@@ -386,7 +398,7 @@ def _spec_for(name: str, info: _Info, default: object, read_only: bool = False) 
         shown = str(shown.value)
     length = None
     if isinstance(shown, tuple | list):
-        length = len(shown)
+        length = len(shown) if info.fixed_length else None
         shown = [v if isinstance(v, str) else float(v) for v in shown]
     elif kind is ParamType.DOUBLE:
         shown = float(shown)  # type: ignore[arg-type]
@@ -403,6 +415,7 @@ def _spec_for(name: str, info: _Info, default: object, read_only: bool = False) 
         length=length,
         choices=choices,
         read_only=info.read_only or read_only,
+        unique=info.unique,
     )
 
 

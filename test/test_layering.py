@@ -61,6 +61,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_control.cdr",
         "arm2dof_control.msgdefs",
         "arm2dof_control.bag",
+        "arm2dof_control.record_config",
         "arm2dof_control.analysis.extract",
         "arm2dof_sim.recording",
     ),
@@ -74,6 +75,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_control.demo",
         "arm2dof_control.param_cli",
         "arm2dof_control.processes",
+        "arm2dof_control.paramfiles",
         "arm2dof_control.analysis.cli",
     ),
 }

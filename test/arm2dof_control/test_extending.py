@@ -72,7 +72,7 @@ def test_the_toy_law_is_in_the_parameters_and_presets() -> None:
     assert laws.law_id("toy") == 4
     assert "toy" in laws.presets()
     assert preset_values("toy")["controller"] == "toy"
-    from arm2dof_sim.params import config_files
+    from arm2dof_control.paramfiles import config_files
 
     assert 'controller: "toy"' in config_files()["toy.yaml"]
 

@@ -9,7 +9,7 @@ from enum import Enum
 import pytest
 import yaml
 
-from arm2dof_control import laws, params, schema
+from arm2dof_control import laws, paramfiles, params, schema
 from arm2dof_control.controller import ControllerConfig
 from arm2dof_control.laws import LawError, LawInfo, Pair, Smc, SmcGains
 from arm2dof_control.params import ControllerNodeConfig, controller_config, controller_params
@@ -183,10 +183,10 @@ def test_a_new_dataclass_field_appears_in_node_yaml_and_docs() -> None:
     with pytest.raises(ParamError, match=r"smc\.kappa: must be >= 0"):
         controller_config({"smc.kappa": [-1.0, 2.0]})
     # The YAML files: every preset carries it.
-    files = sim_params_mod.config_files()
+    files = paramfiles.config_files()
     assert "smc.kappa: [0.0, 0.0]" in files["smc.yaml"]
     # The docs: the generated parameter table lists it with range and description.
-    table = sim_params_mod.doc_sections()["controller parameters"]
+    table = paramfiles.doc_sections()["controller parameters"]
     assert "| `smc.kappa` | double_array | `[0.0, 0.0]` | >= 0 | 1/s | yes |" in table
 
 

@@ -11,7 +11,6 @@ import yaml
 
 from arm2dof_control.params import controller_config, controller_params
 from arm2dof_control.schema import ParamError, ParamType
-from arm2dof_sim import params
 from arm2dof_sim.engine import default_scenario
 from arm2dof_sim.params import SimNodeConfig, sim_config, sim_params, sim_values
 from arm2dof_sim.simulator import SimConfig
@@ -72,17 +71,6 @@ def test_sim_default_yaml_is_the_engine_default_scenario(law: str, reading: str)
     preset = load(f"{law}.yaml" if law == "smc" else f"{law}_{reading}.yaml")
     ctrl = controller_config({**files["arm2dof_controller"], **preset["arm2dof_controller"]})
     assert ctrl.core == sc.controller
-
-
-def test_generated_files_are_up_to_date() -> None:
-    # Fails after a spec change until `python -m arm2dof_sim.params --write` is rerun.
-    assert params.main(["--root", str(REPO)]) == 0
-
-
-def test_doc_tables_list_every_parameter() -> None:
-    text = (REPO / "docs" / "ros_interface.md").read_text()
-    for s in (*CONTROLLER_PARAMS, *sim_params()):
-        assert f"| `{s.name}` |" in text, s.name
 
 
 def test_types_cover_every_spec() -> None:
