@@ -12,13 +12,8 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 .PHONY: help venv install run-env demo test lint typecheck pytest bench lock clean
 
 help:
-<<<<<<< HEAD
-	@echo "make demo   - set up .venv and run SMC vs NISMC vs HNISMC (bags + report)"
-	@echo "make test   - set up .venv, then ruff, mypy and the whole pytest suite"
-=======
-	@echo "make demo   - set up .venv with what running needs, run the three-controller comparison"
+	@echo "make demo   - set up .venv with what running needs, run SMC vs NISMC vs HNISMC"
 	@echo "make test   - set up .venv with the dev tools too, then ruff, mypy and the whole pytest suite"
->>>>>>> arch-packaging
 	@echo "make bench  - run every benchmark under bench/ (writes bench/results/*.json)"
 
 $(BIN)/python:
