@@ -22,13 +22,15 @@ what was lost in :attr:`BagReader.truncated`.
 from __future__ import annotations
 
 import contextlib
+import errno
 import heapq
 import mmap
 import os
 import re
 import struct
+import tempfile
 import zlib
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -193,6 +195,63 @@ def _decompress_partial(compression: str, data: bytes | memoryview) -> bytes | N
 
 
 # ---------------------------------------------------------------------------- writer
+#: Least disk space a writer holds in reserve for its file's tail, bytes (see BagWriter).
+RESERVE_MIN = 64 * 1024
+#: Metadata record in which a file says that it ends early, and why (writer or recovery).
+TRUNCATION_METADATA = "arm2dof.truncation"
+
+
+def _pwrite(fd: int, data: memoryview, offset: int) -> int:
+    """The one call that puts bag bytes into a file (``os.pwrite``)."""
+    return os.pwrite(fd, data, offset)
+
+
+def _put(fd: int, data: bytes | bytearray, offset: int) -> int:
+    """Write all of ``data`` at ``offset`` (retrying short writes); the bytes written."""
+    view = memoryview(data)
+    done = 0
+    while done < len(view):
+        n = _pwrite(fd, view[done:], offset + done)
+        if n <= 0:
+            raise OSError(errno.EIO, os.strerror(errno.EIO))
+        done += n
+    return done
+
+
+class _Reserve:
+    """Disk space held back for a bag's tail: preallocated blocks of an unnamed file in the
+    bag's directory (same file system). Released when a write fails, so that the footer
+    and summary still fit on a full disk; a killed process frees it with its descriptors."""
+
+    def __init__(self, directory: Path) -> None:
+        self._file: BinaryIO | None = tempfile.TemporaryFile(  # noqa: SIM115 (see release)
+            dir=directory, prefix=".arm2dof-reserve-"
+        )
+        self.size = 0
+
+    def ensure(self, need: int) -> None:
+        """Hold at least ``need`` bytes (grows to twice that); OSError if the disk is full."""
+        if self._file is None or need <= self.size:
+            return
+        size = max(RESERVE_MIN, 2 * need)
+        fd = self._file.fileno()
+        try:
+            os.posix_fallocate(fd, 0, size)
+        except OSError as exc:
+            if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS):
+                raise
+            _put(fd, bytes(size - self.size), self.size)  # no fallocate here: real zeros
+        self.size = size
+
+    def release(self) -> None:
+        """Give the space back (idempotent)."""
+        if self._file is not None:
+            with contextlib.suppress(OSError):
+                self._file.close()
+            self._file = None
+            self.size = 0
+
+
 @dataclass
 class _Channel:
     id: int
@@ -200,7 +259,54 @@ class _Channel:
     type_name: str
     qos_yaml: str
     type_hash: str
-    count: int = 0
+    schema_id: int
+    record: bytes
+    offset: int  # of its record in the file
+
+
+@dataclass(frozen=True)
+class _Written:
+    """A chunk in the file: from ``offset`` to ``end`` (its message indexes included)."""
+
+    offset: int
+    end: int
+    start_ns: int
+    end_ns: int
+    counts: dict[int, int]  # channel id -> messages
+    index: bytes  # its Chunk Index record (summary)
+
+
+@dataclass(frozen=True)
+class Salvage:
+    """What a writer that hit a write error left in its file.
+
+    ``complete``: footer and summary were written, so every MCAP reader opens the file
+    (False: not even an empty bag's fitted, and the file was removed);
+    ``messages`` and ``chunks`` in it, ending at log time ``end_ns``; ``lost``: messages
+    that ``write`` accepted but the file does not hold (the open chunk, and any whole chunk
+    dropped to make room for the summary when the reserve was not enough).
+    """
+
+    path: Path
+    error: str
+    errno: int
+    complete: bool
+    messages: int
+    lost: int
+    chunks: int
+    end_ns: int
+
+
+class BagWriteError(BagError):
+    """Writing a bag failed (disk full, I/O error, file too large); the writer finalised
+    the file up to its last whole chunk that fits, as :attr:`salvage` says."""
+
+    def __init__(self, message: str, salvage: Salvage) -> None:
+        super().__init__(message)
+        self.salvage = salvage
+
+
+MetadataValues = Mapping[str, str] | Callable[[], Mapping[str, str]]
 
 
 class BagWriter:
@@ -210,6 +316,12 @@ class BagWriter:
     and ``chunk_duration_ns`` of log time bound each chunk; ``fsync`` also forces each
     closed chunk to disk (survives power loss, not only a process kill).
     Use as a context manager or call :meth:`close`; the file is finalised on exceptions too.
+
+    Write errors: a failure to create or start the file raises :class:`BagError` and
+    leaves no file. Any later one (ENOSPC, EIO, EFBIG, ...) raises :class:`BagWriteError`
+    once, after finalising the file: it is cut back to the end of its last whole chunk and
+    gets its metadata, a :data:`TRUNCATION_METADATA` record, summary and footer, written
+    into space the writer held in reserve (see :class:`Salvage`); the writer is closed.
     """
 
     def __init__(
@@ -234,34 +346,44 @@ class BagWriter:
         self.fsync = fsync
         self.ros_distro = ros_distro if ros_distro is not None else _default_distro()
         self.custom_data = dict(custom_data or {})
+        self.salvage: Salvage | None = None
         if self.path.exists() or self.path.is_symlink():
             raise BagError(f"refusing to overwrite existing bag {str(self.path)!r}")
+        flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0)
         try:
-            self._f: BinaryIO = open(self.path, "xb")  # noqa: SIM115 (closed in close())
+            self._fd = os.open(self.path, flags, 0o666)
         except FileExistsError:
             raise BagError(f"refusing to overwrite existing bag {str(self.path)!r}") from None
         except OSError as exc:
             raise BagError(f"cannot create bag {str(self.path)!r}: {exc.strerror}") from exc
-        self._pos = 0
+        self._pos = 0  # bytes in the file
+        self._good = 0  # end of the last complete record group (header, topic, chunk)
+        self._ends: list[int] = []  # end of every complete record group, in file order
         self._closed = False
         self._schemas: dict[str, int] = {}  # type name -> schema id
-        self._schema_records: list[bytes] = []
+        self._schema_records: list[tuple[int, bytes]] = []  # (offset, record)
         self._channels: dict[str, _Channel] = {}  # topic -> channel
-        self._channel_records: list[bytes] = []
-        self._chunk_indexes: list[bytes] = []
-        self._metadata_indexes: list[bytes] = []
+        self._by_id: list[_Channel] = []
+        self._chunks: list[_Written] = []
+        self._metadata: dict[str, MetadataValues] = {}
+        self._tail_need = 4096  # running estimate of the tail's size (reserve sizing)
         self.message_count = 0
         self.chunk_count = 0
-        self._start = _MAX_TIME
-        self._end = 0
-        self._by_id: list[_Channel] = []
         self._cbuf = bytearray()
         self._cindex: dict[int, list[tuple[int, int]]] = {}
         self._cmin: int = _MAX_TIME
         self._cmax: int = 0
-        self._emit(MAGIC + _record(OP_HEADER, _string(PROFILE) + _string(LIBRARY)))
-        self._write_metadata()
-        self._sync()
+        self._reserve: _Reserve | None = None
+        head = MAGIC + _record(OP_HEADER, _string(PROFILE) + _string(LIBRARY))
+        opening = _metadata_record("rosbag2", {"serialized_metadata": self._yaml([], 0, 0)})
+        self._open_meta = (len(head), len(opening))
+        try:
+            self._reserve = _Reserve(self.path.parent)
+            self._reserve.ensure(RESERVE_MIN)
+            self._unit(head + opening)
+        except OSError as exc:
+            self._abandon()
+            raise BagError(f"cannot write bag {str(self.path)!r}: {exc.strerror}") from None
 
     # -- topics
     def add_topic(
@@ -287,7 +409,9 @@ class BagWriter:
                 raise BagError(f"topic {topic} already has type {ch.type_name}, not {type_name}")
             return ch.id
         out = b""
-        if type_name not in self._schemas:
+        sid = self._schemas.get(type_name)
+        new_schema: tuple[int, bytes] | None = None
+        if sid is None:
             if definition is None:
                 try:
                     definition = msgdefs.full_text(type_name)
@@ -301,37 +425,42 @@ class BagWriter:
                 + _U32.pack(len(definition.encode("utf-8")))
                 + definition.encode("utf-8")
             )
-            rec = _record(OP_SCHEMA, body)
-            self._schemas[type_name] = sid
-            self._schema_records.append(rec)
-            out += rec
+            out = _record(OP_SCHEMA, body)
+            new_schema = (self._pos, out)
         if qos is None:
             qos = Qos()
         qos_yaml = qos if isinstance(qos, str) else qos_profiles_yaml(_as_list(qos))
         if type_hash is None:
             type_hash = msgdefs.type_hash(type_name)
         cid = len(self._channels) + 1
-        ch = _Channel(cid, topic, type_name, qos_yaml, type_hash)
         meta = {"offered_qos_profiles": qos_yaml, "topic_type_hash": type_hash}
-        body = (
-            _U16.pack(cid)
-            + _U16.pack(self._schemas[type_name])
-            + _string(topic)
-            + _string("cdr")
-            + _str_map(meta)
-        )
+        body = _U16.pack(cid) + _U16.pack(sid) + _string(topic) + _string("cdr") + _str_map(meta)
         rec = _record(OP_CHANNEL, body)
+        ch = _Channel(cid, topic, type_name, qos_yaml, type_hash, sid, rec, self._pos + len(out))
+        self._guarded(self._unit, out + rec)
+        if new_schema is not None:
+            self._schemas[type_name] = sid
+            self._schema_records.append(new_schema)
         self._channels[topic] = ch
         self._by_id.append(ch)
-        self._channel_records.append(rec)
-        self._emit(out + rec)
-        self._sync()
+        self._tail_need += 2 * len(out) + 2 * len(rec) + 1200
+        self._guarded(self._hold_reserve)
         return cid
 
     @property
     def topics(self) -> dict[str, str]:
         """Topic -> type name of every topic added."""
         return {t: c.type_name for t, c in self._channels.items()}
+
+    def set_metadata(self, name: str, values: MetadataValues) -> None:
+        """Write a Metadata record ``name`` when the file is finalised (by :meth:`close` or
+        after a write error); ``values`` may be a callable, called then."""
+        self._check_open()
+        if name == "rosbag2":
+            raise BagError("the rosbag2 metadata record is the writer's own")
+        self._metadata[name] = values
+        self._tail_need += 2048
+        self._guarded(self._hold_reserve)
 
     # -- messages
     def write(
@@ -367,7 +496,6 @@ class BagWriter:
             self._cindex[ch.id] = idx = []
         idx.append((log_time_ns, offset))
         self._cmin, self._cmax = lo, hi
-        ch.count += 1
         self.message_count += 1
         if len(buf) >= self.chunk_size:
             self._close_chunk()
@@ -401,25 +529,24 @@ class BagWriter:
         return True
 
     def close(self) -> None:
-        """Write the last chunk, the final ``rosbag2`` metadata, the summary and footer."""
+        """Write the last chunk, the metadata, the summary and the footer (idempotent).
+        Raises :class:`BagWriteError` if that fails (the file is then salvaged)."""
         if self._closed:
             return
+        if self._cbuf:
+            self._close_chunk()
         try:
-            if self._cbuf:
-                self._close_chunk()
-            self._write_metadata()
-            self._emit(_record(OP_DATA_END, _U32.pack(0)))
-            self._write_summary()
-            self._f.flush()
+            tail = self._tail(self._pos, self._chunks, None)
+            self._unit(tail)
             if self.fsync:
-                os.fsync(self._f.fileno())
-        finally:
-            self._closed = True
-            self._f.close()
+                os.fsync(self._fd)
+        except OSError as exc:
+            raise self._fail(exc) from None
+        self._finish()
 
     @property
     def closed(self) -> bool:
-        """True once :meth:`close` ran."""
+        """True once the file is finalised (:meth:`close`, or a write error)."""
         return self._closed
 
     @property
@@ -443,20 +570,27 @@ class BagWriter:
         if self._closed:
             raise BagError("bag is closed")
 
-    def _emit(self, data: bytes) -> None:
-        self._f.write(data)
-        self._pos += len(data)
+    def _unit(self, data: bytes | bytearray) -> None:
+        """Append one complete group of records; it becomes the new salvage point."""
+        try:
+            self._pos += _put(self._fd, data, self._pos)
+        except OSError:
+            # Short-written bytes may be in the file: find out how many, for the record.
+            with contextlib.suppress(OSError):
+                self._pos = os.fstat(self._fd).st_size
+            raise
+        self._good = self._pos
+        self._ends.append(self._pos)
 
-    def _sync(self) -> None:
-        self._f.flush()
-        if self.fsync:
-            os.fsync(self._f.fileno())
+    def _guarded(self, fn: Callable[..., None], *args: Any) -> None:
+        try:
+            fn(*args)
+        except OSError as exc:
+            raise self._fail(exc) from None
 
-    def _new_chunk(self) -> None:
-        self._cbuf = bytearray()
-        self._cindex = {}
-        self._cmin = _MAX_TIME
-        self._cmax = 0
+    def _hold_reserve(self) -> None:
+        if self._reserve is not None:
+            self._reserve.ensure(self._tail_need)
 
     def _close_chunk(self) -> None:
         records = bytes(self._cbuf)
@@ -468,9 +602,11 @@ class BagWriter:
         chunk_len = len(chunk) + len(compressed)
         index_offsets: dict[int, int] = {}
         indexes = []
+        counts: dict[int, int] = {}
         pos = chunk_start + chunk_len
         for cid in sorted(self._cindex):
             entries = sorted(self._cindex[cid])
+            counts[cid] = len(entries)
             flat = [v for e in entries for v in e]
             arr = struct.pack(f"<{len(flat)}Q", *flat)
             rec = _record(OP_MESSAGE_INDEX, _U16.pack(cid) + _U32.pack(len(arr)) + arr)
@@ -478,11 +614,6 @@ class BagWriter:
             pos += len(rec)
             indexes.append(rec)
         index_blob = b"".join(indexes)
-        self._f.write(chunk)
-        self._f.write(compressed)
-        self._f.write(index_blob)
-        self._pos = pos
-        self._sync()
         offs = b"".join(_U16.pack(k) + _U64.pack(v) for k, v in index_offsets.items())
         ci = (
             struct.pack("<QQQQ", self._cmin, self._cmax, chunk_start, chunk_len)
@@ -492,26 +623,160 @@ class BagWriter:
             + _string(self.compression)
             + struct.pack("<QQ", len(compressed), len(records))
         )
-        self._chunk_indexes.append(_record(OP_CHUNK_INDEX, ci))
-        self.chunk_count += 1
-        self._start = min(self._start, self._cmin)
-        self._end = max(self._end, self._cmax)
+        index = _record(OP_CHUNK_INDEX, ci)
+        try:
+            self._unit(b"".join((chunk, compressed, index_blob)))
+            if self.fsync:
+                os.fsync(self._fd)
+            self._chunks.append(_Written(chunk_start, pos, self._cmin, self._cmax, counts, index))
+            self.chunk_count += 1
+            self._tail_need += 2 * len(index)
+            self._hold_reserve()
+        except OSError as exc:
+            raise self._fail(exc) from None
         self._new_chunk()
 
-    def _write_metadata(self) -> None:
-        text = self._serialized_metadata()
-        body = _string("rosbag2") + _str_map({"serialized_metadata": text})
-        rec = _record(OP_METADATA, body)
-        offset = self._pos
-        self._emit(rec)
-        self._metadata_indexes.append(
-            _record(OP_METADATA_INDEX, struct.pack("<QQ", offset, len(rec)) + _string("rosbag2"))
+    def _new_chunk(self) -> None:
+        self._cbuf = bytearray()
+        self._cindex = {}
+        self._cmin = _MAX_TIME
+        self._cmax = 0
+
+    def _tail(
+        self, at: int, chunks: Sequence[_Written], truncation: Mapping[str, str] | None
+    ) -> bytes:
+        """Metadata records, Data End, summary and footer for a file whose data section
+        ends at ``at`` and holds ``chunks`` (and the topic records before ``at``)."""
+        channels = [c for c in self._by_id if c.offset < at]
+        schemas = [(o, r) for o, r in self._schema_records if o < at]
+        counts: dict[int, int] = {}
+        for c in chunks:
+            for cid, n in c.counts.items():
+                counts[cid] = counts.get(cid, 0) + n
+        total = sum(counts.values())
+        start = min((c.start_ns for c in chunks), default=0)
+        end = max((c.end_ns for c in chunks), default=0)
+        named: list[tuple[str, Mapping[str, str]]] = []
+        for name, values in self._metadata.items():
+            named.append((name, values() if callable(values) else values))
+        if truncation is not None:
+            named.append((TRUNCATION_METADATA, truncation))
+        yaml = self._yaml([(c, counts.get(c.id, 0)) for c in channels], start, end)
+        named.append(("rosbag2", {"serialized_metadata": yaml}))
+        out = bytearray()
+        meta_indexes = [_metadata_index(*self._open_meta, "rosbag2")]
+        for name, values in named:
+            rec = _metadata_record(name, values)
+            meta_indexes.append(_metadata_index(at + len(out), len(rec), name))
+            out += rec
+        out += _record(OP_DATA_END, _U32.pack(0))
+        summary_start = at + len(out)
+        cmap = b"".join(_U16.pack(k) + _U64.pack(v) for k, v in sorted(counts.items()) if v)
+        stats = struct.pack(
+            "<QHIIIIQQ",
+            total,
+            len(schemas),
+            len(channels),
+            0,
+            len(meta_indexes),
+            len(chunks),
+            start,
+            end,
+        ) + (_U32.pack(len(cmap)) + cmap)
+        groups: list[tuple[int, list[bytes]]] = [
+            (OP_SCHEMA, [r for _o, r in schemas]),
+            (OP_CHANNEL, [c.record for c in channels]),
+            (OP_STATISTICS, [_record(OP_STATISTICS, stats)]),
+            (OP_METADATA_INDEX, meta_indexes),
+            (OP_CHUNK_INDEX, [c.index for c in chunks]),
+        ]
+        summary = bytearray()
+        offsets = bytearray()
+        for op, recs in groups:
+            if not recs:
+                continue
+            group_start = summary_start + len(summary)
+            for r in recs:
+                summary += r
+            offsets += _record(
+                OP_SUMMARY_OFFSET,
+                struct.pack("<BQQ", op, group_start, summary_start + len(summary) - group_start),
+            )
+        summary_offset_start = summary_start + len(summary)
+        summary += offsets
+        footer_head = _REC.pack(OP_FOOTER, 20) + struct.pack(
+            "<QQ", summary_start, summary_offset_start
+        )
+        crc = zlib.crc32(bytes(summary) + footer_head)
+        return bytes(out + summary + footer_head + _U32.pack(crc) + MAGIC)
+
+    def _fail(self, exc: OSError) -> BagWriteError:
+        """Finalise the file after write error ``exc``: free the reserve, cut the file back
+        to the end of its last whole record group and write the tail there; while it does
+        not fit, cut back one more group (a chunk, or a topic's records). Close; return the
+        error to raise."""
+        if self._reserve is not None:
+            self._reserve.release()
+        cuts = list(self._ends)  # where the data section may end, last first when popped
+        complete = False
+        kept: list[_Written] = []
+        lost = 0
+        while cuts:
+            at = cuts.pop()
+            kept = [c for c in self._chunks if c.end <= at]
+            lost = self.message_count - sum(n for c in kept for n in c.counts.values())
+            note = {
+                "reason": f"write error: {exc.strerror or exc}",
+                "errno": str(exc.errno or 0),
+                "lost_messages": str(lost),
+            }
+            try:
+                os.ftruncate(self._fd, at)
+                _put(self._fd, self._tail(at, kept, note), at)
+                complete = True
+                break
+            except OSError:
+                continue  # cut back further: drop the last chunk or topic records
+        self.salvage = Salvage(
+            self.path,
+            exc.strerror or str(exc),
+            exc.errno or 0,
+            complete,
+            self.message_count - lost,
+            lost,
+            len(kept),
+            max((c.end_ns for c in kept), default=0),
+        )
+        self._finish()
+        how = "finalised"
+        if not complete:  # not even an empty bag fits: no file rather than a torn one
+            with contextlib.suppress(OSError):
+                os.unlink(self.path)
+            how = "removed (no room even for an empty bag)"
+        return BagWriteError(
+            f"cannot write bag {str(self.path)!r}: {exc.strerror or exc}; {how} with "
+            f"{self.salvage.messages} messages ({lost} lost)",
+            self.salvage,
         )
 
-    def _serialized_metadata(self) -> str:
+    def _finish(self) -> None:
+        self._closed = True
+        if self._reserve is not None:
+            self._reserve.release()
+        with contextlib.suppress(OSError):
+            os.close(self._fd)
+
+    def _abandon(self) -> None:
+        """The file could not even be started: close it and remove it."""
+        self._finish()
+        with contextlib.suppress(OSError):
+            os.unlink(self.path)
+
+    def _yaml(self, channels: Sequence[tuple[_Channel, int]], start: int, end: int) -> str:
         """rosbag2 BagMetadata (version 9) YAML, as rosbag2_storage_mcap stores it."""
-        start = self._start if self.message_count else _MAX_TIME
-        duration = self._end - self._start if self.message_count else 0
+        total = sum(n for _c, n in channels)
+        start_ns = start if total else _MAX_TIME
+        duration = end - start if total else 0
         name = _yaml_str(self.path.name)
         lines = [
             f"version: {METADATA_VERSION}",
@@ -519,13 +784,13 @@ class BagWriter:
             "duration:",
             f"  nanoseconds: {duration}",
             "starting_time:",
-            f"  nanoseconds_since_epoch: {start}",
-            f"message_count: {self.message_count}",
+            f"  nanoseconds_since_epoch: {start_ns}",
+            f"message_count: {total}",
             "topics_with_message_count:",
         ]
-        if not self._channels:
+        if not channels:
             lines.append("  []")
-        for ch in self._channels.values():
+        for ch, count in channels:
             lines += [
                 "  - topic_metadata:",
                 f"      name: {_yaml_str(ch.topic)}",
@@ -537,7 +802,7 @@ class BagWriter:
             lines += [("        " + q) for q in qos_lines] if qos_lines else ["        []"]
             lines += [
                 f"      type_description_hash: {_yaml_str(ch.type_hash)}",
-                f"    message_count: {ch.count}",
+                f"    message_count: {count}",
             ]
         lines += [
             'compression_format: ""',
@@ -547,10 +812,10 @@ class BagWriter:
             "files:",
             f"  - path: {name}",
             "    starting_time:",
-            f"      nanoseconds_since_epoch: {start}",
+            f"      nanoseconds_since_epoch: {start_ns}",
             "    duration:",
             f"      nanoseconds: {duration}",
-            f"    message_count: {self.message_count}",
+            f"    message_count: {total}",
         ]
         if self.custom_data:
             lines.append("custom_data:")
@@ -560,47 +825,13 @@ class BagWriter:
         lines.append(f"ros_distro: {_yaml_str(self.ros_distro)}")
         return "\n".join(lines)
 
-    def _write_summary(self) -> None:
-        summary_start = self._pos
-        groups: list[tuple[int, list[bytes]]] = []
-        counts = [(c.id, c.count) for c in self._channels.values() if c.count]
-        cmap = b"".join(_U16.pack(k) + _U64.pack(v) for k, v in counts)
-        stats = struct.pack(
-            "<QHIIIIQQ",
-            self.message_count,
-            len(self._schemas),
-            len(self._channels),
-            0,
-            len(self._metadata_indexes),
-            self.chunk_count,
-            self._start if self.message_count else 0,
-            self._end if self.message_count else 0,
-        ) + (_U32.pack(len(cmap)) + cmap)
-        groups = [
-            (OP_SCHEMA, self._schema_records),
-            (OP_CHANNEL, self._channel_records),
-            (OP_STATISTICS, [_record(OP_STATISTICS, stats)]),
-            (OP_METADATA_INDEX, self._metadata_indexes),
-            (OP_CHUNK_INDEX, self._chunk_indexes),
-        ]
-        out = bytearray()
-        offsets = bytearray()
-        for op, recs in groups:
-            if not recs:
-                continue
-            start = summary_start + len(out)
-            for r in recs:
-                out += r
-            offsets += _record(
-                OP_SUMMARY_OFFSET, struct.pack("<BQQ", op, start, summary_start + len(out) - start)
-            )
-        summary_offset_start = summary_start + len(out)
-        out += offsets
-        footer_head = _REC.pack(OP_FOOTER, 20) + struct.pack(
-            "<QQ", summary_start, summary_offset_start
-        )
-        crc = zlib.crc32(bytes(out) + footer_head)
-        self._emit(bytes(out) + footer_head + _U32.pack(crc) + MAGIC)
+
+def _metadata_record(name: str, values: Mapping[str, str]) -> bytes:
+    return _record(OP_METADATA, _string(name) + _str_map(dict(values)))
+
+
+def _metadata_index(offset: int, length: int, name: str) -> bytes:
+    return _record(OP_METADATA_INDEX, struct.pack("<QQ", offset, length) + _string(name))
 
 
 def _as_list(qos: Qos | Sequence[Qos]) -> list[Qos]:
@@ -681,6 +912,7 @@ class _File:
     chunks: list[_Chunk] = field(default_factory=list)
     loose: list[tuple[int, int]] = field(default_factory=list)  # (log time, offset)
     metadata_yaml: str = ""
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)  # name -> last record
     start: int = _MAX_TIME
     end: int = 0
     truncated: Truncation | None = None
@@ -747,7 +979,8 @@ class BagReader:
     Attributes: ``paths`` (the .mcap files), ``topics`` (name -> :class:`TopicInfo`),
     ``message_count``, ``start_ns``/``end_ns`` (log times of the first and last message),
     ``duration_ns``, ``truncated`` (a :class:`Truncation` or None), ``profile``, ``library``,
-    ``metadata_yaml`` (the last ``rosbag2`` serialized_metadata, "" if none).
+    ``metadata_yaml`` (the last ``rosbag2`` serialized_metadata, "" if none), ``metadata``
+    (name -> key/value map of the last Metadata record of each name, later files winning).
     Raises :class:`BagError` for a missing path, a file that is not an MCAP, and an empty
     bag (unless ``allow_empty``).
     """
@@ -804,6 +1037,9 @@ class BagReader:
         self.profile = self._files[0].profile if self._files else ""
         self.library = self._files[0].library if self._files else ""
         self.metadata_yaml = self._files[-1].metadata_yaml if self._files else ""
+        self.metadata: dict[str, dict[str, str]] = {}
+        for f in self._files:
+            self.metadata.update(f.metadata)
         cuts = [f.truncated for f in self._files if f.truncated is not None]
         self.truncated: Truncation | None = None
         if cuts:
@@ -1156,9 +1392,7 @@ def _read_summary(f: _File, start: int, footer: int, crc: int) -> bool:
             chunk_indexes.append(body)
         elif op == OP_METADATA_INDEX:
             offset, _len = struct.unpack_from("<QQ", buf, body)
-            name, _ = _read_string(buf, body + 16)
-            if name == "rosbag2":
-                meta_offsets.append(offset)
+            meta_offsets.append(offset)
     if stats is None:
         return False
     message_count, _sc, _cc, _ac, _mc, chunk_count, t0, t1 = stats
@@ -1189,8 +1423,9 @@ def _read_u16_u64_map(buf: Any, pos: int) -> tuple[dict[int, int], int]:
 
 def _read_metadata_record(f: _File, body: int) -> None:
     name, p = _read_string(f.buf, body)
+    meta, _ = _read_map(f.buf, p)
+    f.metadata[name] = meta
     if name == "rosbag2":
-        meta, _ = _read_map(f.buf, p)
         f.metadata_yaml = meta.get("serialized_metadata", f.metadata_yaml)
 
 
@@ -1260,3 +1495,186 @@ def _count_torn_chunk(buf: Any, body: int, end: int) -> int | None:
 
 def _torn(f: _File, intact: int, reason: str, torn: int | None = 0) -> None:
     f.truncated = Truncation(f.size, intact, f.size - intact, torn, reason)
+
+
+# ---------------------------------------------------------------------------- recovery
+@dataclass(frozen=True)
+class Recovery:
+    """What :func:`recover` did.
+
+    ``messages`` written to the output, ``from_torn_chunk`` of them out of the
+    decompressible prefix of the chunk a crash cut; ``bad_chunks`` skipped (CRC or
+    decompression failure), ``orphans`` (messages of an undeclared channel) skipped;
+    ``lost_bytes`` at the end of the input that held no complete record; ``was_complete``:
+    the input had its Data End record (nothing was torn; the output is a re-indexed copy).
+    """
+
+    messages: int
+    from_torn_chunk: int
+    bad_chunks: int
+    orphans: int
+    lost_bytes: int
+    was_complete: bool
+
+
+def recover(
+    src: str | os.PathLike[str], dst: str | os.PathLike[str], *, compression: str = "zstd"
+) -> Recovery:
+    """Rewrite the MCAP file ``src`` (torn by a crash, or whole) into a complete, indexed
+    bag ``dst`` (like ``mcap recover``): every schema, channel and message record that can
+    be read in file order, chunks re-made, then metadata, summary and footer. Metadata
+    records other than rosbag2's are copied; a torn input adds a :data:`TRUNCATION_METADATA`
+    record. Raises :class:`BagError` (and leaves no ``dst``) if ``src`` is not an MCAP file,
+    a channel is not ros2msg/cdr, or ``dst`` exists."""
+    src_path = Path(src)
+    if not src_path.is_file():
+        raise BagError(f"no such bag file: {str(src_path)!r}")
+    try:
+        with open(src_path, "rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
+            buf: Any = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) if size else b""
+    except OSError as exc:
+        raise BagError(f"cannot open bag {str(src_path)!r}: {exc.strerror}") from exc
+    f = _File(src_path, buf, size)
+    writer: BagWriter | None = None
+    try:
+        if size < 17 or buf[:8] != MAGIC or buf[8] != OP_HEADER:
+            raise BagError(f"{str(src_path)!r} is not an MCAP file")
+        (length,) = _U64.unpack_from(buf, 9)
+        data_start = min(17 + length, size)
+        yaml = ""
+        copied: dict[str, dict[str, str]] = {}
+        for rop, body, _rlen in _iter_records(buf, data_start, f.size):
+            if rop == OP_METADATA:
+                name, p = _read_string(buf, body)
+                values, _ = _read_map(buf, p)
+                if name == "rosbag2":
+                    yaml = values.get("serialized_metadata", yaml)
+                else:
+                    copied[name] = values
+            elif rop in (OP_DATA_END, OP_FOOTER):
+                break
+        distro = re.search(r"^ros_distro: *\"?([^\"\n]*)\"?$", yaml, re.MULTILINE)
+        writer = BagWriter(
+            dst, compression=compression, ros_distro=distro.group(1) if distro else None
+        )
+        state = _RecoverState(writer)
+        pos, complete = data_start, False
+        for rop, body, rlen in _iter_records(buf, data_start, f.size):
+            pos = body + rlen
+            if rop in (OP_DATA_END, OP_FOOTER):
+                complete = True
+                break
+            if rop == OP_CHUNK:
+                try:
+                    records = _chunk_records(f, _parse_chunk_header(buf, body, rlen))
+                except BagError:
+                    state.bad_chunks += 1
+                    continue
+                state.records(records, 0, len(records))
+            else:
+                state.record(buf, rop, body, rlen)
+        torn = 0
+        if not complete and pos + 9 <= f.size and buf[pos] == OP_CHUNK:
+            try:
+                comp, p = _read_string(buf, pos + 9 + 28)
+                partial = _decompress_partial(comp, buf[p + 8 : f.size])
+            except (struct.error, UnicodeDecodeError):
+                partial = None
+            if partial:
+                before = state.messages
+                state.records(partial, 0, len(partial))
+                torn = state.messages - before
+        result = Recovery(
+            state.messages,
+            torn,
+            state.bad_chunks,
+            state.orphans,
+            0 if complete else f.size - pos,
+            complete,
+        )
+        for name, values in copied.items():
+            writer.set_metadata(name, values)
+        if not complete:
+            writer.set_metadata(
+                TRUNCATION_METADATA,
+                {
+                    "reason": "recovered from a torn file (the writer did not finish it)",
+                    "lost_bytes": str(result.lost_bytes),
+                    "from_torn_chunk": str(torn),
+                    "bad_chunks": str(result.bad_chunks),
+                },
+            )
+        writer.close()
+        return result
+    except BaseException:
+        if writer is not None and not writer.closed:
+            writer._abandon()
+        raise
+    finally:
+        if isinstance(buf, mmap.mmap):
+            buf.close()
+
+
+class _RecoverState:
+    """:func:`recover`'s record sink: declares channels in ``writer`` as they are needed."""
+
+    def __init__(self, writer: BagWriter) -> None:
+        self.writer = writer
+        self.schemas: dict[int, tuple[str, str, str]] = {}
+        self.channels: dict[int, tuple[int, str, str, dict[str, str]]] = {}
+        self.ids: dict[int, int] = {}  # input channel id -> output channel id
+        self.messages = 0
+        self.orphans = 0
+        self.bad_chunks = 0
+
+    def records(self, data: Any, start: int, end: int) -> None:
+        """Every complete record of ``data[start:end]``."""
+        for op, body, length in _iter_records(data, start, end):
+            self.record(data, op, body, length)
+
+    def record(self, data: Any, op: int, body: int, length: int) -> None:
+        """One record (schemas, channels and messages matter; the rest is rebuilt)."""
+        if op == OP_SCHEMA:
+            (sid,) = _U16.unpack_from(data, body)
+            name, p = _read_string(data, body + 2)
+            enc, p = _read_string(data, p)
+            (n,) = _U32.unpack_from(data, p)
+            text = bytes(data[p + 4 : p + 4 + n]).decode("utf-8", "replace")
+            self.schemas[sid] = (name, enc, text)
+        elif op == OP_CHANNEL:
+            cid, sid = struct.unpack_from("<HH", data, body)
+            topic, p = _read_string(data, body + 4)
+            enc, p = _read_string(data, p)
+            meta, _ = _read_map(data, p)
+            self.channels[cid] = (sid, topic, enc, meta)
+        elif op == OP_MESSAGE:
+            cid, seq, log, pub = struct.unpack_from("<HIQQ", data, body)
+            out = self.ids.get(cid)
+            if out is None:
+                out = self._declare(cid)
+                if out is None:
+                    self.orphans += 1
+                    return
+            self.writer.write(out, bytes(data[body + 22 : body + length]), log, pub, seq)
+            self.messages += 1
+
+    def _declare(self, cid: int) -> int | None:
+        if cid not in self.channels:
+            return None
+        sid, topic, enc, meta = self.channels[cid]
+        name, senc, text = self.schemas.get(sid, ("", "", ""))
+        if enc != "cdr" or senc != "ros2msg" or not name:
+            raise BagError(
+                f"cannot recover {topic}: channel encoding {enc!r}, schema {name!r} "
+                f"({senc!r}); only ros2msg/cdr channels are supported"
+            )
+        out = self.writer.add_topic(
+            topic,
+            name,
+            meta.get("offered_qos_profiles", "[]"),
+            definition=text,
+            type_hash=meta.get("topic_type_hash", ""),
+        )
+        self.ids[cid] = out
+        return out

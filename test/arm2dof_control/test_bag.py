@@ -811,3 +811,305 @@ def test_overlapping_chunks_merge_in_log_time_then_file_order(tmp_path: Path) ->
             (m.topic, m.log_time_ns, m.message.clock.to_ns() - m.log_time_ns) for m in r.messages()
         ]
     assert got == expected
+
+
+# -- write errors (disk full, file too large) and recovery
+
+
+def _readers_agree(path: Path) -> list[tuple[str, int, int]]:
+    """(topic, log, publish) of every message, read by ours, rosbags and mcap (which must
+    all open the file through its summary and agree); ours must see no truncation."""
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+
+    with bag.read_bag(path, allow_empty=True) as r:
+        assert r.truncated is None
+        ours = sorted((m.topic, m.log_time_ns, m.publish_time_ns) for m in r.messages(raw=True))
+    with path.open("rb") as fh:
+        reader = make_reader(fh)
+        assert reader.get_summary() is not None
+        mc = sorted((c.topic, m.log_time, m.publish_time) for _s, c, m in reader.iter_messages())
+    with AnyReader([path]) as ar:
+        rb = sorted((c.topic, t) for c, t, _raw in ar.messages())
+    assert mc == ours
+    assert rb == [(t, log) for t, log, _p in ours]
+    return ours
+
+
+def _size_limited(monkeypatch: pytest.MonkeyPatch, limit: int, err: int) -> None:
+    """Make bag files unable to grow past ``limit`` bytes (short write, then ``err``), as
+    RLIMIT_FSIZE does (EFBIG): releasing the writer's reserve gives no room."""
+    real = bag._pwrite
+
+    def pwrite(fd: int, data: memoryview, offset: int) -> int:
+        room = limit - offset
+        if room <= 0:
+            raise OSError(err, os.strerror(err))
+        return real(fd, data[:room], offset)
+
+    monkeypatch.setattr(bag, "_pwrite", pwrite)
+
+
+@pytest.mark.parametrize("limit", [700, 3_000, 9_000, 20_000, 47_000, 80_000, 150_000])
+def test_write_error_leaves_a_complete_bag_up_to_a_whole_chunk(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, limit: int
+) -> None:
+    import errno
+
+    stream = _sample_stream(1500)
+    path = tmp_path / "limited.mcap"
+    _size_limited(monkeypatch, limit, errno.EFBIG)
+    w = bag.BagWriter(path, chunk_size=4 * 1024)
+    accepted = 0
+    with pytest.raises(bag.BagWriteError, match="File too large") as info:
+        for topic, msg, log, pub in stream:
+            w.write_message(topic, msg, log, pub)
+            accepted += 1
+        w.close()
+    assert w.closed
+    with pytest.raises(bag.BagError, match="closed"):
+        w.write_message(*stream[0][:2], 0)
+    s = info.value.salvage
+    assert s.errno == errno.EFBIG and s.path == path
+    if not s.complete:  # not even an empty bag's summary fits in the limit
+        assert limit < 1_500 and s.messages == 0 and not path.exists()
+        assert "removed" in str(info.value)
+        return
+    assert path.stat().st_size <= limit
+    got = _readers_agree(path)
+    # Chunks hold consecutive writes: the file keeps exactly the first s.messages ones.
+    assert len(got) == s.messages
+    assert got == sorted((t, log, pub) for t, _m, log, pub in stream[: s.messages])
+    assert s.messages + s.lost in (accepted, accepted + 1)  # (+ the write that failed)
+    with bag.read_bag(path, allow_empty=True) as r:
+        note = r.metadata[bag.TRUNCATION_METADATA]
+        assert note["reason"] == "write error: File too large"
+        assert int(note["lost_messages"]) == s.lost
+        assert f"message_count: {s.messages}" in r.metadata_yaml
+
+
+def test_disk_full_keeps_every_whole_chunk(tmp_path: Path, small_disk: Any) -> None:
+    import errno
+
+    disk = small_disk("1m")
+    path = disk / "full.mcap"
+    stream = _sample_stream(20_000)
+    w = bag.BagWriter(path, chunk_size=16 * 1024, compression="")
+    chunks = 0
+    with pytest.raises(bag.BagWriteError, match="No space left on device") as info:
+        for topic, msg, log, pub in stream:
+            w.write_message(topic, msg, log, pub)
+            chunks = w.chunk_count
+    s = info.value.salvage
+    # The reserve held room for the tail: no whole chunk had to be dropped.
+    assert s.complete and s.errno == errno.ENOSPC and s.chunks == chunks > 10
+    got = _readers_agree(path)
+    assert got == sorted((t, log, pub) for t, _m, log, pub in stream[: s.messages])
+    assert 0 < s.lost <= 16 * 1024 // 40  # the open chunk only
+    assert [p.name for p in disk.iterdir()] == ["full.mcap"]  # the reserve is gone
+
+
+def test_disk_full_at_open_is_one_error_and_no_file(
+    tmp_path: Path, small_disk: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import errno
+
+    disk = small_disk("256k")
+    with (disk / "filler").open("wb") as fh, contextlib_suppress_enospc():
+        fh.write(bytes(1 << 20))
+    with pytest.raises(bag.BagError, match=r"cannot write bag .*No space left on device"):
+        bag.BagWriter(disk / "x.mcap")
+    assert not (disk / "x.mcap").exists()
+    # The same without a reserve's help: the header itself does not fit.
+    _size_limited(monkeypatch, 100, errno.ENOSPC)
+    with pytest.raises(bag.BagError, match="cannot write bag") as info:
+        bag.BagWriter(tmp_path / "y.mcap")
+    assert not isinstance(info.value, bag.BagWriteError)
+    assert not (tmp_path / "y.mcap").exists()
+
+
+class contextlib_suppress_enospc:  # noqa: N801 (used like contextlib.suppress)
+    """Suppress the OSError that ends filling a disk."""
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> bool:
+        return exc_type is not None and issubclass(exc_type, OSError)
+
+
+def test_write_error_while_closing_salvages(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import errno
+
+    stream = _sample_stream(400)
+    path = tmp_path / "c.mcap"
+    w = bag.BagWriter(path, chunk_size=8 * 1024)
+    for topic, msg, log, pub in stream:
+        w.write_message(topic, msg, log, pub)
+    _size_limited(monkeypatch, w.bytes_written + 10, errno.EIO)  # the last chunk cannot go
+    with pytest.raises(bag.BagWriteError, match="Input/output error") as info:
+        w.close()
+    s = info.value.salvage
+    assert s.complete and s.lost > 0 and s.messages + s.lost == len(stream)
+    assert len(_readers_agree(path)) == s.messages
+
+
+_FSIZE_CHILD = """
+import resource, signal, sys, time
+from arm2dof_control import bag, cdr
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+resource.setrlimit(resource.RLIMIT_FSIZE, (int(sys.argv[2]), int(sys.argv[2])))
+w = bag.BagWriter(sys.argv[1], chunk_size=8192, compression="")
+k = 0
+try:
+    while True:
+        w.write_message("/joint_states", cdr.JointState(cdr.Header(cdr.Time.from_ns(k)), ("a",),
+                        (float(k),), (), ()), 1_000_000 * k)
+        k += 1
+except bag.BagWriteError as exc:
+    print(k, exc.salvage.messages, exc.salvage.lost, exc)
+"""
+
+
+def test_kernel_write_error_in_a_process(tmp_path: Path) -> None:
+    # RLIMIT_FSIZE: the kernel itself refuses to grow the file (EFBIG), no root needed.
+    path = tmp_path / "rlimit.mcap"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    res = subprocess.run(
+        [sys.executable, "-c", _FSIZE_CHILD, str(path), str(200_000)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+        check=True,
+    )
+    k, kept, lost, text = res.stdout.split(" ", 3)
+    assert "File too large" in text and res.stderr == ""
+    assert int(kept) + int(lost) == int(k) + 1 and path.stat().st_size <= 200_000
+    with bag.read_bag(path) as r:
+        got = [int(m.message.position[0]) for m in r.messages()]
+    assert got == list(range(int(kept)))
+    assert len(_readers_agree(path)) == int(kept)
+
+
+def test_metadata_records_are_written_at_close_and_read_back(tmp_path: Path) -> None:
+    path = tmp_path / "m.mcap"
+    calls = []
+    with bag.BagWriter(path) as w:
+        w.set_metadata("fixed", {"a": "1", "b": "two"})
+        w.set_metadata("late", lambda: calls.append(1) or {"n": str(w.message_count)})
+        w.write_message("/clock", cdr.Clock(cdr.Time(1, 2)), 3)
+        with pytest.raises(bag.BagError, match="writer's own"):
+            w.set_metadata("rosbag2", {})
+    assert calls == [1]
+    with bag.read_bag(path) as r:
+        assert r.metadata["fixed"] == {"a": "1", "b": "two"}
+        assert r.metadata["late"] == {"n": "1"}
+        assert "serialized_metadata" in r.metadata["rosbag2"]
+    torn = tmp_path / "t.mcap"
+    torn.write_bytes(path.read_bytes()[:-30])  # footer gone: the scan finds them too
+    with bag.read_bag(torn) as r:
+        assert r.truncated is not None and r.metadata["late"] == {"n": "1"}
+    from mcap.reader import make_reader
+
+    with path.open("rb") as fh:
+        meta = {m.name: m.metadata for m in make_reader(fh).iter_metadata()}
+    assert meta["fixed"] == {"a": "1", "b": "two"}
+
+
+def _raw_records(path: Path) -> list[tuple[str, int, int, int, bytes]]:
+    """(topic, sequence, log, publish, data) of every message, via mcap's reader."""
+    from mcap.reader import make_reader
+
+    with path.open("rb") as fh:
+        return sorted(
+            (c.topic, m.sequence, m.log_time, m.publish_time, m.data)
+            for _s, c, m in make_reader(fh).iter_messages()
+        )
+
+
+def test_recover_makes_a_torn_file_complete(tmp_path: Path) -> None:
+    from mcap.reader import make_reader
+
+    full = tmp_path / "full.mcap"
+    stream = _sample_stream(2500)
+    with bag.BagWriter(full, chunk_size=8 * 1024) as w:
+        w.set_metadata("arm2dof.sequence", {"/clock": "{}"})
+        for k, (topic, msg, log, pub) in enumerate(stream):
+            w.write_message(topic, msg, log, pub, sequence=k + 1)
+    data = full.read_bytes()
+    everything = _raw_records(full)
+    with full.open("rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None
+    ends = sorted(c.chunk_start_offset + c.chunk_length for c in summary.chunk_indexes)
+    for cut in (ends[0] - 5, ends[2], ends[3] + 200, ends[-1] + 3, len(data) - 20):
+        torn = tmp_path / f"torn{cut}.mcap"
+        torn.write_bytes(data[:cut])
+        with bag.read_bag(torn, allow_empty=True) as r:
+            intact = sorted((m.topic, m.log_time_ns) for m in r.messages(raw=True))
+            assert r.truncated is not None
+        out = tmp_path / f"rec{cut}.mcap"
+        res = bag.recover(torn, out)
+        got = _readers_agree(out)
+        records = _raw_records(out)
+        assert set(records) <= set(everything)  # bytes, sequence and times as written
+        # Every message of a whole chunk, plus what the torn chunk's prefix still held.
+        assert len(got) == len(intact) + res.from_torn_chunk == res.messages
+        assert set(intact) <= {(t, log) for t, log, _p in got}
+        with bag.read_bag(out, allow_empty=True) as r:
+            assert set(r.topics) <= {t for t, *_ in stream}
+            if cut == len(data) - 20:  # only the summary was cut: the data is all there
+                assert res.was_complete and records == everything
+                assert r.metadata["arm2dof.sequence"] == {"/clock": "{}"}
+                assert bag.TRUNCATION_METADATA not in r.metadata
+                continue
+            assert not res.was_complete and 0 <= res.lost_bytes < cut
+            note = r.metadata[bag.TRUNCATION_METADATA]
+            assert note["lost_bytes"] == str(res.lost_bytes)
+    # The torn chunk's prefix is recovered: cut far into an uncompressed chunk.
+    plain = tmp_path / "plain.mcap"
+    _write(plain, stream, chunk_size=64 * 1024, compression="")
+    pdata = plain.read_bytes()
+    with plain.open("rb") as fh:
+        psummary = make_reader(fh).get_summary()
+    assert psummary is not None
+    second = sorted(psummary.chunk_indexes, key=lambda c: c.chunk_start_offset)[1]
+    torn = tmp_path / "plain_torn.mcap"
+    torn.write_bytes(pdata[: second.chunk_start_offset + second.chunk_length // 2])
+    res = bag.recover(torn, tmp_path / "plain_rec.mcap")
+    with bag.read_bag(torn) as r:
+        assert r.truncated is not None and r.truncated.torn_chunk_messages == res.from_torn_chunk
+    assert res.from_torn_chunk > 100
+    assert len(_readers_agree(tmp_path / "plain_rec.mcap")) == res.messages
+
+
+def test_recover_of_a_complete_file_is_a_lossless_copy(tmp_path: Path) -> None:
+    src = tmp_path / "src.mcap"
+    stream = _sample_stream(800)
+    with bag.BagWriter(src, chunk_size=8 * 1024, ros_distro="rolling") as w:
+        for k, (topic, msg, log, pub) in enumerate(stream):
+            w.write_message(topic, msg, log, pub, sequence=7 * k)
+    res = bag.recover(src, tmp_path / "copy.mcap", compression="lz4")
+    assert res == bag.Recovery(len(stream), 0, 0, 0, 0, True)
+    assert _raw_records(tmp_path / "copy.mcap") == _raw_records(src)
+    with bag.read_bag(src) as a, bag.read_bag(tmp_path / "copy.mcap") as b:
+        assert a.topics == b.topics
+        assert bag.TRUNCATION_METADATA not in b.metadata
+        assert "ros_distro: rolling" in b.metadata_yaml
+
+
+def test_recover_errors(tmp_path: Path) -> None:
+    with pytest.raises(bag.BagError, match="no such bag"):
+        bag.recover(tmp_path / "missing.mcap", tmp_path / "out.mcap")
+    (tmp_path / "text.mcap").write_text("not a bag at all, just text\n")
+    with pytest.raises(bag.BagError, match="not an MCAP"):
+        bag.recover(tmp_path / "text.mcap", tmp_path / "out.mcap")
+    _write(tmp_path / "a.mcap", _sample_stream(10))
+    (tmp_path / "exists.mcap").write_bytes(b"keep")
+    with pytest.raises(bag.BagError, match="refusing to overwrite"):
+        bag.recover(tmp_path / "a.mcap", tmp_path / "exists.mcap")
+    assert (tmp_path / "exists.mcap").read_bytes() == b"keep"
+    assert not (tmp_path / "out.mcap").exists()
