@@ -1,4 +1,4 @@
-"""``arm2dof``: the user-facing command (demo, analyze, record, simulate, presets).
+"""``arm2dof``: the user-facing command (demo, analyze, record, simulate, param, bag, presets).
 
 Each subcommand lives in its own module and is imported only when used, so ``arm2dof
 analyze`` works without ROS and ``arm2dof --help`` is instant.
@@ -36,6 +36,11 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "arm2dof_control.param_cli",
         "param_main",
         "list/get/set/load a running node's parameters (no ros2cli needed)",
+    ),
+    "bag": (
+        "arm2dof_control.bag_cli",
+        "bag_main",
+        "inspect a bag (info) or make a torn one complete again (recover)",
     ),
     "presets": ("arm2dof_control.cli", "presets_main", "list the installed parameter files"),
 }

@@ -61,6 +61,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_control.cdr",
         "arm2dof_control.msgdefs",
         "arm2dof_control.bag",
+        "arm2dof_control.sequence",
         "arm2dof_control.record_config",
         "arm2dof_control.analysis.extract",
         "arm2dof_sim.recording",
@@ -68,7 +69,11 @@ LAYERS: dict[str, tuple[str, ...]] = {
     # Figures and the report (matplotlib).
     "report": ("arm2dof_control.analysis.plots", "arm2dof_control.analysis.report"),
     # Thin rclpy shells: the shared node plumbing and the nodes.
-    "ros": ("arm2dof_control.rosnode", "arm2dof_control.*_node", "arm2dof_sim.*_node"),
+    "ros": (
+        "arm2dof_control.rosnode",
+        "arm2dof_control.*_node",
+        "arm2dof_sim.*_node",
+    ),
     # Applications: command lines, the demo, process management.
     "app": (
         "arm2dof_control.cli",
@@ -77,6 +82,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_control.processes",
         "arm2dof_control.paramfiles",
         "arm2dof_control.analysis.cli",
+        "arm2dof_control.bag_cli",
     ),
 }
 ORDER = list(LAYERS)

@@ -1,13 +1,19 @@
 """``arm2dof analyze BAG [BAG ...] --out DIR``: bags -> metrics, the paper's figures, a report.
 
 Also runs as ``python -m arm2dof_control.analysis.cli``. Exit codes: 0 done, 1 analysis
-error (one line on stderr, nothing written), 2 bad command line.
+error (one line on stderr, nothing written), 2 bad command line (including an output
+folder that cannot be created or written). What a bag says is missing from it (a crash
+truncation, a write error, messages missing against the publishers' sequence numbers) is
+one ``warning:`` line per item on stderr.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import sys
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -87,9 +93,43 @@ def summary(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def warnings(report: dict[str, Any]) -> list[str]:
+    """One line per thing a run's bag says is missing (``<run>: <what>``)."""
+    return [f"{r['name']}: {w}" for r in report["runs"] for w in r.get("warnings", [])]
+
+
+def prepare_out(out: str) -> list[Path]:
+    """Create the output folder ``out`` (and missing parents) and check that a file can be
+    written in it; return the folders created (to remove again if the analysis fails).
+    Raises ValueError with the reason."""
+    if not out.strip():
+        raise ValueError("--out: empty path")
+    path = Path(out)
+    missing = [p for p in (path, *path.parents) if not p.exists()]
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as exc:
+        _remove(missing)
+        raise ValueError(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
+    return missing
+
+
+def _remove(created: list[Path]) -> None:
+    for p in created:  # deepest first
+        with contextlib.suppress(OSError):
+            os.rmdir(p)
+
+
 def analyze_main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``arm2dof analyze``; returns the exit code."""
     args = build_parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    try:
+        created = prepare_out(args.out)
+    except ValueError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
     try:
         report = analyze(
             args.bags,
@@ -99,9 +139,13 @@ def analyze_main(argv: Sequence[str] | None = None) -> int:
             cutoff_hz=args.cutoff,
             torque_limit=args.torque_limit,
         )
-    except (ExtractError, AnalysisError, MetricError) as exc:
-        print(f"{PROG}: error: {' '.join(str(exc).split())}", file=sys.stderr)
+    except (ExtractError, AnalysisError, MetricError, OSError) as exc:
+        _remove(created)
+        text = f"{exc.filename}: {exc.strerror}" if isinstance(exc, OSError) else str(exc)
+        print(f"{PROG}: error: {' '.join(text.split())}", file=sys.stderr)
         return 1
+    for line in warnings(report):
+        print(f"{PROG}: warning: {line}", file=sys.stderr)
     print(summary(report))
     print(f"report: {Path(args.out) / 'index.html'}")
     return 0

@@ -138,6 +138,8 @@ class Run:
     counts: dict[str, int]
     lost: str | None = None
     notes: list[str] = field(default_factory=list)
+    #: What the bag itself says is missing: truncation, write errors, sequence gaps.
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def laws(self) -> list[str]:
@@ -956,9 +958,32 @@ def load_run(path: str | Path, label: str | None = None, joints: tuple[str, str]
         if reader.truncated is not None:
             run.lost = _lost_text(reader.truncated)
             run.notes.append(f"truncated bag: {run.lost}")
+            run.warnings.append(
+                f"truncated bag (read up to its last whole chunk): {run.lost}; "
+                "`arm2dof bag recover` makes a complete copy"
+            )
+        run.warnings += bag_warnings(reader.metadata)
+        run.notes += [w for w in run.warnings if not w.startswith("truncated bag")]
     finally:
         reader.close()
     return run
+
+
+def bag_warnings(metadata: dict[str, dict[str, str]]) -> list[str]:
+    """What a bag's own metadata records say is missing from it: an early end (write error,
+    recovery) and, per topic, messages missing against the publisher's sequence."""
+    from arm2dof_control import bag, sequence
+
+    out = []
+    cut = metadata.get(bag.TRUNCATION_METADATA)
+    if cut is not None:
+        lost = cut.get("lost_messages")
+        extra = f", {lost} messages lost" if lost not in (None, "0") else ""
+        out.append(f"the bag ends early ({cut.get('reason', 'no reason given')}{extra})")
+    counts = sequence.decode(metadata.get(sequence.METADATA, {}))
+    for topic, c in sorted(sequence.incomplete(counts).items()):
+        out.append(f"{topic}: messages missing: {c.describe()}")
+    return out
 
 
 def load_runs(

@@ -9,7 +9,7 @@ metrics.json (``schema`` = :data:`SCHEMA`)::
     {"schema", "transient_s", "hf_cutoff_hz", "joints", "units",
      "runs": [{"name", "path", "law", "laws", "law_source", "duration_s", "t0_ns",
                "n_samples", "tau_source", "topics": {topic: {"type", "count"}},
-               "lost", "notes", "timing": {...} | null,
+               "lost", "notes", "warnings", "timing": {...} | null,
                "segments": [{"index", "law", "switch_count", "t_start", "t_end",
                              "t_from", "t_to", "n_samples", "n_commands",
                              "joints": {joint: {<METRIC_NAMES>: float | null,
@@ -159,6 +159,7 @@ def run_entry(
         "topics": {k: {"type": v, "count": run.counts.get(k, 0)} for k, v in run.topics.items()},
         "lost": run.lost,
         "notes": list(run.notes),
+        "warnings": list(run.warnings),
         "timing": run.timing.as_dict() if run.timing is not None else None,
         "segments": [
             segment_metrics(run, s, transient, cutoff_hz, torque_limit) for s in run.segments

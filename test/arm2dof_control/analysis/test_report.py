@@ -234,3 +234,85 @@ def test_top_level_cli_dispatches_analyze(three_bags: list[Path], tmp_path: Path
     doc = json.loads((out / "metrics.json").read_text())
     assert [r["law"] for r in doc["runs"]] == ["nismc"]
     assert doc["ordering"]["holds"] is None  # one law cannot show an ordering
+
+
+@pytest.mark.parametrize(
+    ("out", "why"),
+    [("", "--out: empty path"), ("/proc/x", "--out /proc/x: cannot write there")],
+)
+def test_unusable_out_is_one_line_exit_2(
+    three_bags: list[Path], out: str, why: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert cli.analyze_main([str(three_bags[0]), "--out", out]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"arm2dof analyze: error: {why}"), err
+
+
+def test_out_that_is_a_file_is_exit_2_and_untouched(
+    three_bags: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    f = tmp_path / "file"
+    f.write_text("keep")
+    assert cli.analyze_main([str(three_bags[0]), "--out", str(f / "sub")]) == 2
+    assert cli.analyze_main([str(three_bags[0]), "--out", str(f)]) == 2
+    assert capsys.readouterr().err.count("\n") == 2 and f.read_text() == "keep"
+
+
+def _with_metadata(src: Path, dst: Path, metadata: dict[str, dict[str, str]]) -> Path:
+    """A copy of bag ``src`` with extra Metadata records (as the recorder writes them)."""
+    from arm2dof_control import bag
+
+    with bag.read_bag(src) as r, bag.BagWriter(dst) as w:
+        for name, info in r.topics.items():
+            w.add_topic(name, info.type_name, info.offered_qos_profiles)
+        for m in r.messages(raw=True):
+            w.write(m.topic, m.message, m.log_time_ns, m.publish_time_ns)
+        for name, values in metadata.items():
+            w.set_metadata(name, values)
+    return dst
+
+
+def test_what_a_bag_says_is_missing_is_warned_on_stderr(
+    synth, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from arm2dof_control import bag, sequence
+
+    full = synth.write_run(tmp_path / "full.mcap", synth.Spec(duration=4.0))
+    data = full.read_bytes()
+    torn = tmp_path / "torn.mcap"
+    torn.write_bytes(data[: int(len(data) * 0.6)])
+    counts = {
+        ifc.JOINT_STATES.path: sequence.TopicCount(4001, 1, True, first=1),
+        ifc.TRUE_JOINT_STATES.path: sequence.TopicCount(3982, 1, True, first=20, missed_start=19),
+        ifc.COMMAND.path: sequence.TopicCount(3200, 1, True, first=1, lost=3, gaps=((7, 9),)),
+        ifc.DIAGNOSTICS.path: sequence.TopicCount(12, 3, False),
+    }
+    gapped = _with_metadata(
+        full,
+        tmp_path / "gapped.mcap",
+        {
+            sequence.METADATA: sequence.encode(counts),
+            bag.TRUNCATION_METADATA: {"reason": "write error: No space left on device",
+                                      "lost_messages": "42"},
+        },
+    )  # fmt: skip
+    out = tmp_path / "out"
+    assert cli.analyze_main([str(full), str(torn), str(gapped), "--out", str(out)]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert all(line.startswith("arm2dof analyze: warning: ") for line in err), err
+    text = "\n".join(err)
+    assert "torn: truncated bag (read up to its last whole chunk)" in text
+    assert "arm2dof bag recover" in text
+    assert (
+        "gapped: the bag ends early (write error: No space left on device, 42 messages lost)"
+        in text
+    )
+    assert (
+        f"gapped: {ifc.TRUE_JOINT_STATES.path}: messages missing: 3982 received, "
+        "19 published before the first received" in text
+    )
+    assert f"gapped: {ifc.COMMAND.path}: messages missing: 3200 received, 3 lost" in text
+    assert len(err) == 4  # nothing about full, /joint_states or the unchecked /diagnostics
+    runs = {r["name"]: r for r in json.loads((out / "metrics.json").read_text())["runs"]}
+    assert runs["full"]["warnings"] == [] and len(runs["gapped"]["warnings"]) == 3
+    assert "19 published before the first received" in (out / "index.html").read_text()

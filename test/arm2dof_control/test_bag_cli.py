@@ -1,0 +1,66 @@
+"""``arm2dof bag info|recover``: a torn bag becomes one that rosbags and mcap read."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from arm2dof_control import bag, cdr
+from arm2dof_control.cli import main
+
+T0 = 1_734_000_000_000_000_000
+
+
+def _torn_bag(tmp_path: Path) -> tuple[Path, int]:
+    """A bag cut in its last chunk, as a SIGKILL leaves it; and how many it held."""
+    full = tmp_path / "full.mcap"
+    n = 3000
+    with bag.BagWriter(full, chunk_size=8 * 1024) as w:
+        for k in range(n):
+            t = T0 + k * 1_000_000
+            msg = cdr.JointState(
+                cdr.Header(cdr.Time.from_ns(t)), ("a", "b"), (math.sin(k), 0.0), (), ()
+            )
+            w.write_message("/joint_states", msg, t, t, sequence=k + 1)
+    data = full.read_bytes()
+    torn = tmp_path / "torn.mcap"
+    torn.write_bytes(data[: len(data) * 3 // 4])
+    return torn, n
+
+
+def test_recover_then_rosbags_reads_it(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from rosbags.highlevel import AnyReader, AnyReaderError
+
+    torn, n = _torn_bag(tmp_path)
+    with pytest.raises(AnyReaderError, match="File end magic is invalid"), AnyReader([torn]):
+        pass  # rosbags cannot open what a crash leaves ...
+    out = tmp_path / "fixed.mcap"
+    assert main(["bag", "recover", str(torn), str(out)]) == 0
+    line = capsys.readouterr().out
+    assert line.count("\n") == 1 and line.startswith("recovered ") and str(out) in line
+    with AnyReader([out]) as ar:  # ... and opens the recovered one
+        stamps = [t for _c, t, _raw in ar.messages()]
+    assert 0 < len(stamps) < n and stamps == [T0 + k * 1_000_000 for k in range(len(stamps))]
+    assert main(["bag", "info", str(out)]) == 0
+    info = capsys.readouterr().out
+    assert f"Messages:          {len(stamps)}" in info
+    assert "Warning:           the bag ends early (recovered from a torn file" in info
+    assert main(["bag", "info", str(torn)]) == 0
+    assert "Truncated:" in capsys.readouterr().out
+
+
+def test_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    torn, _n = _torn_bag(tmp_path)
+    assert main(["bag", "recover", str(tmp_path / "none.mcap"), str(tmp_path / "o.mcap")]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no such bag" in err
+    assert main(["bag", "recover", str(torn), str(torn)]) == 1
+    assert "refusing to overwrite" in capsys.readouterr().err
+    assert main(["bag", "recover", str(torn), ""]) == 2
+    assert capsys.readouterr().err == "arm2dof bag recover: error: OUT: empty path\n"
+    assert main(["bag", "info", str(tmp_path / "none.mcap")]) == 1
+    with pytest.raises(SystemExit) as exc:
+        main(["bag", "fix", str(torn)])
+    assert exc.value.code == 2
