@@ -197,7 +197,9 @@ def _ros_run(
             "-p",
             f"duration:={args.duration}",
             "-p",
-            "start_subscribers:=2",
+            "start_subscribers:=2",  # the controller and the recorder
+            "-p",
+            "start_recorder:=true",  # the start barrier: every recorded topic matched
         ),
     )
     t0 = time.monotonic()
@@ -218,10 +220,18 @@ def _ros_run(
         if sim.poll() != 0:
             raise DemoError(f"{law}: sim_node exited with code {sim.poll()} (see {sim.log_path})")
     finally:
-        rc_ctrl = ctrl.stop(timeout=10.0)
-        rc_rec = rec.stop(timeout=10.0)
+        # Lockstep: the controller publishes only in answer to samples, so it outlives the
+        # recorder's quiet drain (its last messages may still be in flight to it). Real
+        # time: it sends safe torque on its own once the samples stop, so it goes first.
+        if lockstep:
+            rc_rec = rec.stop(timeout=10.0)
+            rc_ctrl = ctrl.stop(timeout=10.0)
+        else:
+            rc_ctrl = ctrl.stop(timeout=10.0)
+            rc_rec = rec.stop(timeout=10.0)
     if rc_rec != 0 or not bag.exists():
-        raise DemoError(f"{law}: the recorder failed (code {rc_rec}; see {rec.log_path})")
+        last = rec.tail(1).strip()
+        raise DemoError(f"{law}: the recorder failed (code {rc_rec}: {last}; see {rec.log_path})")
     if rc_ctrl not in (0, -signal.SIGINT):
         progress.show(f"  {law}: controller exited with code {rc_ctrl}", final=True)
     progress.show(
@@ -288,10 +298,12 @@ def run_demo(args: argparse.Namespace) -> Path:
             else:
                 _ros_run(law, args, bag, children, progress)
             bags.append(bag)
-    from arm2dof_control.analysis.cli import summary
+    from arm2dof_control.analysis.cli import summary, warnings
     from arm2dof_control.analysis.report import analyze
 
     report = analyze(bags, run_dir / "report")
+    for line in warnings(report):
+        print(f"arm2dof demo: warning: {line}", file=sys.stderr)
     print()
     print(summary(report))
     print(f"\nbags:   {bags_dir}\nreport: {run_dir / 'report' / 'index.html'}")

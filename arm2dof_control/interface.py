@@ -29,6 +29,7 @@ DEFAULT_JOINTS: tuple[str, str] = ("shoulder", "elbow")
 JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
 FLOAT64_MULTI_ARRAY_TYPE = "std_msgs/msg/Float64MultiArray"
 DIAGNOSTIC_ARRAY_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
+DIAGNOSTIC_STATUS_TYPE = "diagnostic_msgs/msg/DiagnosticStatus"
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 
 
@@ -68,6 +69,8 @@ DIAGNOSTICS = Topic("/diagnostics", DIAGNOSTIC_ARRAY_TYPE)
 TRUE_JOINT_STATES = _private(SIM_NODE, "true_joint_states", JOINT_STATE_TYPE)
 DRIVE_STATE = _private(SIM_NODE, "drive_state", FLOAT64_MULTI_ARRAY_TYPE)
 CLOCK = Topic("/clock", CLOCK_TYPE)
+#: The recorder's latched readiness status (arm2dof_control.start_barrier).
+RECORDER_STATUS = _private(RECORDER_NODE, "status", DIAGNOSTIC_STATUS_TYPE)
 
 #: Every topic the nodes publish, in the order of docs/ros_interface.md's table.
 ALL_TOPICS: tuple[Topic, ...] = (
@@ -81,6 +84,7 @@ ALL_TOPICS: tuple[Topic, ...] = (
     TRUE_JOINT_STATES,
     DRIVE_STATE,
     CLOCK,
+    RECORDER_STATUS,
 )
 
 #: What the recorder records by default: every topic but ``~/drive_state``.

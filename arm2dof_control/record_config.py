@@ -7,6 +7,8 @@ is fixed at startup (a recording does not change its file or chunking mid-run).
 
 from __future__ import annotations
 
+import re
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 from arm2dof_control import bag, schema
@@ -41,9 +43,24 @@ class RecorderConfig:
         bag.DEFAULT_CHUNK_SIZE, "a chunk closes at this many bytes", "B", low=1024.0
     )
     verify_cdr: bool = schema.value(True, "check each message's CDR framing before writing it")
+    stop_quiet: float = schema.nonnegative(
+        0.2,
+        "on SIGINT/SIGTERM, keep recording until no message came for this long (0: stop at"
+        " once), so that messages still in flight are not cut off",
+        "s",
+        high=10.0,
+    )
+    stop_max: float = schema.nonnegative(
+        2.0,
+        "on SIGINT/SIGTERM, stop after this long even if messages keep coming",
+        "s",
+        high=60.0,
+    )
 
     def __post_init__(self) -> None:
         schema.check(self)
+        if not self.output.strip():
+            raise schema.ParamError("output: empty path (give a file name or a directory)")
 
 
 def recorder_params() -> tuple[schema.ParamSpec, ...]:
@@ -55,3 +72,13 @@ def recorder_config(values: dict[str, object]) -> RecorderConfig:
     """Validate a whole recorder parameter set and build it."""
     cfg: RecorderConfig = schema.build(RecorderConfig(), values)
     return cfg
+
+
+def selects(topics: Iterable[str], regex: re.Pattern[str] | None, every: bool, topic: str) -> bool:
+    """True if a recorder with this selection records ``topic``: listed in ``topics``,
+    matched by ``regex``, or ``every`` (``all``) and not hidden (no ``_``-prefixed part)."""
+    if topic in topics:
+        return True
+    if regex is not None and regex.search(topic):
+        return True
+    return every and not any(part.startswith("_") for part in topic.split("/"))

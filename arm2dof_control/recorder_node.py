@@ -7,10 +7,20 @@ the types :mod:`cdr` knows, after checking that the message decodes). The subscr
 is depth 1000, reliable and volatile unless some publisher offers best effort (then best
 effort) or all offer transient local (then transient local), as rosbag2 adapts it; the
 channel records the publishers' offered profiles. Log time = receive time on the node clock,
-publish time = the DDS source timestamp. File format and crash behaviour: :mod:`bag`.
+publish time = the DDS source timestamp, message sequence = the publisher's sequence number.
+File format and crash behaviour: :mod:`bag`.
 
-SIGINT and SIGTERM stop the spin loop at a message boundary and the file is finalised.
-``record_main(argv)`` is the ``arm2dof record`` front end.
+Readiness: the latched ``~/status`` (:mod:`arm2dof_control.start_barrier`) says whether
+every subscribed topic has matched every publisher in the graph, and a log line ``ready:``
+marks each time it becomes so. Per topic the recorder counts what it received against the
+publisher's sequence numbers (:mod:`arm2dof_control.sequence`) and writes the counts into
+the bag's ``arm2dof.sequence`` metadata record.
+
+SIGINT and SIGTERM stop the spin loop at a message boundary once no message came for
+``stop_quiet`` s (at most ``stop_max`` s: what is still in flight gets in), and the file is
+finalised (exit 0). A write error (disk full, I/O error) stops the recorder too: the file is
+finalised up to its last whole chunk (:class:`bag.BagWriteError`), one line on stderr
+says so, exit 1. ``record_main(argv)`` is the ``arm2dof record`` front end.
 """
 
 from __future__ import annotations
@@ -22,16 +32,20 @@ import json
 import os
 import re
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from arm2dof_control import bag, cdr, msgdefs, rosnode
+from arm2dof_control import bag, cdr, msgdefs, record_config, rosnode, sequence
 from arm2dof_control import interface as ifc
 from arm2dof_control.record_config import RecorderConfig, recorder_config, recorder_params
+from arm2dof_control.start_barrier import STATUS_QOS, RecorderStatus
 
 DEPTH = 1000
 #: How often a chunk older than ``chunk_duration`` is closed when messages stop, s.
@@ -108,9 +122,11 @@ class _Topic:
         self.type_name = type_name
         self.channel: int | None = None
         self.known = cdr.is_known(type_name)
+        self.sub: Any = None
         self.count = 0
         self.stripped = 0
         self.undecodable = 0
+        self.sequence = sequence.SequenceCounter()
 
 
 class Recorder(Node):
@@ -138,29 +154,42 @@ class Recorder(Node):
                 chunk_size=cfg.chunk_size,
                 chunk_duration_ns=int(cfg.chunk_duration * 1e9),
             )
-        except (bag.BagError, OSError) as exc:
+        except bag.BagError as exc:
             raise RecorderError(str(exc)) from None
+        except OSError as exc:
+            where = str(self.path.parent)
+            raise RecorderError(f"cannot create {where!r}: {exc.strerror}") from None
+        self.failure: bag.BagError | None = None
+        self.received = 0
         self.topics: dict[str, _Topic] = {}
         self._subs: list[tuple[Any, _Topic]] = []
         self._skipped: set[str] = set()
+        self.writer.set_metadata(sequence.METADATA, self.sequence_values)
+        self.pub_status = self.create_publisher(
+            DiagnosticStatus, ifc.RECORDER_STATUS.private, STATUS_QOS
+        )
+        self._status_sent: RecorderStatus | None = None
+        self.get_logger().info(f"recording to {self.path}")
         self.discover()
         self._discovery = self.create_timer(period, self.discover)
         self._flusher = self.create_timer(FLUSH_PERIOD, self._flush_due)
-        self.get_logger().info(f"recording to {self.path}")
 
     # -- discovery
     def selected(self, topic: str) -> bool:
-        """True if ``topic`` is to be recorded."""
-        if topic in self.wanted:
-            return True
-        if self.regex is not None and self.regex.search(topic):
-            return True
-        return self.record_all and not any(part.startswith("_") for part in topic.split("/"))
+        """True if ``topic`` is to be recorded (:func:`record_config.selects`)."""
+        return record_config.selects(self.wanted, self.regex, self.record_all, topic)
 
     def discover(self) -> None:
-        """Subscribe to every newly visible selected topic."""
+        """Subscribe to every newly visible selected topic; publish the status."""
         if self.writer.closed:
             return
+        try:
+            self._discover()
+        except bag.BagError as exc:
+            self._failed(exc)
+        self.publish_status()
+
+    def _discover(self) -> None:
         for name, types in self.get_topic_names_and_types():
             if name in self.topics or name in self._skipped or not self.selected(name):
                 continue
@@ -182,13 +211,17 @@ class Recorder(Node):
             if offers:
                 self._add_channel(topic)
             self.topics[name] = topic
+            events = SubscriptionEventCallbacks(matched=self._matched_callback(topic))
             sub = self.create_subscription(
                 cls,
                 name,
                 self._callback(topic),
                 subscription_qos(offers),
                 raw=True,
+                event_callbacks=events,
             )
+            topic.sub = sub
+            topic.sequence.matched(sub.get_publisher_count())
             self._subs.append((sub, topic))
             self.get_logger().info(f"subscribed {name} ({type_name})")
 
@@ -200,9 +233,67 @@ class Recorder(Node):
 
         return on_message
 
+    def _matched_callback(self, topic: _Topic) -> Any:
+        """The subscription-matched event callback of ``topic``: publishers now matched."""
+
+        def on_matched(info: Any) -> None:
+            topic.sequence.matched(int(info.current_count))
+            self.publish_status()
+
+        return on_matched
+
     def _skip(self, name: str, why: str) -> None:
         self._skipped.add(name)
         self.get_logger().warning(f"not recording {name}: {why}")
+
+    # -- readiness
+    def status(self) -> RecorderStatus:
+        """The current status: ready once every subscribed topic matched all its publishers."""
+        matched: dict[str, tuple[int, int]] = {}
+        waiting = []
+        for name, t in self.topics.items():
+            m, k = t.sub.get_publisher_count(), self.count_publishers(name)
+            matched[name] = (m, k)
+            if m < k:
+                waiting.append(name)
+        if self.failure is not None:
+            message = f"write error: {rosnode.one_line(self.failure)}"
+        elif waiting:
+            message = f"waiting for the publishers of {', '.join(sorted(waiting))} to match"
+        else:
+            message = f"ready: {len(self.topics)} topics to {self.path}"
+        return RecorderStatus(
+            ready=not waiting and self.failure is None,
+            output=str(self.path),
+            topics=tuple(sorted(self.wanted)),
+            regex=self.regex.pattern if self.regex is not None else "",
+            all=self.record_all,
+            matched=matched,
+            skipped=tuple(sorted(self._skipped)),
+            message=message,
+            error=self.failure is not None,
+        )
+
+    def publish_status(self) -> None:
+        """Publish the status if it changed; log ``ready: ...`` when it becomes ready."""
+        st = self.status()
+        old = self._status_sent
+        if st == old:
+            return
+        self.pub_status.publish(st.to_msg())
+        self._status_sent = st
+        if st.ready and not (old is not None and old.ready):
+            self.get_logger().info(st.message)
+
+    def _failed(self, exc: bag.BagError) -> None:
+        """A write error: remember it (the spin loop stops), say so on the status."""
+        if self.failure is None:
+            self.failure = exc
+            self.publish_status()
+
+    def sequence_values(self) -> dict[str, str]:
+        """The ``arm2dof.sequence`` metadata: each topic's count vs publisher sequence."""
+        return sequence.encode({t.name: t.sequence.result() for t in self.topics.values()})
 
     def _add_channel(self, topic: _Topic) -> None:
         infos = self.get_publishers_info_by_topic(topic.name)
@@ -217,10 +308,12 @@ class Recorder(Node):
     def _on_message(self, topic: _Topic, raw: bytes, info: Any) -> None:
         if self.writer.closed:
             return
+        self.received += 1
         log = self.get_clock().now().nanoseconds
-        pub = int(info.get("source_timestamp", 0)) if isinstance(info, dict) else 0
-        if topic.channel is None:
-            self._add_channel(topic)
+        info = info if isinstance(info, dict) else {}
+        pub = int(info.get("source_timestamp") or 0)
+        seq = int(info.get("publication_sequence_number") or 0)
+        topic.sequence.add(seq)
         data = raw
         if topic.known and self.verify:
             try:
@@ -230,9 +323,14 @@ class Recorder(Node):
                     topic.stripped += 1
             except cdr.CdrError:
                 topic.undecodable += 1
-        seq = int(info.get("publication_sequence_number", 0)) & 0xFFFFFFFF if info else 0
-        assert topic.channel is not None
-        self.writer.write(topic.channel, data, log, pub if pub > 0 else log, seq)
+        try:
+            if topic.channel is None:
+                self._add_channel(topic)
+            assert topic.channel is not None
+            self.writer.write(topic.channel, data, log, pub if pub > 0 else log, seq & 0xFFFFFFFF)
+        except bag.BagError as exc:
+            self._failed(exc)
+            return
         topic.count += 1
 
     def drain(self, limit: int = 1000) -> int:
@@ -252,24 +350,50 @@ class Recorder(Node):
                 n += 1
         return n
 
+    def finish_quietly(self, executor: Any) -> None:
+        """After a stop request: keep recording until ``stop_quiet`` s pass without a
+        message (at most ``stop_max`` s)."""
+        cfg = self.config
+        now = time.monotonic()
+        deadline, last, seen = now + cfg.stop_max, now, self.received
+        while self.failure is None and now < deadline and now - last < cfg.stop_quiet:
+            if not rosnode.spin_once(executor, min(0.05, cfg.stop_quiet)):
+                break
+            self.drain()
+            now = time.monotonic()
+            if self.received != seen:
+                last, seen = now, self.received
+
     def _flush_due(self) -> None:
-        self.writer.flush_due(self.get_clock().now().nanoseconds)
+        try:
+            self.writer.flush_due(self.get_clock().now().nanoseconds)
+        except bag.BagError as exc:
+            self._failed(exc)
 
     # -- shutdown
     def summary(self) -> str:
-        """One line per topic: messages recorded (and padding stripped / undecodable)."""
+        """The end of a recording: one line after a write error; otherwise the message
+        count and one line per topic (sequence gaps, padding stripped, undecodable)."""
+        if self.failure is not None:
+            return rosnode.one_line(self.failure)
         lines = [f"{self.writer.message_count} messages in {self.path}"]
         for t in sorted(self.topics.values(), key=lambda t: t.name):
-            extra = ""
+            extra = []
+            count = t.sequence.result()
+            if not count.complete:
+                extra.append(count.describe())
             if t.stripped or t.undecodable:
-                extra = f" ({t.stripped} padding stripped, {t.undecodable} undecodable)"
-            lines.append(f"  {t.name}: {t.count}{extra}")
+                extra.append(f"{t.stripped} padding stripped, {t.undecodable} undecodable")
+            lines.append(f"  {t.name}: {t.count}" + (f" ({'; '.join(extra)})" if extra else ""))
         return "\n".join(lines)
 
     def close(self) -> None:
-        """Finalise the bag (idempotent)."""
+        """Finalise the bag (idempotent); a write error is kept in :attr:`failure`."""
         if not self.writer.closed:
-            self.writer.close()
+            try:
+                self.writer.close()
+            except bag.BagError as exc:
+                self._failed(exc)
 
     def destroy_node(self) -> None:
         """Close the bag, then destroy the node."""
@@ -282,10 +406,13 @@ def _record(node: Recorder, stop: rosnode.StopFlag) -> int:
     # rclpy 7.1's experimental EventsExecutor fails on raw subscriptions
     # ("SystemError: null argument to internal routine"), so: the single-threaded one.
     with rosnode.attached(node, "single") as executor:
-        while not stop() and rosnode.spin_once(executor, 0.1):
+        while not stop() and node.failure is None and rosnode.spin_once(executor, 0.1):
             node.drain()
         node.drain()
-    return 0
+        if stop():
+            node.finish_quietly(executor)
+    node.close()
+    return 1 if node.failure is not None else 0
 
 
 def _finish(node: Recorder) -> None:
@@ -320,6 +447,9 @@ def record_main(argv: Sequence[str]) -> int:
     ap.add_argument("-a", "--all", action="store_true", help="record every non-hidden topic")
     ap.add_argument("--compression", choices=bag.COMPRESSIONS, default="zstd")
     ns = ap.parse_args(argv)
+    if not ns.output.strip():
+        print(f"{ap.prog}: error: -o/--output: empty path", file=sys.stderr)
+        return 2
     params = ["-p", f"output:={json.dumps(ns.output)}", "-p", f"compression:={ns.compression!r}"]
     if ns.topics:
         params += ["-p", f"topics:={list(ns.topics)!r}"]

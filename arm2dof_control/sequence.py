@@ -50,6 +50,8 @@ class TopicCount:
 
     def describe(self) -> str:
         """One phrase, e.g. ``782 received, 19 published before the first received``."""
+        if not self.received:
+            return "nothing received"
         if not self.checked:
             why = f"{self.publishers} publishers" if self.publishers > 1 else "no sequence"
             return f"{self.received} received (not checked: {why})"

@@ -38,8 +38,10 @@ class SimNodeConfig:
     ``mode``: ``realtime`` (wall-clock timer at the sensor rate) or ``lockstep`` (one control
     tick per answered sample, see arm2dof_sim.sim_node); ``command_input``: which topic
     drives the motors; ``control_period_ns``: lockstep tick; ``duration`` (s, 0 = forever);
-    ``start_subscribers``: lockstep starts once ``/joint_states`` has this many readers;
-    ``start_timeout``/``lockstep_timeout`` (s, wall): bounded waits for them / each command.
+    ``start_subscribers``: the run starts once ``/joint_states`` has this many readers;
+    ``start_recorder``: and once the recorder is ready on every recorded topic
+    (:mod:`arm2dof_control.start_barrier`); ``start_timeout``/``lockstep_timeout`` (s,
+    wall): bounded waits for them / each command.
     """
 
     joints: tuple[str, str] = schema.value(
@@ -72,8 +74,15 @@ class SimNodeConfig:
     start_subscribers: int = schema.nonnegative(
         1, "start the clock once /joint_states has this many subscribers (0 = at once)"
     )
+    start_recorder: bool = schema.value(
+        False,
+        "also wait for arm2dof_recorder: its ready status and every recorded topic matched",
+    )
     start_timeout: float = schema.positive(
-        30.0, "lockstep: give up (exit 1) if they are not there after this long (wall)", "s"
+        30.0,
+        "lockstep, or start_recorder: give up (exit 1) if they are not there after this long"
+        " (wall)",
+        "s",
     )
     lockstep_timeout: float = schema.positive(
         5.0, "lockstep: wait at most this long (wall) for each command", "s"

@@ -7,9 +7,17 @@ lockstep also ``/clock``. Takes torque from ``effort_controller/commands`` or
 ``arm2dof_controller/command`` or current from ``arm2dof_controller/current_commands``
 (parameter ``command_input``).
 
+Start barrier (:class:`arm2dof_control.start_barrier.StartBarrier`): the run starts once
+``joint_states`` has ``start_subscribers`` readers and, with ``start_recorder``, once the
+recorder reports ready and every recorded topic is matched on both sides it can see (then
+for a settle time); bounded by ``start_timeout`` in lockstep and with ``start_recorder``
+(exit 1, naming what is missing). At the end of a run the sim waits (at most
+``lockstep_timeout``) until every reliable reader acknowledged every sample it published,
+so that exiting does not take samples still in flight (to a recorder) with it.
+
 Modes (parameter ``mode``):
 
-- ``realtime``: once ``joint_states`` has ``start_subscribers`` readers, a wall-clock
+- ``realtime``: once the start barrier has passed, a wall-clock
   (steady) timer at ``sensor_rate_hz`` advances the sim to the elapsed time and publishes
   each new sample, stamped ``t_start + sample time``; commands take effect at the sim's
   current time.
@@ -32,6 +40,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration as RclDuration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -40,11 +49,13 @@ from std_msgs.msg import Float64MultiArray
 from arm2dof_control import interface as ifc
 from arm2dof_control import rosnode
 from arm2dof_control.rosnode import PUB_QOS, SUB_QOS, spin_once
+from arm2dof_control.start_barrier import StartBarrier
 from arm2dof_sim import params
 from arm2dof_sim.engine import Scenario
 from arm2dof_sim.simulator import Sample, SimError, Simulator
 
-_SETTLE_S = 0.3  # lockstep: let both discovery directions settle once the counts are met
+_SETTLE_S = 0.3  # let both discovery directions settle once the counts are met
+_BARRIER_CHECK_S = 0.02  # realtime: how often the timer looks at the start barrier
 
 
 class SimNode(Node):
@@ -100,6 +111,14 @@ class SimNode(Node):
         if self.lockstep and inp != "command":
             self.sub_stamped = sub(JointState, ifc.COMMAND.name, self._on_stamp_only, SUB_QOS)
         self._current_input = inp == "current"
+        own = [(self.pub_js, cfg.start_subscribers), (self.pub_true, 0), (self.pub_drive, 0)]
+        if self.pub_clock is not None:
+            own.append((self.pub_clock, 0))
+        settle = _SETTLE_S if self.lockstep or cfg.start_recorder else 0.0
+        self._streams = own
+        self.barrier = StartBarrier(self, own, recorder=cfg.start_recorder, settle=settle)
+        self.exit_code = 0
+        self._next_check = 0.0
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._steady = steady
         self._wall0 = time.monotonic()
@@ -215,9 +234,16 @@ class SimNode(Node):
 
     # ---------------------------------------------------------------- realtime
     def _start_realtime(self) -> bool:
-        """Start the clock once joint_states has ``start_subscribers`` readers."""
-        if self.pub_js.get_subscription_count() < self.cfg.start_subscribers:
+        """Start the clock once the start barrier has passed (bounded with a recorder)."""
+        now = time.monotonic()
+        if now < self._next_check:
             return False
+        self._next_check = now + _BARRIER_CHECK_S
+        if not self.barrier.passed():
+            if self.cfg.start_recorder and now - self._wall0 > self.cfg.start_timeout:
+                self._give_up("realtime")
+            return False
+        self.barrier.close()
         self._started = True
         self._t0_ns = int(self.get_clock().now().nanoseconds)
         self._start_ns = int(self._steady.now().nanoseconds)
@@ -231,7 +257,7 @@ class SimNode(Node):
         return True
 
     def _on_realtime_tick(self) -> None:
-        if not self._started and not self._start_realtime():
+        if self.finished or (not self._started and not self._start_realtime()):
             return
         period = self.cfg.sim.sensor_period_ns
         elapsed = int(self._steady.now().nanoseconds) - self._start_ns
@@ -249,28 +275,50 @@ class SimNode(Node):
         if self.cfg.duration > 0.0 and self.sim.t_ns >= self._duration_ns():
             self.finished = True
 
+    def _give_up(self, mode: str) -> None:
+        """The start barrier did not pass within start_timeout: one line, exit 1."""
+        missing = "; ".join(self._unmet()) or "the conditions did not hold for the settle time"
+        print(
+            f"{ifc.SIM_NODE}: {mode}: not started after {self.cfg.start_timeout:g} s: {missing}",
+            file=sys.stderr,
+            flush=True,
+        )
+        self.exit_code = 1
+        self.finished = True
+
+    def _unmet(self) -> list[str]:
+        """What the start still waits for (lockstep: the command publishers too)."""
+        out = self.barrier.unmet()
+        if self.lockstep:
+            for sub in {self.sub_value, self.sub_stamped or self.sub_value}:
+                if sub.get_publisher_count() < 1:
+                    out.insert(0, f"{sub.topic_name}: no publisher matched")
+        return out
+
     # ---------------------------------------------------------------- lockstep
     def wait_for_peers(self, executor: Any) -> bool:
-        """Lockstep: spin until the readers/writers are matched (bounded by start_timeout)."""
-        need = self.cfg.start_subscribers
+        """Lockstep: spin until the start barrier and the command publishers have held
+        for the settle time (bounded by start_timeout)."""
         stamped = self.sub_stamped or self.sub_value
-
-        def ready() -> bool:
-            return (
-                self.pub_js.get_subscription_count() >= need
-                and stamped.get_publisher_count() >= 1
-                and self.sub_value.get_publisher_count() >= 1
-            )
-
-        deadline = time.monotonic() + self.cfg.start_timeout
-        while not ready():
+        t0 = time.monotonic()
+        deadline = t0 + self.cfg.start_timeout
+        while True:
+            commands = min(stamped.get_publisher_count(), self.sub_value.get_publisher_count())
+            if not commands:
+                self.barrier.passed()  # (restarts its settle time: the counts are not met)
+            elif self.barrier.passed():
+                self.barrier.close()
+                self.get_logger().info(
+                    f"start barrier passed after {time.monotonic() - t0:.2f} s"
+                    + (
+                        " (recorder ready on every recorded topic)"
+                        if self.cfg.start_recorder
+                        else ""
+                    )
+                )
+                return True
             if time.monotonic() > deadline or not spin_once(executor, 0.05):
                 return False
-        settle = time.monotonic() + _SETTLE_S
-        while time.monotonic() < settle:
-            if not spin_once(executor, 0.05):
-                return False
-        return ready()
 
     def run_lockstep(self, executor: Any) -> int:
         """The lockstep loop (module docstring); returns the exit code."""
@@ -278,12 +326,7 @@ class SimNode(Node):
         if not self.wait_for_peers(executor):
             if not self.context.ok():
                 return 0  # interrupted while waiting
-            print(
-                f"{ifc.SIM_NODE}: lockstep: no controller/subscribers after "
-                f"{cfg.start_timeout:g} s (need {cfg.start_subscribers} on "
-                f"{ifc.JOINT_STATES.name} and a command publisher)",
-                file=sys.stderr,
-            )
+            self._give_up("lockstep")
             return 1
         period = cfg.control_period_ns
         n_ticks = (
@@ -350,6 +393,19 @@ class SimNode(Node):
         self._awaited = None
         return self._value
 
+    def await_acks(self) -> None:
+        """End of run: wait (at most lockstep_timeout) until every reliable reader has
+        acknowledged every sample of the stream topics (an exit drops unsent ones)."""
+        deadline = time.monotonic() + self.cfg.lockstep_timeout
+        pubs = [p for p, _n in self._streams]
+        for pub in pubs:
+            left = max(deadline - time.monotonic(), 0.0)
+            if not pub.wait_for_all_acked(RclDuration(nanoseconds=int(left * 1e9))):
+                self.get_logger().warning(
+                    f"{pub.topic_name}: not every reader acknowledged every sample within "
+                    f"{self.cfg.lockstep_timeout:g} s"
+                )
+
     # ---------------------------------------------------------------- diagnostics
     def _diagnose(self) -> tuple[bytes, str, Mapping[str, str]]:
         """Level, message and values of the /diagnostics status."""
@@ -374,9 +430,13 @@ class SimNode(Node):
 def _run(node: SimNode, stop: rosnode.StopFlag) -> int:
     if node.lockstep:
         with rosnode.attached(node, node.cfg.executor) as ex:
-            return node.run_lockstep(ex)
-    rosnode.spin(node, node.cfg.executor, until=lambda: node.finished)
-    return 0
+            code = node.run_lockstep(ex)
+    else:
+        rosnode.spin(node, node.cfg.executor, until=lambda: node.finished)
+        code = node.exit_code
+    if code == 0 and node.context.ok():
+        node.await_acks()
+    return code
 
 
 def main(args: list[str] | None = None) -> int:

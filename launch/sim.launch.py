@@ -68,7 +68,14 @@ def _nodes(context: LaunchContext, *args: Any, **kwargs: Any) -> list[Any]:
         output="screen",
         parameters=[
             scenario,
-            {"mode": mode, "duration": duration, "start_subscribers": 2 if record else 1},
+            {
+                "mode": mode,
+                "duration": duration,
+                # With a recorder: it counts on /joint_states, and the start barrier waits
+                # until it is ready on every recorded topic.
+                "start_subscribers": 2 if record else 1,
+                "start_recorder": record,
+            },
         ],
     )
     nodes: list[Any] = [

@@ -71,6 +71,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
     # Thin rclpy shells: the shared node plumbing and the nodes.
     "ros": (
         "arm2dof_control.rosnode",
+        "arm2dof_control.start_barrier",
         "arm2dof_control.*_node",
         "arm2dof_sim.*_node",
     ),

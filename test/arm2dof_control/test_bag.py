@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import os
@@ -915,8 +916,8 @@ def test_disk_full_at_open_is_one_error_and_no_file(
     import errno
 
     disk = small_disk("256k")
-    with (disk / "filler").open("wb") as fh, contextlib_suppress_enospc():
-        fh.write(bytes(1 << 20))
+    with (disk / "filler").open("wb", buffering=0) as fh, contextlib.suppress(OSError):
+        fh.write(bytes(1 << 20))  # more than the disk holds
     with pytest.raises(bag.BagError, match=r"cannot write bag .*No space left on device"):
         bag.BagWriter(disk / "x.mcap")
     assert not (disk / "x.mcap").exists()
@@ -926,16 +927,6 @@ def test_disk_full_at_open_is_one_error_and_no_file(
         bag.BagWriter(tmp_path / "y.mcap")
     assert not isinstance(info.value, bag.BagWriteError)
     assert not (tmp_path / "y.mcap").exists()
-
-
-class contextlib_suppress_enospc:  # noqa: N801 (used like contextlib.suppress)
-    """Suppress the OSError that ends filling a disk."""
-
-    def __enter__(self) -> None:
-        return None
-
-    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> bool:
-        return exc_type is not None and issubclass(exc_type, OSError)
 
 
 def test_write_error_while_closing_salvages(
@@ -996,10 +987,15 @@ def test_kernel_write_error_in_a_process(tmp_path: Path) -> None:
 
 def test_metadata_records_are_written_at_close_and_read_back(tmp_path: Path) -> None:
     path = tmp_path / "m.mcap"
-    calls = []
+    calls: list[int] = []
+
+    def late() -> dict[str, str]:
+        calls.append(1)
+        return {"n": str(w.message_count)}
+
     with bag.BagWriter(path) as w:
         w.set_metadata("fixed", {"a": "1", "b": "two"})
-        w.set_metadata("late", lambda: calls.append(1) or {"n": str(w.message_count)})
+        w.set_metadata("late", late)
         w.write_message("/clock", cdr.Clock(cdr.Time(1, 2)), 3)
         with pytest.raises(bag.BagError, match="writer's own"):
             w.set_metadata("rosbag2", {})

@@ -9,6 +9,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from arm2dof_control.processes import wait_until
 
 
@@ -105,3 +107,105 @@ def test_interrupted_demo_leaves_no_process(tmp_path: Path, ros_env: dict[str, s
             demo.kill()
             demo.wait(timeout=10)
         log.close()
+
+
+def _demo(out: Path, env: dict[str, str], *args: str) -> subprocess.CompletedProcess[str]:
+    res = subprocess.run(
+        demo_argv(out, env["ROS_DOMAIN_ID"], *args),
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert res.returncode == 0, res.stdout + res.stderr
+    return res
+
+
+def _runs(run_dir: Path) -> dict[str, dict]:
+    report = json.loads((run_dir / "report" / "metrics.json").read_text())
+    return {r["law"]: r for r in report["runs"]}
+
+
+def _assert_close(got: object, want: object, where: str = "") -> None:
+    """Equal structures; floats to rel 1e-9."""
+    if isinstance(want, dict):
+        assert isinstance(got, dict) and got.keys() == want.keys(), where
+        for k in want:
+            _assert_close(got[k], want[k], f"{where}/{k}")
+    elif isinstance(want, list):
+        assert isinstance(got, list) and len(got) == len(want), where
+        for i, (g, w) in enumerate(zip(got, want, strict=True)):
+            _assert_close(g, w, f"{where}[{i}]")
+    elif isinstance(want, float) and isinstance(got, float):
+        assert got == pytest.approx(want, rel=1e-9, abs=0.0), where
+    else:
+        assert got == want, where
+
+
+def _sequence_counts(bag_path: Path) -> dict:
+    from arm2dof_control import bag, sequence
+
+    with bag.read_bag(bag_path) as r:
+        assert r.truncated is None
+        return sequence.decode(r.metadata[sequence.METADATA])
+
+
+def test_ten_lockstep_demos_record_every_message_and_equal_the_offline_metrics(
+    tmp_path: Path, ros_env: dict[str, str]
+) -> None:
+    # Issue 13: the recorder matched /arm2dof_sim/true_joint_states up to 120 ms after the
+    # others and the lockstep sim started stepping before, so 7-129 of its first samples
+    # were missing in 4 of 6 bags. The start barrier must make every bag complete.
+    laws = ("smc", "nismc", "hnismc")
+    _demo(tmp_path / "off", ros_env, "--mode", "offline", "--duration", "0.5")
+    offline = _runs((tmp_path / "off" / "latest").resolve())
+    rows = []
+    for i in range(10):
+        law = laws[i % 3]
+        out = tmp_path / f"ls{i}"
+        res = _demo(out, ros_env, "--duration", "0.5", "--laws", law)
+        assert "warning" not in res.stderr, res.stderr
+        run_dir = (out / "latest").resolve()
+        got, want = _runs(run_dir)[law], offline[law]
+        counts = {t: v["count"] for t, v in got["topics"].items()}
+        rows.append((i, law, counts))
+        for topic, info in want["topics"].items():
+            if topic != "/diagnostics":
+                assert counts.get(topic) == info["count"], (i, law, topic, counts)
+        _assert_close(got["segments"], want["segments"], f"demo {i} ({law})")
+        seq = _sequence_counts(run_dir / "bags" / f"{law}.mcap")
+        for topic, c in seq.items():
+            assert c.complete or (topic == "/diagnostics" and not c.checked), (i, topic, c)
+    topics = sorted({t for _i, _l, c in rows for t in c})
+    print("\nper-topic message counts of ten consecutive lockstep demos (0.5 s):")
+    print("demo law     " + " ".join(t.rsplit("/", 1)[-1][:12].rjust(12) for t in topics))
+    for i, law, c in rows:
+        print(f"{i:>4} {law:<7} " + " ".join(str(c.get(t, 0)).rjust(12) for t in topics))
+
+
+def test_a_realtime_demo_loses_nothing_at_its_start(
+    tmp_path: Path, ros_env: dict[str, str]
+) -> None:
+    out = tmp_path / "rt"
+    res = _demo(out, ros_env, "--mode", "realtime", "--duration", "1.0", "--laws", "smc")
+    assert "warning" not in res.stderr, res.stderr
+    run_dir = (out / "latest").resolve()
+    seq = _sequence_counts(run_dir / "bags" / "smc.mcap")
+    for topic in (
+        "/joint_states",
+        "/arm2dof_sim/true_joint_states",
+        "/arm2dof_controller/command",
+        "/arm2dof_controller/state",
+        "/effort_controller/commands",
+    ):
+        c = seq[topic]
+        assert c.checked and c.first == 1 and c.missed_start == 0, (topic, c)
+        assert c.received > 100, (topic, c)  # the run ran (a loaded machine steps less)
+    from arm2dof_control import bag
+
+    with bag.read_bag(run_dir / "bags" / "smc.mcap") as r:
+        first = next(iter(r.messages(["/joint_states"]))).message
+        true_first = next(iter(r.messages(["/arm2dof_sim/true_joint_states"]))).message
+    # The first sample of the run is the sim's t = 0 (the recorder had it from the start).
+    assert first.header.stamp == true_first.header.stamp

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import sys
 import time
@@ -248,3 +249,266 @@ def test_output_names_and_qos_adaptation(tmp_path: Path) -> None:
     assert rn.subscription_qos([reliable, best]).reliability == ReliabilityPolicy.BEST_EFFORT
     assert rn.subscription_qos([latched]).durability == DurabilityPolicy.TRANSIENT_LOCAL
     assert rn.subscription_qos([latched, reliable]).durability == DurabilityPolicy.VOLATILE
+
+
+# -- readiness, sequence counts, write errors, recovery
+
+
+def _status_box(probe: Probe) -> list[Any]:
+    """Subscribe to the recorder's latched status (transient local, as it publishes it)."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    from arm2dof_control.start_barrier import STATUS_QOS
+
+    box: list[Any] = []
+    probe.subscriptions["status"] = probe.node.create_subscription(
+        DiagnosticStatus, ifc.RECORDER_STATUS.path, box.append, STATUS_QOS
+    )
+    return box
+
+
+def test_status_is_latched_and_says_when_every_topic_is_matched(
+    nodes: Nodes, probe: Probe, tmp_path: Path
+) -> None:
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    from arm2dof_control.start_barrier import RecorderStatus
+
+    topic = ifc.JOINT_STATES.path
+    rec = _start_recorder(nodes, tmp_path / "s.mcap", "-p", f"topics:=['{topic}']")
+    rec.wait_ready(log_line="ready: 0 topics", timeout=30.0)
+    box = _status_box(probe)  # subscribed after the status went out: latched, still comes
+    assert probe.spin_until(lambda: len(box) >= 1, 15.0), rec.output()
+    first = RecorderStatus.from_msg(box[-1])
+    assert first is not None and first.ready and first.output == str(tmp_path / "s.mcap")
+    assert first.topics == (topic,) and first.matched == {}
+
+    pub = probe.publisher(JointState, topic)
+    assert probe.spin_until(
+        lambda: (s := RecorderStatus.from_msg(box[-1])) is not None and topic in s.matched, 15.0
+    ), rec.output()
+    st = RecorderStatus.from_msg(box[-1])
+    assert st is not None and st.ready and st.matched[topic] == (1, 1)
+    # A best-effort writer cannot match the recorder's reliable reader: not ready, and the
+    # status names the topic.
+    best = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+    other = probe.node.create_publisher(JointState, topic, best)
+    assert probe.spin_until(
+        lambda: (s := RecorderStatus.from_msg(box[-1])) is not None and not s.ready, 15.0
+    ), rec.output()
+    st = RecorderStatus.from_msg(box[-1])
+    assert st is not None and st.matched[topic] == (1, 2)
+    assert st.message == f"waiting for the publishers of {topic} to match"
+    probe.node.destroy_publisher(other)
+    assert probe.spin_until(
+        lambda: (s := RecorderStatus.from_msg(box[-1])) is not None and s.ready, 15.0
+    ), rec.output()
+    del pub
+    assert rec.stop(timeout=10.0) == 0
+    assert rec.output().count("ready: ") >= 2  # logged each time it became ready
+
+
+def test_the_bag_says_what_the_publishers_sent_before_and_during_the_recording(
+    nodes: Nodes, probe: Probe, tmp_path: Path
+) -> None:
+    from sensor_msgs.msg import JointState
+
+    from arm2dof_control import sequence
+    from arm2dof_control.analysis.extract import bag_warnings
+
+    out = tmp_path / "seq.mcap"
+    early = probe.publisher(JointState, ifc.JOINT_STATES.path, depth=1000)
+    clock_msgs = probe.publisher(_clock_type(), ifc.CLOCK.path, depth=1000)
+    for k in range(30):  # nobody listens yet: sequence numbers 1..30 go nowhere
+        early.publish(_joint_state(k))
+    probe.spin_for(0.2)
+    rec = _start_recorder(nodes, out)
+    _wait_subscribed(probe, [early, clock_msgs], rec)
+    for k in range(30, 130):
+        early.publish(_joint_state(k))
+        clock_msgs.publish(_clock(k))
+    probe.spin_for(1.0)
+    assert rec.stop(timeout=10.0) == 0
+    assert f"{ifc.JOINT_STATES.path}: 100 (100 received, 30 published before" in rec.output()
+    with bag.read_bag(out) as r:
+        counts = sequence.decode(r.metadata[sequence.METADATA])
+        warnings = bag_warnings(r.metadata)
+        recorded = [m.message for m in r.messages([ifc.JOINT_STATES.path])]
+    js = counts[ifc.JOINT_STATES.path]
+    assert (js.received, js.first, js.missed_start, js.lost, js.checked) == (100, 31, 30, 0, True)
+    assert counts[ifc.CLOCK.path] == sequence.TopicCount(100, 1, True, first=1)
+    assert recorded == [as_cdr(ifc.JOINT_STATE_TYPE, _joint_state(k)) for k in range(30, 130)]
+    assert warnings == [
+        f"{ifc.JOINT_STATES.path}: messages missing: 100 received, "
+        "30 published before the first received"
+    ]
+    from mcap.reader import make_reader
+
+    with out.open("rb") as fh:  # the publisher's numbers are the messages' sequence field
+        msgs = make_reader(fh).iter_messages(topics=[ifc.CLOCK.path])
+        numbers = [m.sequence for _s, _c, m in msgs]
+    assert numbers == list(range(1, 101))
+
+
+def _clock_type() -> Any:
+    from rosgraph_msgs.msg import Clock
+
+    return Clock
+
+
+def _clock(k: int) -> Any:
+    return _clock_type()(clock=_joint_state(k).header.stamp)
+
+
+_LIMITED = """
+import os, resource, signal, sys
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # the kernel's EFBIG then, not a kill
+n = int(sys.argv[1])
+resource.setrlimit(resource.RLIMIT_FSIZE, (n, n))
+os.execv(sys.executable, [sys.executable, "-m", "arm2dof_control.recorder_node", *sys.argv[2:]])
+"""
+
+
+def _flood_until_exit(probe: Probe, rec: Process, pub: Any, make: Any, limit: float) -> int:
+    """Publish until the recorder exits (it must, on its write error); messages sent."""
+    k = 0
+    deadline = time.monotonic() + limit
+    while rec.poll() is None and time.monotonic() < deadline:
+        for _ in range(20):
+            pub.publish(make(k))
+            k += 1
+        probe.spin_for(0.005)
+    assert rec.wait(20.0) is not None, f"recorder still running after {k} messages"
+    return k
+
+
+def _big_command(k: int) -> Any:
+    from std_msgs.msg import Float64MultiArray
+
+    return Float64MultiArray(data=[float(k)] + [0.5] * 511)  # 4 KiB each
+
+
+def _assert_one_error_line(output: str, what: str) -> None:
+    errors = [line for line in output.splitlines() if "cannot write bag" in line]
+    assert len(errors) == 1 and what in errors[0], output
+    assert "Traceback" not in output and "OSError" not in output, output
+
+
+def _assert_complete_prefix(path: Path) -> int:
+    """The salvaged bag opens in ours, rosbags and mcap; it holds messages 0..n-1."""
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+
+    with bag.read_bag(path) as r:
+        assert r.truncated is None
+        got = [int(m.message.data[0]) for m in r.messages([ifc.EFFORT_COMMANDS.path])]
+        assert bag.TRUNCATION_METADATA in r.metadata
+    assert got == list(range(len(got))) and got
+    with AnyReader([path]) as ar:
+        assert sum(1 for c, _t, _r in ar.messages() if c.topic == ifc.EFFORT_COMMANDS.path) == len(
+            got
+        )
+    with path.open("rb") as fh:
+        reader = make_reader(fh)
+        assert reader.get_summary() is not None
+        assert sum(1 for _ in reader.iter_messages(topics=[ifc.EFFORT_COMMANDS.path])) == len(got)
+    return len(got)
+
+
+def test_file_too_large_mid_run_is_one_line_exit_1_and_a_complete_bag(
+    nodes: Nodes, probe: Probe, tmp_path: Path
+) -> None:
+    from std_msgs.msg import Float64MultiArray
+
+    out = tmp_path / "limited.mcap"
+    argv = [sys.executable, "-c", _LIMITED, str(3_000_000), "--ros-args", "-p", f"output:={out}"]
+    argv += ["-p", "discovery_period:=0.1", "-p", "compression:=''"]
+    argv += ["-p", f"topics:=['{ifc.EFFORT_COMMANDS.path}']", "-p", "chunk_size:=65536"]
+    rec = nodes.start("recorder_limited", argv)
+    pub = probe.publisher(Float64MultiArray, ifc.EFFORT_COMMANDS.path, depth=1000)
+    _wait_subscribed(probe, [pub], rec)
+    sent = _flood_until_exit(probe, rec, pub, _big_command, 60.0)
+    assert rec.poll() == 1, rec.output()
+    _assert_one_error_line(rec.output(), "File too large")
+    kept = _assert_complete_prefix(out)
+    assert kept < sent and out.stat().st_size <= 3_000_000
+    print(f"EFBIG at 3 MB: {kept} of {sent} messages kept")
+
+
+def test_disk_full_mid_run_and_at_open(
+    nodes: Nodes, probe: Probe, small_disk: Any, tmp_path: Path
+) -> None:
+    from std_msgs.msg import Float64MultiArray
+
+    disk = small_disk("2m")
+    out = disk / "full.mcap"
+    rec = _start_recorder(
+        nodes, out, "-p", "compression:=''", "-p", f"topics:=['{ifc.EFFORT_COMMANDS.path}']"
+    )
+    pub = probe.publisher(Float64MultiArray, ifc.EFFORT_COMMANDS.path, depth=1000)
+    _wait_subscribed(probe, [pub], rec)
+    sent = _flood_until_exit(probe, rec, pub, _big_command, 60.0)
+    assert rec.poll() == 1, rec.output()
+    _assert_one_error_line(rec.output(), "No space left on device")
+    kept = _assert_complete_prefix(out)
+    assert 0 < kept < sent
+    print(f"ENOSPC on a 2 MB disk: {kept} of {sent} messages kept")
+    # Fill what the salvage freed: a new recorder cannot even start its bag.
+    with (disk / "filler").open("wb", buffering=0) as fh, contextlib.suppress(OSError):
+        while True:
+            fh.write(bytes(4096))
+    again = _start_recorder(nodes, disk / "again.mcap")
+    assert again.wait(30.0) == 2, again.output()
+    _assert_one_error_line(again.output(), "No space left on device")
+    assert not (disk / "again.mcap").exists()
+
+
+def test_sigkilled_bag_is_recovered_for_rosbags(
+    nodes: Nodes, probe: Probe, tmp_path: Path
+) -> None:
+    from rosbags.highlevel import AnyReader, AnyReaderError
+    from sensor_msgs.msg import JointState
+
+    from arm2dof_control.cli import main
+
+    out = tmp_path / "killed.mcap"
+    rec = _start_recorder(
+        nodes, out, "-p", "chunk_duration:=0.2", "-p", f"topics:=['{ifc.JOINT_STATES.path}']"
+    )
+    pub = probe.publisher(JointState, ifc.JOINT_STATES.path, depth=1000)
+    _wait_subscribed(probe, [pub], rec)
+    for k in range(1500):
+        pub.publish(_joint_state(k))
+        if k % 10 == 0:
+            probe.spin_for(0.002)
+    probe.spin_for(0.5)
+    rec.kill()
+    with pytest.raises(AnyReaderError, match="File end magic"), AnyReader([out]):
+        pass
+    with bag.read_bag(out) as r:
+        intact = [m.message for m in r.messages()]
+    fixed = tmp_path / "fixed.mcap"
+    assert main(["bag", "recover", str(out), str(fixed)]) == 0
+    with AnyReader([fixed]) as ar:
+        got = [as_cdr(c.msgtype, ar.deserialize(raw, c.msgtype)) for c, _t, raw in ar.messages()]
+    expected = [as_cdr("sensor_msgs/msg/JointState", _joint_state(i)) for i in range(len(got))]
+    assert got == expected and len(got) >= len(intact) > 0  # a gap-free prefix, at least
+
+
+def test_empty_output_is_one_line_exit_2(nodes: Nodes, tmp_path: Path) -> None:
+    import subprocess
+
+    from arm2dof_control.recorder_node import record_main
+
+    assert record_main(["-o", ""]) == 2
+    rec = _start_recorder(nodes, tmp_path, "-p", "output:=''")
+    assert rec.wait(30.0) == 2, rec.output()
+    line = [ln for ln in rec.output().splitlines() if ln.strip()]
+    assert line == ["arm2dof_recorder: bad parameters: output: empty path (give a file name or a "
+                    "directory)"], rec.output()  # fmt: skip
+    res = subprocess.run(
+        [sys.executable, "-m", "arm2dof_control.cli", "record", "-o", "  "],
+        capture_output=True, text=True, timeout=60, check=False,
+    )  # fmt: skip
+    assert (res.returncode, res.stderr) == (2, "arm2dof record: error: -o/--output: empty path\n")

@@ -128,7 +128,53 @@ def test_realtime_duration_ends_the_node(nodes: Nodes) -> None:
 def test_lockstep_without_a_controller_gives_up_after_start_timeout(nodes: Nodes) -> None:
     proc = nodes.sim("-p", "mode:=lockstep", "-p", "start_timeout:=0.5")
     assert proc.wait(timeout=20.0) == 1
-    assert "no controller/subscribers" in proc.output()
+    (line,) = [ln for ln in proc.output().splitlines() if "not started" in ln]
+    assert line.startswith(f"{ifc.SIM_NODE}: lockstep: not started after 0.5 s: ")
+    assert f"{ifc.COMMAND.path}: no publisher matched" in line
+    assert f"{ifc.EFFORT_COMMANDS.path}: no publisher matched" in line
+    assert f"{ifc.JOINT_STATES.path}: 0 of 1 subscribers matched" in line
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_start_barrier_without_the_recorder_names_its_status(nodes: Nodes, mode: str) -> None:
+    proc = nodes.sim(
+        "-p", f"mode:={mode}", "-p", "start_recorder:=true", "-p", "start_timeout:=1.5",
+        "-p", "start_subscribers:=0",
+    )  # fmt: skip
+    assert proc.wait(timeout=30.0) == 1, proc.output()
+    (line,) = [ln for ln in proc.output().splitlines() if "not started" in ln]
+    assert line.startswith(f"{ifc.SIM_NODE}: {mode}: not started after 1.5 s: ")
+    assert f"{ifc.RECORDER_STATUS.path}: no status from {ifc.RECORDER_NODE} yet" in line
+    assert "Traceback" not in proc.output()
+
+
+def test_start_barrier_names_a_recorded_topic_the_recorder_has_not_matched(
+    nodes: Nodes, probe: Probe, tmp_path: Path
+) -> None:
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    # A latched writer on ~/state first: the recorder adapts its reader to it (transient
+    # local), which the controller's volatile writer then cannot match.
+    latched = QoSProfile(
+        depth=1,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+    odd = probe.node.create_publisher(Float64MultiArray, ifc.STATE.path, latched)
+    rec = nodes.node(
+        "arm2dof_control.recorder_node", "-p", f"output:={tmp_path / 'b.mcap'}",
+        "-p", "discovery_period:=0.1", name="recorder",
+    )  # fmt: skip
+    assert probe.spin_until(lambda: odd.get_subscription_count() >= 1, 20.0), rec.output()
+    nodes.controller("-p", "rate_hz:=0.0", "-p", "use_sim_time:=true")
+    sim = nodes.sim(
+        "-p", "mode:=lockstep", "-p", "start_recorder:=true", "-p", "start_timeout:=4.0",
+        "-p", "start_subscribers:=2", "-p", "duration:=0.1",
+    )  # fmt: skip
+    assert sim.wait(timeout=40.0) == 1, sim.output()
+    (line,) = [ln for ln in sim.output().splitlines() if "not started" in ln]
+    assert f"{ifc.STATE.path}: {ifc.RECORDER_NODE} matched 1 of 2 publishers" in line, line
+    assert ifc.JOINT_STATES.path not in line  # everything else was matched
 
 
 def test_sigterm_and_sigint_shut_down_cleanly(nodes: Nodes, probe: Probe) -> None:
