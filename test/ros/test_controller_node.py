@@ -227,7 +227,7 @@ def test_set_parameters_switches_or_rejects_with_reason(nodes: Nodes, probe: Pro
     before = probe.get_parameters(NODE, ["controller", "smc.lambda", "nismc.beta"])
     for change, reason in [
         ({"smc.lambda": [60.0]}, "smc.lambda: expected 2 elements"),
-        ({"nismc.beta": [800.0, -1.0]}, "nismc.beta: must be > 0"),
+        ({"nismc.beta": [800.0, -1.0]}, "nismc.beta: must be (0, 10000]"),
         ({"controller": "pid"}, "controller: 'pid' is not one of"),
         ({"rate_hz": 100.0}, "read-only"),
         ({"smc.lambda": [60, 60]}, "Wrong parameter type"),  # integers: ROS type check
