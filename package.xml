@@ -26,10 +26,10 @@
   <exec_depend>python3-zstandard</exec_depend>
   <!-- pip-only dependencies (rosdep pip keys); in a venv: pip install -c constraints.txt -r requirements.txt -->
   <exec_depend>python3-mcap-pip</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-numba</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>python3-rosbags-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

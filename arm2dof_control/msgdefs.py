@@ -11,8 +11,10 @@ referring package when unqualified, primitives excluded. This module reproduces 
 of the types arm2dof writes (common_interfaces 5.3.6 / rcl_interfaces 2.0.3, Jazzy,
 Apache-2.0) so bags can be written where no ROS message package is installed.
 
-Also the RIHS01 type hash (``share/<pkg>/msg/<Type>.json``, embedded for our types), which
-rosbag2 Jazzy stores as the ``topic_type_hash`` channel metadata.
+The embedded texts are the one description of these types: :data:`TYPESTORE` (rosbags) parses
+them into field layouts, message classes and CDR code (used by :mod:`cdr`), and hashes them
+into the RIHS01 type hash (else read from ``share/<pkg>/msg/<Type>.json``), which rosbag2
+Jazzy stores as the ``topic_type_hash`` channel metadata.
 """
 
 from __future__ import annotations
@@ -21,7 +23,12 @@ import json
 import os
 import re
 from collections.abc import Callable, Sequence
+from functools import cache
 from pathlib import Path
+from typing import Any
+
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
 
 #: Delimiter line rosbag2 writes before each dependency.
 DELIMITER = "=" * 80 + "\n"
@@ -195,39 +202,20 @@ EMBEDDED_MSG: dict[str, str] = {
     ),
 }
 
-#: RIHS01 type hashes of the embedded types (from the Jazzy .json type descriptions).
-EMBEDDED_HASH: dict[str, str] = {
-    "builtin_interfaces/msg/Time": (
-        "RIHS01_b106235e25a4c5ed35098aa0a61a3ee9c9b18d197f398b0e4206cea9acf9c197"
-    ),
-    "std_msgs/msg/Header": (
-        "RIHS01_f49fb3ae2cf070f793645ff749683ac6b06203e41c891e17701b1cb597ce6a01"
-    ),
-    "std_msgs/msg/MultiArrayDimension": (
-        "RIHS01_5e773a60a4c7fc8a54985f307c7837aa2994252a126c301957a24e31282c9cbe"
-    ),
-    "std_msgs/msg/MultiArrayLayout": (
-        "RIHS01_4c66e6f78e740ac103a94cf63259f968e48c617e7699e829b63c21a5cb50dac6"
-    ),
-    "std_msgs/msg/Float64MultiArray": (
-        "RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f"
-    ),
-    "sensor_msgs/msg/JointState": (
-        "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e"
-    ),
-    "diagnostic_msgs/msg/KeyValue": (
-        "RIHS01_d68081eaa540288c5440753baecef0c4e16e81a5f78ad68902ded5100413bb42"
-    ),
-    "diagnostic_msgs/msg/DiagnosticStatus": (
-        "RIHS01_b0e3e692ea2d54a8af2f4ef1930e81556a2db55216b771f8a7d2724ed47bf0e4"
-    ),
-    "diagnostic_msgs/msg/DiagnosticArray": (
-        "RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e"
-    ),
-    "rosgraph_msgs/msg/Clock": (
-        "RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564"
-    ),
-}
+
+def _typestore() -> Typestore:
+    store = get_typestore(Stores.EMPTY)
+    types: dict[str, Any] = {}
+    for name, text in EMBEDDED_MSG.items():
+        types.update(get_types_from_msg(text, name))
+    store.register(types)
+    return store
+
+
+#: The embedded .msg texts parsed once by rosbags: the one description of each type arm2dof
+#: writes, from which :mod:`cdr` takes the message classes and their CDR code, and
+#: :func:`type_hash` the RIHS01 hash.
+TYPESTORE: Typestore = _typestore()
 
 
 def ament_prefixes(prefixes: Sequence[str] | None = None) -> list[str]:
@@ -330,8 +318,14 @@ def full_text(
     return _full_text(type_name, load)
 
 
+@cache
+def _embedded_hash(canonical: str) -> str:
+    return str(TYPESTORE.hash_rihs01(canonical)) if canonical in EMBEDDED_MSG else ""
+
+
 def type_hash(type_name: str, *, prefixes: Sequence[str] | None = None) -> str:
-    """RIHS01 hash of ``type_name`` from the index's .json, else embedded, else ""."""
+    """RIHS01 hash of ``type_name`` from the index's .json, else of the embedded text, else
+    ""."""
     canonical = _canonical(type_name)
     pkg, name = _split(type_name)
     share = package_share(pkg, prefixes)
@@ -344,4 +338,4 @@ def type_hash(type_name: str, *, prefixes: Sequence[str] | None = None) -> str:
                         return str(entry["hash_string"])
         except (OSError, ValueError, KeyError, AttributeError):
             pass
-    return EMBEDDED_HASH.get(canonical, "")
+    return _embedded_hash(canonical)

@@ -11,6 +11,10 @@ current_commands``, ``/arm2dof_controller/reference`` and ``/arm2dof_controller/
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
 
 from arm2dof_control import cdr
 from arm2dof_control.bag import BagWriter
@@ -31,24 +35,33 @@ TOPICS: dict[str, str] = {
 }
 
 
+_NONE = np.zeros(0, dtype=np.float64)
+
+
+def _f64(values: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """``values`` as the contiguous float64 array a ``float64[]`` field takes."""
+    return np.ascontiguousarray(values, dtype=np.float64)
+
+
 def _joint_state(
     stamp_ns: int,
-    position: tuple[float, ...] = (),
-    velocity: tuple[float, ...] = (),
-    effort: tuple[float, ...] = (),
-) -> cdr.JointState:
+    position: npt.ArrayLike = _NONE,
+    velocity: npt.ArrayLike = _NONE,
+    effort: npt.ArrayLike = _NONE,
+) -> Any:
     return cdr.JointState(
-        header=cdr.Header(stamp=cdr.Time.from_ns(stamp_ns), frame_id=""),
+        header=cdr.Header(stamp=cdr.time_from_ns(stamp_ns), frame_id=""),
         name=list(JOINTS),
-        position=list(position),
-        velocity=list(velocity),
-        effort=list(effort),
+        position=_f64(position),
+        velocity=_f64(velocity),
+        effort=_f64(effort),
     )
 
 
-def _array(values: list[float], label: str = "") -> cdr.Float64MultiArray:
-    dims = [cdr.MultiArrayDimension(label=label, size=len(values), stride=len(values))]
-    return cdr.Float64MultiArray(layout=cdr.MultiArrayLayout(dim=dims, data_offset=0), data=values)
+def _array(values: npt.ArrayLike, label: str = "") -> Any:
+    data = _f64(values)
+    dims = [cdr.MultiArrayDimension(label=label, size=data.size, stride=data.size)]
+    return cdr.Float64MultiArray(layout=cdr.MultiArrayLayout(dim=dims, data_offset=0), data=data)
 
 
 def write_run(result: RunResult, path: str | Path) -> Path:
@@ -64,34 +77,33 @@ def write_run(result: RunResult, path: str | Path) -> Path:
         for j in range(result.t.shape[0]):
             t_ns = j * sc.control_period_ns
             stamp_ns = round(result.stamp[j] * 1e9)
-            q, qd = tuple(result.q[j]), tuple(result.qd[j])
-            tau = [float(x) for x in result.tau[j]]
+            tau = result.tau[j]
             motor = result.motor_current[j]
             msgs: list[tuple[str, object]] = [
-                ("/clock", cdr.Clock(clock=cdr.Time.from_ns(t_ns))),
-                ("/joint_states", _joint_state(stamp_ns, q, qd)),
+                ("/clock", cdr.Clock(clock=cdr.time_from_ns(t_ns))),
+                ("/joint_states", _joint_state(stamp_ns, result.q[j], result.qd[j])),
                 (
                     "/arm2dof_sim/true_joint_states",
                     _joint_state(
                         stamp_ns,
-                        tuple(result.q_true[j]),
-                        tuple(result.qd_true[j]),
+                        result.q_true[j],
+                        result.qd_true[j],
                         (motor[0] * tpa[0], motor[1] * tpa[1]),
                     ),
                 ),
-                ("/arm2dof_controller/command", _joint_state(stamp_ns, effort=tuple(tau))),
+                ("/arm2dof_controller/command", _joint_state(stamp_ns, effort=tau)),
                 ("/effort_controller/commands", _array(tau, joints_label)),
                 (
                     "/arm2dof_controller/current_commands",
-                    _array([float(x) for x in result.current[j]], joints_label),
+                    _array(result.current[j], joints_label),
                 ),
                 (
                     "/arm2dof_controller/reference",
-                    _joint_state(stamp_ns, tuple(result.q_d[j]), tuple(result.qd_d[j])),
+                    _joint_state(stamp_ns, result.q_d[j], result.qd_d[j]),
                 ),
                 (
                     "/arm2dof_controller/state",
-                    _array([float(x) for x in result.state[j]], state_label),
+                    _array(result.state[j], state_label),
                 ),
             ]
             for topic, msg in msgs:

@@ -36,19 +36,33 @@ STAMPED = {
     "/arm2dof_controller/command",
     "/arm2dof_controller/reference",
 }
+STATE = "/arm2dof_controller/state"
 
 
-def _shift_stamp(data: bytes, offset_ns: int) -> bytes:
-    """A CDR message whose first field is a Time (header.stamp or clock), shifted."""
-    sec, nsec = _STAMP.unpack_from(data, 4)
+def _shift_stamp(data: bytes, at: int, offset_ns: int) -> bytes:
+    """A CDR message with its Time (header.stamp or clock) at byte ``at`` shifted."""
+    sec, nsec = _STAMP.unpack_from(data, at)
     sec, nsec = divmod(sec * 1_000_000_000 + nsec + offset_ns, 1_000_000_000)
-    return data[:4] + _STAMP.pack(sec, nsec) + data[12:]
+    return data[:at] + _STAMP.pack(sec, nsec) + data[at + 8 :]
 
 
-def _shift_law_time(data: bytes, offset_s: float) -> bytes:
-    """A ``~/state`` Float64MultiArray whose last value (law time ``t``) is shifted."""
-    (t,) = _DOUBLE.unpack_from(data, len(data) - 8)
-    return data[:-8] + _DOUBLE.pack(t + offset_s)
+def _shift_law_time(data: bytes, at: int, offset_s: float) -> bytes:
+    """A ``~/state`` Float64MultiArray with its law time ``t`` at byte ``at`` shifted."""
+    (t,) = _DOUBLE.unpack_from(data, at)
+    return data[:at] + _DOUBLE.pack(t + offset_s) + data[at + 8 :]
+
+
+def _offset(topic: str, type_name: str, data: bytes) -> int | None:
+    """Where :func:`generate` shifts a message (from :func:`cdr.spans`), None if nowhere."""
+    from arm2dof_control import cdr
+    from arm2dof_control.controller import STATE_LABELS
+
+    at = {path: a for path, kind, a, _b in cdr.spans(type_name, data)[0] if kind != "count"}
+    if topic in STAMPED:
+        return at["header.stamp.sec"] if "header.stamp.sec" in at else at["clock.sec"]
+    if topic == STATE:
+        return at["data"] + 8 * STATE_LABELS.index("t")
+    return None
 
 
 def generate(path: Path, seconds: float, tmp: Path) -> dict[str, int | float]:
@@ -64,9 +78,10 @@ def generate(path: Path, seconds: float, tmp: Path) -> dict[str, int | float]:
     tile_ns = TILE_S * 1_000_000_000
     reader = BagReader(tile)
     msgs = [
-        (m.topic, m.log_time_ns, m.publish_time_ns, bytes(m.message))
+        (m.topic, m.log_time_ns, m.publish_time_ns, raw, _offset(m.topic, m.type_name, raw))
         for m in reader.messages(raw=True)
         if m.log_time_ns < tile_ns  # the tick at t = 12 s starts the next tile
+        for raw in (bytes(m.message),)
     ]
     reader.close()
     reps = max(1, round(seconds / TILE_S))
@@ -76,13 +91,13 @@ def generate(path: Path, seconds: float, tmp: Path) -> dict[str, int | float]:
         for rep in range(reps):
             off = rep * tile_ns
             off_s = rep * float(TILE_S)
-            for topic, log, pub, raw in msgs:
+            for topic, log, pub, raw, at in msgs:
                 data = raw
-                if rep:
+                if rep and at is not None:
                     if topic in STAMPED:
-                        data = _shift_stamp(raw, off)
-                    elif topic == "/arm2dof_controller/state":
-                        data = _shift_law_time(raw, off_s)
+                        data = _shift_stamp(raw, at, off)
+                    else:
+                        data = _shift_law_time(raw, at, off_s)
                 bag.write(chan[topic], data, log + off, pub + off, n & 0xFFFFFFFF)
                 n += 1
     return {

@@ -168,10 +168,11 @@ def _f64(rows: _Rows, offset: int) -> FloatArray:
     return np.asarray(_column(rows, offset, "<f8"), dtype=np.float64)
 
 
-def _stamps(rows: _Rows) -> IntArray:
-    """``header.stamp`` of every JointState row in integer ns (sec * 1e9 + nanosec)."""
-    sec = _column(rows, 4, "<i4").astype(np.int64)
-    nsec = _column(rows, 8, "<u4").astype(np.int64)
+def _stamps(rows: _Rows, at: dict[str, int]) -> IntArray:
+    """``header.stamp`` of every JointState row in integer ns (sec * 1e9 + nanosec), its
+    fields at the offsets ``at`` (by span path)."""
+    sec = _column(rows, at[_STAMP_PATHS[0]], "<i4").astype(np.int64)
+    nsec = _column(rows, at[_STAMP_PATHS[1]], "<u4").astype(np.int64)
     return np.asarray(sec * 1_000_000_000 + nsec, dtype=np.int64)
 
 
@@ -197,6 +198,7 @@ class _Sink:
         self._size = -1
         self._cols: IntArray = np.zeros(0, dtype=np.int64)
         self._want: _Rows = np.zeros(0, dtype=np.uint8)
+        self._stamp_at: dict[str, int] = {}
 
     def push(self, seq: int, log_ns: int, pub_ns: int, data: bytes) -> None:
         """Buffer one raw message (record index ``seq``)."""
@@ -258,10 +260,13 @@ class _Sink:
         fixed = np.zeros(len(data), dtype=np.bool_)
         fixed[:2] = True  # the encapsulation's representation id
         floats: dict[str, int] = {}
+        self._stamp_at = {}
         for path, kind, start, end in spans:
             if kind == "float64[]":
                 floats[path] = start
-            elif path not in _STAMP_PATHS:
+            elif path in _STAMP_PATHS:
+                self._stamp_at[path] = start
+            else:
                 fixed[start:end] = True
         self._size = len(data)
         self._cols = np.flatnonzero(fixed)
@@ -362,7 +367,7 @@ class _JointStates(_Sink):
             return
         a, b = _f64(rows, self._at[0]), _f64(rows, self._at[1])
         ok = np.isfinite(a) & np.isfinite(b)
-        stamp = _stamps(rows)
+        stamp = _stamps(rows, self._stamp_at)
         if not np.all(ok):
             self.rejected += int(ok.size - np.count_nonzero(ok))
             a, b, stamp, log, pub = a[ok], b[ok], stamp[ok], log[ok], pub[ok]

@@ -13,25 +13,27 @@ import subprocess
 import sys
 import time
 import zlib
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 import pytest
+from rosbags.interfaces import Nodetype
 
-from arm2dof_control import bag, cdr
+from arm2dof_control import bag, cdr, msgdefs
 
 REPO = Path(__file__).resolve().parents[2]
 T0 = 1_734_000_000_000_000_000  # a realistic epoch time, ns
 
 
-def _js(k: int, t_ns: int) -> cdr.JointState:
+def _js(k: int, t_ns: int) -> Any:
     return cdr.JointState(
-        cdr.Header(cdr.Time.from_ns(t_ns), "base" if k % 3 else ""),
-        ("shoulder", "elbow"),
-        (math.sin(k * 1e-3), -0.5 * k),
-        (0.1 * k, math.pi),
-        () if k % 2 else (1e-9 * k, -2.0),
+        cdr.Header(cdr.time_from_ns(t_ns), "base" if k % 3 else ""),
+        ["shoulder", "elbow"],
+        np.array([math.sin(k * 1e-3), -0.5 * k]),
+        np.array([0.1 * k, math.pi]),
+        np.array([] if k % 2 else [1e-9 * k, -2.0]),
     )
 
 
@@ -46,8 +48,8 @@ def _sample_stream(n: int, seed: int = 1) -> list[tuple[str, Any, int, int]]:
         out.append(("/joint_states", _js(k, t), t + 200_000 + jitter, t))
         if k % 5 != 4:
             cmd = cdr.Float64MultiArray(
-                cdr.MultiArrayLayout((cdr.MultiArrayDimension("joints", 2, 2),), 0),
-                (rng.uniform(-3, 3), rng.uniform(-3, 3)),
+                cdr.MultiArrayLayout([cdr.MultiArrayDimension("joints", 2, 2)], 0),
+                np.array([rng.uniform(-3, 3), rng.uniform(-3, 3)]),
             )
             out.append(("/effort_controller/commands", cmd, t + 400_000, t + 350_000))
         if k % 250 == 0:
@@ -56,39 +58,49 @@ def _sample_stream(n: int, seed: int = 1) -> list[tuple[str, Any, int, int]]:
                 "arm2dof_controller: loop",
                 "ok",
                 "arm2dof",
-                (cdr.KeyValue("law", "nismc"), cdr.KeyValue("overruns", str(k))),
+                [cdr.KeyValue("law", "nismc"), cdr.KeyValue("overruns", str(k))],
             )
             out.append(
                 (
                     "/diagnostics",
-                    cdr.DiagnosticArray(cdr.Header(cdr.Time.from_ns(t)), (st,)),
+                    cdr.DiagnosticArray(cdr.Header(cdr.time_from_ns(t), ""), [st]),
                     t + 1,
                     t,
                 )
             )
-        out.append(("/clock", cdr.Clock(cdr.Time.from_ns(t)), t, t))
+        out.append(("/clock", cdr.Clock(cdr.time_from_ns(t)), t, t))
     return out
 
 
-def from_object(type_name: str, obj: Any) -> Any:
-    """A cdr.py dataclass from any object with the ROS field names (rosbags, mcap_ros2)."""
-    type_name = cdr.normalize_type_name(type_name)
-    layout = dict(cdr._LAYOUT[type_name])
-    values = []
-    for name, kind in layout.items():
+def plain(type_name: str, obj: Any) -> tuple[Any, ...]:
+    """The values of a ``type_name`` message as nested tuples, from any object with the ROS
+    field names (ours, rosbags', mcap_ros2's); float64 sequences as their bytes."""
+    out: list[Any] = []
+    fields: list[tuple[str, Any]] = msgdefs.TYPESTORE.fielddefs[
+        cdr.normalize_type_name(type_name)
+    ][1]
+    for name, (node, arg) in fields:
         v = getattr(obj, name)
-        if kind in cdr.MESSAGE_TYPES:
-            v = from_object(kind, v)
-        elif kind.endswith("[]") and kind[:-2] in cdr.MESSAGE_TYPES:
-            v = tuple(from_object(kind[:-2], x) for x in v)
-        elif kind == "float64[]":
-            v = tuple(float(x) for x in v)
-        elif kind == "string[]":
+        if node == Nodetype.NAME:
+            v = plain(arg, v)
+        elif node == Nodetype.SEQUENCE and arg[0][0] == Nodetype.NAME:
+            v = tuple(plain(arg[0][1], x) for x in v)
+        elif node == Nodetype.SEQUENCE and arg[0][1][0] == "float64":
+            v = np.asarray(v, dtype="<f8").tobytes()
+        elif node == Nodetype.SEQUENCE:
             v = tuple(v)
-        elif kind != "string":
-            v = int.from_bytes(v, "little") if isinstance(v, bytes) else int(v)
-        values.append(v)
-    return cdr.MESSAGE_TYPES[type_name](*values)
+        out.append(v)
+    return tuple(out)
+
+
+def _p(msg: Any) -> tuple[Any, ...]:
+    """:func:`plain` of one of our messages."""
+    return plain(cdr.type_name_of(msg), msg)
+
+
+def _rows(msgs: Iterable[bag.BagMessage]) -> list[tuple[Any, ...]]:
+    """Comparable rows of decoded bag messages."""
+    return [(m.topic, m.type_name, m.log_time_ns, m.publish_time_ns, _p(m.message)) for m in msgs]
 
 
 def _write(path: Path, stream: list[tuple[str, Any, int, int]], **kw: Any) -> None:
@@ -140,7 +152,7 @@ class Rosbag2Bag(NamedTuple):
     # (topic, type, log time, publish time, CDR bytes) in log-time order (log times unique;
     # the write order differs)
     records: list[tuple[str, str, int, int, bytes]]
-    decoded: list[tuple[str, Any]]  # (topic, cdr.py dataclass) of the decodable records
+    decoded: list[tuple[str, Any]]  # (topic, plain values) of the decodable records
 
 
 def _typestore() -> Any:
@@ -233,7 +245,7 @@ def _expected(
         (topic, ty, log, log if publish_is_log else pub, bytes(store.serialize_cdr(msg, ty)))
         for topic, ty, log, pub, msg in rows
     ]
-    decoded = [(r[0], from_object(r[1], r[4])) for r in rows if r[1] not in UNDECODABLE]
+    decoded = [(r[0], plain(r[1], r[4])) for r in rows if r[1] not in UNDECODABLE]
     return records, decoded
 
 
@@ -352,26 +364,28 @@ def test_round_trip_through_ours_rosbags_and_mcap(tmp_path: Path, compression: s
     with bag.read_bag(path) as r:
         assert r.truncated is None
         got = list(r.messages())
-    assert [(m.topic, m.message, m.log_time_ns, m.publish_time_ns) for m in got] == expected
+    assert [(m.topic, _p(m.message), m.log_time_ns, m.publish_time_ns) for m in got] == [
+        (t, _p(m), log, pub) for t, m, log, pub in expected
+    ]
 
     with AnyReader([path]) as ar:
         rb = [
-            (c.topic, t, from_object(c.msgtype, ar.deserialize(raw, c.msgtype)))
+            (c.topic, t, plain(c.msgtype, ar.deserialize(raw, c.msgtype)))
             for c, t, raw in ar.messages()
         ]
     assert sorted(rb, key=lambda x: (x[1], x[0])) == sorted(
-        [(t, log, m) for t, m, log, _ in stream], key=lambda x: (x[1], x[0])
+        [(t, log, _p(m)) for t, m, log, _ in stream], key=lambda x: (x[1], x[0])
     )
 
     ch_types = {t: cdr.type_name_of(m) for t, m, _l, _p in stream}
     with path.open("rb") as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
         mc = [
-            (ch.topic, m.log_time, m.publish_time, from_object(ch_types[ch.topic], dec))
+            (ch.topic, m.log_time, m.publish_time, plain(ch_types[ch.topic], dec))
             for _sc, ch, m, dec in reader.iter_decoded_messages(log_time_order=True)
         ]
     assert sorted(mc, key=lambda x: (x[1], x[0])) == sorted(
-        [(t, log, pub, m) for t, m, log, pub in stream], key=lambda x: (x[1], x[0])
+        [(t, log, pub, _p(m)) for t, m, log, pub in stream], key=lambda x: (x[1], x[0])
     )
 
 
@@ -519,7 +533,7 @@ def test_truncated_file_reads_up_to_the_last_complete_chunk(tmp_path: Path) -> N
         expected = sorted(e for c in complete for e in _chunk_entries(data, c, topics))
         assert sorted((m.topic, m.log_time_ns) for m in got) == expected, cut
         for m in got:
-            assert by_key[(m.topic, m.log_time_ns, m.publish_time_ns)] == m.message
+            assert _p(by_key[(m.topic, m.log_time_ns, m.publish_time_ns)]) == _p(m.message)
         assert all(got[i].log_time_ns <= got[i + 1].log_time_ns for i in range(len(got) - 1))
         if cut < ends[-1] and cut not in ends:
             # Torn inside a chunk: the decompressible prefix is counted, never more than
@@ -586,13 +600,15 @@ def test_truncated_rosbag2_file_with_schemas_inside_chunks(
 
 _KILL_CHILD = """
 import sys, time
+import numpy as np
 from arm2dof_control import bag, cdr
 w = bag.BagWriter(sys.argv[1], chunk_duration_ns=100_000_000)
+none = np.zeros(0)
 k = 0
 while True:
     t = time.time_ns()
-    w.write_message("/joint_states", cdr.JointState(cdr.Header(cdr.Time.from_ns(t)), ("a",),
-                    (float(k),), (), ()), t)
+    w.write_message("/joint_states", cdr.JointState(cdr.Header(cdr.time_from_ns(t), ""), ["a"],
+                    np.array([float(k)]), none, none), t)
     print(k, t, flush=True)
     k += 1
     time.sleep(0.0005)
@@ -677,7 +693,9 @@ def test_errors(tmp_path: Path, rosbag2_mcap: Rosbag2Bag) -> None:
         ]
         assert len(raw) >= 2
         # Without a topic list only what cdr.py decodes is decoded, as rosbags serialized it.
-        assert [(m.topic, m.message) for m in r.messages()] == rosbag2_mcap.decoded
+        assert [(m.topic, plain(m.type_name, m.message)) for m in r.messages()] == (
+            rosbag2_mcap.decoded
+        )
         assert {t for t, _m in rosbag2_mcap.decoded} == {"/joint_states"}
 
 
@@ -729,7 +747,9 @@ def test_rosbag2_bare_files_match_rosbags_and_what_was_written(
             assert counts["/events/write_split"] == 0
             assert r.truncated is None
             assert r.profile == "ros2"
-            assert [(m.topic, m.message) for m in r.messages()] == fixture.decoded
+            assert [(m.topic, plain(m.type_name, m.message)) for m in r.messages()] == (
+                fixture.decoded
+            )
         assert ours == theirs
         assert ours == [(t, ty, log, raw) for t, ty, log, _p, raw in fixture.records]
         assert pubs == [p for *_x, p, _raw in fixture.records]
@@ -778,8 +798,8 @@ def test_reads_a_bag_folder_written_by_rosbags(tmp_path: Path) -> None:
         for topic, msg, log, _pub in stream:
             w.write(conns[topic], log, cdr.serialize(msg))
     with bag.read_bag(folder) as r:
-        got = [(m.topic, m.log_time_ns, m.message) for m in r.messages()]
-    assert got == [(t, log, m) for t, m, log, _ in _sorted_stream(stream)]
+        got = [(m.topic, m.log_time_ns, _p(m.message)) for m in r.messages()]
+    assert got == [(t, log, _p(m)) for t, m, log, _ in _sorted_stream(stream)]
 
 
 def test_single_topic_fast_path_equals_filtered_full_read(tmp_path: Path) -> None:
@@ -788,9 +808,11 @@ def test_single_topic_fast_path_equals_filtered_full_read(tmp_path: Path) -> Non
     with bag.read_bag(path) as r:
         every = list(r.messages())
         for topic in r.topics:
-            assert list(r.topic_messages(topic)) == [m for m in every if m.topic == topic]
+            assert _rows(r.topic_messages(topic)) == _rows(m for m in every if m.topic == topic)
         window = list(r.messages(start_ns=T0 + 500_000_000, end_ns=T0 + 900_000_000))
-    assert window == [m for m in every if T0 + 500_000_000 <= m.log_time_ns < T0 + 900_000_000]
+    assert _rows(window) == _rows(
+        m for m in every if T0 + 500_000_000 <= m.log_time_ns < T0 + 900_000_000
+    )
 
 
 def test_overlapping_chunks_merge_in_log_time_then_file_order(tmp_path: Path) -> None:
@@ -802,12 +824,13 @@ def test_overlapping_chunks_merge_in_log_time_then_file_order(tmp_path: Path) ->
         for topic, shift in (("/a", 0), ("/b", 500_000)):
             for k in range(400):
                 t = T0 + k * 1_000_000 + (0 if k % 10 == 0 else shift)
-                w.write_message(topic, cdr.Clock(cdr.Time.from_ns(t + k)), t)
+                w.write_message(topic, cdr.Clock(cdr.time_from_ns(t + k)), t)
                 rows.append((topic, t, k))
         assert w.chunk_count > 4
     expected = sorted(rows, key=lambda r: r[1])  # stable: file order breaks ties
     with bag.read_bag(path) as r:
         got = [
-            (m.topic, m.log_time_ns, m.message.clock.to_ns() - m.log_time_ns) for m in r.messages()
+            (m.topic, m.log_time_ns, cdr.time_to_ns(m.message.clock) - m.log_time_ns)
+            for m in r.messages()
         ]
     assert got == expected

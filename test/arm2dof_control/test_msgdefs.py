@@ -6,6 +6,7 @@ import os
 from pathlib import Path
 
 import pytest
+from rosbags import typesys
 
 from arm2dof_control import cdr, msgdefs
 
@@ -37,12 +38,25 @@ def test_embedded_text_equals_the_ament_index(type_name: str) -> None:
     assert msgdefs.full_text(type_name, source="embedded") == msgdefs.full_text(
         type_name, source="index"
     )
-    assert msgdefs.type_hash(type_name) == msgdefs.EMBEDDED_HASH[type_name]
+    # The index's .json hash equals the one computed from the embedded text.
+    assert msgdefs.type_hash(type_name) == msgdefs.type_hash(type_name, prefixes=[])
 
 
 def test_every_cdr_type_has_an_embedded_definition_and_hash() -> None:
-    assert set(cdr.MESSAGE_TYPES) <= set(msgdefs.EMBEDDED_MSG)
-    assert set(msgdefs.EMBEDDED_HASH) == set(msgdefs.EMBEDDED_MSG)
+    assert set(cdr.MESSAGE_TYPES) == set(msgdefs.EMBEDDED_MSG)
+    for type_name in EMBEDDED:
+        assert msgdefs.type_hash(type_name, prefixes=[]).startswith("RIHS01_")
+    # As in share/sensor_msgs/msg/JointState.json of ros-jazzy-sensor-msgs 5.3.6.
+    assert msgdefs.type_hash("sensor_msgs/msg/JointState", prefixes=[]) == (
+        "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e"
+    )
+
+
+def test_typestore_types_equal_rosbags_jazzy_types() -> None:
+    jazzy = typesys.get_typestore(typesys.Stores.ROS2_JAZZY)
+    assert set(EMBEDDED) <= set(msgdefs.TYPESTORE.fielddefs)
+    for type_name in EMBEDDED:
+        assert msgdefs.TYPESTORE.fielddefs[type_name] == jazzy.fielddefs[type_name]
 
 
 def test_rosbag2_upstream_example(tmp_path: Path) -> None:
@@ -84,13 +98,14 @@ def test_dependencies_depth_first_sorted_unqualified_and_each_written_once(tmp_p
     assert text.startswith("# comment mentions q/Z zz\nB b\n")
 
 
-def test_full_texts_parse_in_rosbags_and_hash_to_the_embedded_rihs01() -> None:
-    typesys = pytest.importorskip("rosbags.typesys")
+def test_full_texts_parse_into_the_typestore_types() -> None:
     for type_name in EMBEDDED:
         store = typesys.get_typestore(typesys.Stores.EMPTY)
         text = msgdefs.full_text(type_name, source="embedded")
         store.register(typesys.get_types_from_msg(text, type_name))
-        assert store.hash_rihs01(type_name) == msgdefs.EMBEDDED_HASH[type_name]
+        for name, fields in store.fielddefs.items():
+            assert fields == msgdefs.TYPESTORE.fielddefs[name]
+        assert store.hash_rihs01(type_name) == msgdefs.type_hash(type_name, prefixes=[])
 
 
 def test_structure_of_our_types() -> None:

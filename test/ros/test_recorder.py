@@ -8,36 +8,41 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 pytest.importorskip("rclpy")
 
+from rosbags.interfaces import Nodetype
 from rosproc import Nodes, Probe, RosProcess, wait_until
 
-from arm2dof_control import bag, cdr
+from arm2dof_control import bag, cdr, msgdefs
 
 pytestmark = pytest.mark.ros
 RECORDER = "arm2dof_control.recorder_node"
 
 
-def as_cdr(type_name: str, obj: Any) -> Any:
-    """The cdr.py dataclass with the contents of a ROS message object (rclpy, rosbags)."""
-    type_name = cdr.normalize_type_name(type_name)
-    values = []
-    for name, kind in cdr._LAYOUT[type_name]:
+def plain(type_name: str, obj: Any) -> tuple[Any, ...]:
+    """The values of a ``type_name`` message as nested tuples, from any object with the ROS
+    field names (ours, rosbags', rclpy's); float64 sequences as their bytes."""
+    fields: list[tuple[str, Any]] = msgdefs.TYPESTORE.fielddefs[
+        cdr.normalize_type_name(type_name)
+    ][1]
+    out: list[Any] = []
+    for name, (node, arg) in fields:
         v = getattr(obj, name)
-        if kind in cdr.MESSAGE_TYPES:
-            v = as_cdr(kind, v)
-        elif kind.endswith("[]") and kind[:-2] in cdr.MESSAGE_TYPES:
-            v = tuple(as_cdr(kind[:-2], x) for x in v)
-        elif kind == "float64[]":
-            v = tuple(float(x) for x in v)
-        elif kind == "string[]":
+        if node == Nodetype.NAME:
+            v = plain(arg, v)
+        elif node == Nodetype.SEQUENCE and arg[0][0] == Nodetype.NAME:
+            v = tuple(plain(arg[0][1], x) for x in v)
+        elif node == Nodetype.SEQUENCE and arg[0][1][0] == "float64":
+            v = np.asarray(v, dtype="<f8").tobytes()
+        elif node == Nodetype.SEQUENCE:
             v = tuple(v)
-        elif kind != "string":
-            v = int.from_bytes(v, "little") if isinstance(v, bytes) else int(v)
-        values.append(v)
-    return cdr.MESSAGE_TYPES[type_name](*values)
+        elif isinstance(v, bytes):  # an rclpy ``byte``
+            v = int.from_bytes(v, "little")
+        out.append(v)
+    return tuple(out)
 
 
 def _joint_state(k: int) -> Any:
@@ -114,7 +119,7 @@ def test_records_exactly_what_was_published_and_finalises_on_sigint(
             if k < n:
                 msg = make(k)
                 pubs[topic].publish(msg)
-                sent[topic].append(as_cdr(_type_of(topic), msg))
+                sent[topic].append(plain(_type_of(topic), msg))
         ignored.publish(String(data="x"))
         if k % 50 == 0:
             probe.spin_for(0.01)
@@ -126,7 +131,7 @@ def test_records_exactly_what_was_published_and_finalises_on_sigint(
         got: dict[str, list[Any]] = {t: [] for t in makers}
         for conn, ts, raw in ar.messages():
             got.setdefault(conn.topic, []).append(
-                as_cdr(conn.msgtype, ar.deserialize(raw, conn.msgtype))
+                plain(conn.msgtype, ar.deserialize(raw, conn.msgtype))
             )
             assert t_start <= ts <= t_end
     assert got == sent  # every message, in order, equal; /not_recorded absent
@@ -138,7 +143,9 @@ def test_records_exactly_what_was_published_and_finalises_on_sigint(
             assert "reliability: reliable" in info.offered_qos_profiles
             assert info.type_hash.startswith("RIHS01_")
         msgs = list(r.messages())
-    assert {t: [m.message for m in msgs if m.topic == t] for t in makers} == sent
+    assert {
+        t: [plain(m.type_name, m.message) for m in msgs if m.topic == t] for t in makers
+    } == sent
     # publish time = send time (source timestamp) precedes the receive time on this host.
     assert all(m.publish_time_ns <= m.log_time_ns for m in msgs)
     assert all(msgs[i].log_time_ns <= msgs[i + 1].log_time_ns for i in range(len(msgs) - 1))
@@ -178,9 +185,9 @@ def test_cli_front_end_and_sigterm(
     with bag.read_bag(files[0]) as r:
         assert r.truncated is None
         assert list(r.topics) == ["/clock"]
-        stamps = [m.message.clock for m in r.messages()]
+        stamps = [plain("builtin_interfaces/msg/Time", m.message.clock) for m in r.messages()]
     assert stamps == [
-        as_cdr("builtin_interfaces/msg/Time", _joint_state(k).header.stamp) for k in range(50)
+        plain("builtin_interfaces/msg/Time", _joint_state(k).header.stamp) for k in range(50)
     ]
 
 
@@ -208,9 +215,9 @@ def test_sigkill_mid_run_leaves_a_file_readable_up_to_the_last_chunk(
     assert rec.poll() == -signal.SIGKILL
     with bag.read_bag(out) as r:
         cut = r.truncated
-        got = [m.message for m in r.messages()]
+        got = [plain(m.type_name, m.message) for m in r.messages()]
     assert cut is not None  # no footer: the writer never closed the file
-    expected = [as_cdr("sensor_msgs/msg/JointState", _joint_state(i)) for i in range(len(got))]
+    expected = [plain("sensor_msgs/msg/JointState", _joint_state(i)) for i in range(len(got))]
     assert got == expected  # a gap-free prefix of what was published
     # Chunks close after <= 0.2 s of log time (or 0.25 s without traffic); allow 1 s for
     # delivery and scheduling on a loaded 2-core machine.

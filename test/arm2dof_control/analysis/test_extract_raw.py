@@ -39,8 +39,29 @@ def decoded(records: list[Record]) -> list[Record]:
     return [(t, ty, lg, pb, cdr.deserialize(ty, m)) for t, ty, lg, pb, m in records]
 
 
+_NONE = np.zeros(0)
+
+
 def _js(stamp: int, names: tuple[str, ...], pos: tuple[float, ...], frame: str = "") -> Any:
-    return cdr.JointState(cdr.Header(cdr.Time.from_ns(stamp), frame), names, pos, (), pos)
+    p = np.array(pos, dtype=np.float64)
+    return cdr.JointState(cdr.Header(cdr.time_from_ns(stamp), frame), list(names), p, _NONE, p)
+
+
+def _array(label: str, data: Any) -> Any:
+    dims = [cdr.MultiArrayDimension(label, len(data), 1)]
+    return cdr.Float64MultiArray(cdr.MultiArrayLayout(dims, 0), np.array(data, dtype=np.float64))
+
+
+def with_gaps(data: bytes, type_name: str, fill: int) -> bytes:
+    """``data`` with every alignment gap (a payload byte in no :func:`cdr.spans` span) set
+    to ``fill``, as rclpy leaves them uninitialised."""
+    buf = np.frombuffer(data, dtype=np.uint8).copy()
+    gap = np.ones(buf.size, dtype=np.bool_)
+    gap[:4] = False
+    for _path, _kind, a, b in cdr.spans(type_name, data)[0]:
+        gap[a:b] = False
+    buf[gap] = fill
+    return buf.tobytes()
 
 
 def irregular(n: int, seed: int) -> list[Record]:
@@ -54,7 +75,7 @@ def irregular(n: int, seed: int) -> list[Record]:
     out: list[Record] = []
 
     def raw(msg: Any) -> bytes:
-        data = cdr.serialize(msg, pad_byte=rng.choice((0, 0, 0, 0x5A)))
+        data = with_gaps(cdr.serialize(msg), cdr.type_name_of(msg), rng.choice((0, 0, 0, 0x5A)))
         return data + bytes(rng.choice((0, 0, 0, 3, 8))) if rng.random() < 0.05 else data
 
     name_k = 0
@@ -76,10 +97,11 @@ def irregular(n: int, seed: int) -> list[Record]:
         tau = (0.5 * vals[0] if math.isfinite(vals[0]) else 0.0, -0.2)
         if rng.random() < 0.01:
             tau = (NAN, 1.0)
-        cmd = cdr.JointState(cdr.Header(cdr.Time.from_ns(stamp)), (), (), (), tau)
+        cmd = cdr.JointState(
+            cdr.Header(cdr.time_from_ns(stamp), ""), [], _NONE, _NONE, np.array(tau)
+        )
         out.append(("/arm2dof_controller/command", js, log + 2, log + 1, raw(cmd)))
-        dims = (cdr.MultiArrayDimension("elbow,shoulder", 2, 1),)
-        eff = cdr.Float64MultiArray(cdr.MultiArrayLayout(dims), tau[::-1])
+        eff = _array("elbow,shoulder", tau[::-1])
         out.append((ex.TOPIC_EFFORT, ma, log + 2, log + 1, raw(eff)))
         row = dict.fromkeys(STATE_LABELS, 0.0)
         row.update(e1=0.01, e2=0.02, tau1=tau[0], tau_raw1=tau[0] * (1 + (k % 7 == 0)))
@@ -88,9 +110,7 @@ def irregular(n: int, seed: int) -> list[Record]:
         data = [row[lab] for lab in STATE_LABELS]
         if rng.random() < 0.005:
             data = data[:-1]
-        label = ",".join(STATE_LABELS)
-        dims = (cdr.MultiArrayDimension(label, len(data), 1),)
-        st = cdr.Float64MultiArray(cdr.MultiArrayLayout(dims), tuple(data))
+        st = _array(",".join(STATE_LABELS), data)
         out.append((ex.TOPIC_STATE, ma, log + 3, log + 2, raw(st)))
         true = _js(stamp, nm, tuple(v - 0.001 for v in vals))
         out.append((ex.TOPIC_TRUE, js, log + 4, log, raw(true)))
