@@ -17,9 +17,7 @@ Representation: the typestore's dataclasses, with the .msg field names, the ROS 
 the class attribute ``__msgtype__`` and the .msg constants (``DiagnosticStatus.WARN``) as
 class attributes. Sequences of numbers are numpy arrays of the field's type (decoded ones
 are read-only views of the message bytes; serialising needs arrays), other sequences lists.
-Types: builtin_interfaces/msg/Time, std_msgs/msg/Header, MultiArrayDimension,
-MultiArrayLayout, Float64MultiArray, sensor_msgs/msg/JointState, diagnostic_msgs/msg/KeyValue,
-DiagnosticStatus, DiagnosticArray, rosgraph_msgs/msg/Clock.
+The classes of the types used in code are also module attributes (``cdr.JointState``).
 """
 
 from __future__ import annotations
@@ -151,9 +149,10 @@ def exact_size(type_name: str, data: bytes | bytearray | memoryview) -> int:
 
 
 # --------------------------------------------------------------------------- value spans
-# Hand-written on purpose: the analysis parses raw messages in blocks at byte offsets that
-# only a walk of the layout gives (rosbags has no such walk), and decoding each message
-# instead is several times slower (docs/architecture.md gives the figures).
+# The one hand-written walk of the layout, kept for speed: the analysis parses raw messages
+# in blocks at the byte offsets it gives (rosbags has no such walk). On a 1-hour bag that
+# runs at 8.0x bare mcap iteration; decoding every message with the typestore instead
+# gives 1.6x (bench/bench_analysis.py, docs/architecture.md).
 
 #: One encoded value: (field path, kind, start, end) with byte offsets into the whole
 #: message (encapsulation header included). Kinds: a .msg primitive name (``byte``,

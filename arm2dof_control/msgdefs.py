@@ -1,4 +1,4 @@
-"""ros2msg schema text (definition + dependencies) for message types, as rosbag2 writes it.
+"""Message definitions: ros2msg schema text as rosbag2 writes it, and the parsed types.
 
 rosbag2 Jazzy (``rosbag2_cpp::LocalMessageDefinitionSource``) builds an MCAP schema from the
 .msg files of the ament index: the top-level file text verbatim, then for every dependency
@@ -204,6 +204,8 @@ EMBEDDED_MSG: dict[str, str] = {
 
 
 def _typestore() -> Typestore:
+    """The embedded types registered in rosbags' empty store (which already holds
+    builtin_interfaces Time and Duration; registering checks ours is the same)."""
     store = get_typestore(Stores.EMPTY)
     types: dict[str, Any] = {}
     for name, text in EMBEDDED_MSG.items():

@@ -185,7 +185,8 @@ class _Sink:
     those bytes), so the template is decoded with :func:`cdr.deserialize` and the values
     of the whole run are read at the template's offsets with numpy. A message that does
     not match becomes the next template. A template that does not decode is recorded in
-    ``error`` (with its record index) and the topic stops.
+    ``error`` (with its record index) and the topic stops. This is for speed: 5x faster
+    than decoding every message (docs/architecture.md, "Speed").
     """
 
     def __init__(self, type_name: str) -> None:
