@@ -16,13 +16,13 @@ from setuptools import find_packages, setup
 PACKAGE = "arm2dof"
 
 #: Imported by the package at run time, with or without ROS (bags are read and written by
-#: arm2dof_control.bag itself; the mcap library is only the tests' independent reader).
-RUNTIME = ["numpy", "numba", "zstandard", "lz4", "matplotlib"]
+#: arm2dof_control.bag itself, message types come from a rosbags typestore; the mcap
+#: library is only the tests' independent reader).
+RUNTIME = ["numpy", "numba", "zstandard", "lz4", "matplotlib", "rosbags"]
 #: ROS 2 Jazzy for a plain venv (the nodes, ``arm2dof demo`` in a ROS mode, record, param).
 ROS = ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"]
 #: Tests, linters, type checker and the colcon build test.
 DEV = [
-    "rosbags",
     "mcap",
     "mcap-ros2-support",
     "scipy",
