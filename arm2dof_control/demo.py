@@ -27,8 +27,9 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any, TextIO
 
-from arm2dof_control.laws import DEFAULT_READING, READINGS, law_names, preset_name
+from arm2dof_control.laws import READINGS, preset_name
 from arm2dof_control.processes import ProcessGroup, module_argv, sigterm_as_interrupt
+from arm2dof_sim.engine import ScenarioError, add_law_options, parse_laws
 
 MODES = ("lockstep", "realtime", "offline")
 
@@ -77,17 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="parent directory of the run directories (default: ./demo_out)",
     )
     p.add_argument("--duration", type=float, default=10.0, help="seconds per law (default 10)")
-    p.add_argument(
-        "--laws",
-        default=",".join(law_names()),
-        help=f"comma-separated subset of {','.join(law_names())} (default: all)",
-    )
-    p.add_argument(
-        "--reading",
-        choices=tuple(READINGS),
-        default=DEFAULT_READING,
-        help=f"NISMC/HNISMC gain reading (docs/errata.md E5; default {DEFAULT_READING})",
-    )
+    add_law_options(p)
     p.add_argument(  # the old name of --reading
         "--variant",
         dest="reading",
@@ -112,11 +103,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _laws(text: str) -> list[str]:
-    laws = [s.strip() for s in text.split(",") if s.strip()]
-    bad = [s for s in laws if s not in law_names()]
-    if bad or not laws:
-        raise DemoError(f"--laws: unknown {bad or text!r}; choose from {','.join(law_names())}")
-    return laws
+    try:
+        return parse_laws(text)
+    except ScenarioError as exc:
+        raise DemoError(str(exc)) from None
 
 
 class Progress:

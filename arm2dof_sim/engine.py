@@ -306,11 +306,8 @@ def format_table(rows: Sequence[MetricsRow]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Print the default-scenario comparison of SMC, NISMC and HNISMC."""
-    ap = argparse.ArgumentParser(
-        prog="arm2dof simulate", description="Offline comparison of the laws (no ROS)."
-    )
+def add_law_options(ap: argparse.ArgumentParser) -> None:
+    """The ``--laws`` and ``--reading`` options, as every command that runs laws offers them."""
     ap.add_argument(
         "--laws",
         default=",".join(law_names()),
@@ -322,12 +319,31 @@ def main(argv: Sequence[str] | None = None) -> int:
         choices=tuple(READINGS),
         help=f"NISMC/HNISMC gain reading (docs/errata.md E5; default {DEFAULT_READING})",
     )
-    ap.add_argument("--duration", type=float, default=10.0, help="seconds of simulated time")
-    args = ap.parse_args(argv)
-    laws = [x.strip() for x in args.laws.split(",") if x.strip()]
+
+
+def parse_laws(text: str) -> list[str]:
+    """The law names of a ``--laws`` value; :class:`ScenarioError` names unknown ones."""
+    laws = [x.strip() for x in text.split(",") if x.strip()]
     bad = [x for x in laws if x not in law_names()]
     if bad or not laws:
-        ap.error(f"--laws: unknown {bad or args.laws!r}; choose from {','.join(law_names())}")
+        raise ScenarioError(
+            f"--laws: unknown {bad or text!r}; choose from {','.join(law_names())}"
+        )
+    return laws
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print the default-scenario comparison of SMC, NISMC and HNISMC."""
+    ap = argparse.ArgumentParser(
+        prog="arm2dof simulate", description="Offline comparison of the laws (no ROS)."
+    )
+    add_law_options(ap)
+    ap.add_argument("--duration", type=float, default=10.0, help="seconds of simulated time")
+    args = ap.parse_args(argv)
+    try:
+        laws = parse_laws(args.laws)
+    except ScenarioError as exc:
+        ap.error(str(exc))
 
     def factory(law: str) -> Scenario:
         return default_scenario(law, args.reading, duration=args.duration)
