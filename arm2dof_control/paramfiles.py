@@ -37,9 +37,13 @@ def config_files() -> dict[str, str]:
         out[f"{stem}.yaml"] = schema.yaml_text(sections, header)
     header = (
         "The offline engine's default scenario (arm2dof_sim.engine.default_scenario,\n"
-        "docs/scenario.md) for both nodes; combine with a controller preset.\n" + _GENERATED
+        "docs/scenario.md) for both nodes; combine with a controller preset. The sim runs\n"
+        "until stopped (duration 0); the demo and the launch file pass their own duration.\n"
+        + _GENERATED
     )
-    out["sim_default.yaml"] = schema.yaml_text(scenario_values(default_scenario()), header)
+    sections = scenario_values(default_scenario())
+    sections[interface.SIM_NODE]["duration"] = 0.0
+    out["sim_default.yaml"] = schema.yaml_text(sections, header)
     return out
 
 

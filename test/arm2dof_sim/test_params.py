@@ -67,7 +67,7 @@ def test_sim_default_yaml_is_the_engine_default_scenario(law: str, reading: str)
     sim = sim_config(files["arm2dof_sim"])
     assert sim.sim == sc.sim
     assert sim.control_period_ns == sc.control_period_ns
-    assert sim.duration == sc.duration
+    assert sim.duration == 0.0  # live runs run until stopped; the demo passes its duration
     preset = load(f"{law}.yaml" if law == "smc" else f"{law}_{reading}.yaml")
     ctrl = controller_config({**files["arm2dof_controller"], **preset["arm2dof_controller"]})
     assert ctrl.core == sc.controller
