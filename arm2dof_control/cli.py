@@ -45,8 +45,15 @@ NEEDS_ROS = frozenset({"record", "param"})
 
 def presets_main(argv: Sequence[str]) -> int:
     """Print every installed parameter file, one path per line."""
+    import argparse
+
     from arm2dof_control.paths import config_dir
 
+    argparse.ArgumentParser(
+        prog="arm2dof presets",
+        description="Print the path of every installed parameter file (config/*.yaml): one "
+        "preset per law and gain reading, and the default scenario sim_default.yaml.",
+    ).parse_args(list(argv))
     for path in sorted(config_dir().glob("*.yaml")):
         print(path)
     return 0
@@ -63,7 +70,10 @@ def _usage() -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``arm2dof`` console script."""
     args = list(sys.argv[1:] if argv is None else argv)
-    if not args or args[0] in ("-h", "--help", "help"):
+    if not args:
+        print(_usage(), file=sys.stderr)
+        return 2
+    if args[0] in ("-h", "--help", "help"):
         print(_usage())
         return 0
     if args[0] == "--version":

@@ -8,9 +8,29 @@ from arm2dof_control.cli import COMMANDS, main
 
 
 def test_usage_lists_every_command(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main([]) == 0
+    assert main(["--help"]) == 0
     out = capsys.readouterr().out
     assert all(f"  {name} " in out for name in COMMANDS)
+
+
+def test_no_command_is_exit_2_with_the_usage(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main([]) == 2
+    assert capsys.readouterr().err.startswith("usage: arm2dof COMMAND")
+
+
+def test_presets_help_is_its_own(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["presets", "--help"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.startswith("usage: arm2dof presets")
+
+
+def test_presets_lists_every_preset_file(capsys: pytest.CaptureFixture[str]) -> None:
+    from arm2dof_control.laws import presets
+
+    assert main(["presets"]) == 0
+    names = {line.rsplit("/", 1)[-1] for line in capsys.readouterr().out.split()}
+    assert {f"{p}.yaml" for p in presets()} | {"sim_default.yaml"} <= names
 
 
 def test_unknown_command_is_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
