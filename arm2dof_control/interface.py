@@ -104,6 +104,7 @@ DRIVE_LABELS: tuple[str, ...] = (
     "current2",
     "watchdog_tripped",
     "t",
+    "last_command_t",
 )
 #: Labels of ``~/state`` (Float64MultiArray), in order: defined next to
 #: ``ControlStep.state_vector()``, which fills them (docs/ros_interface.md explains each).

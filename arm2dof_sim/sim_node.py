@@ -2,7 +2,8 @@
 
 Publishes ``joint_states`` (joints ``shoulder``, ``elbow``; stamp = sample time),
 ``~/true_joint_states`` (true angles/velocities at that stamp, effort = motor torque at the
-joint), ``~/drive_state`` (set-points, currents, watchdog flag, sim time) and ``/diagnostics``; in
+joint), ``~/drive_state`` (set-points, currents, watchdog flag, sim time, time of the
+last command) and ``/diagnostics``; in
 lockstep also ``/clock``. Takes torque from ``effort_controller/commands`` or
 ``arm2dof_controller/command`` or current from ``arm2dof_controller/current_commands``
 (parameter ``command_input``).
@@ -208,6 +209,7 @@ class SimNode(Node):
         a[2], a[3] = sim.currents()
         a[4] = float(sim.watchdog_tripped)
         a[5] = sim.t_ns * 1e-9
+        a[6] = sim.last_command_ns * 1e-9
         self.pub_drive.publish(msg)
 
     def _duration_ns(self) -> int:

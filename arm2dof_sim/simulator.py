@@ -192,6 +192,11 @@ class Simulator:
         return self._t_ns
 
     @property
+    def last_command_ns(self) -> int:
+        """Time (ns) of the last command the drives received (0 before the first)."""
+        return self._last_cmd_ns
+
+    @property
     def watchdog_tripped(self) -> bool:
         """True while the set-points are zero because commands stopped arriving."""
         return self._tripped

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import math
 import signal
+import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
@@ -43,11 +45,26 @@ def diag_of(diag: list[DiagnosticArray], prefix: str) -> dict[str, str]:
     return {}
 
 
+def drain(probe: Probe, received: list[Any], quiet: float = 0.5, timeout: float = 20.0) -> bool:
+    """Spin until ``received`` stops growing for ``quiet`` s (bounded by ``timeout``)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        n = len(received)
+        probe.spin_for(quiet)
+        if len(received) == n:
+            return True
+    return False
+
+
 def start_loop(
     nodes: Nodes, probe: Probe, ctrl_args: tuple[str, ...] = (), sim_args: tuple[str, ...] = ()
 ) -> tuple[Process, Process]:
-    """Controller (smc preset) then sim; returns once commands drive the motors."""
+    """Controller (smc preset) then sim; returns once the controller answers samples (not
+    only safe commands: its subscription may match the sim's writer late) and its commands
+    drive the motors."""
     drive = probe.collect(Float64MultiArray, ifc.DRIVE_STATE.path)
+    answers = probe.collect(JointState, ifc.COMMAND.path, depth=10000)
+    samples = probe.collect(JointState, ifc.JOINT_STATES.path, depth=10000)
     ctrl = nodes.controller("--params-file", SCENARIO, "--params-file",
                             str(CONFIG / "smc.yaml"), *ctrl_args)  # fmt: skip
     assert probe.spin_until(lambda: probe.node.count_subscribers(ifc.JOINT_STATES.path) >= 1, 20.0)
@@ -56,6 +73,19 @@ def start_loop(
     assert probe.spin_until(
         lambda: len(drive) > 50 and drive[-1].data[D["watchdog_tripped"]] == 0.0, 20.0
     ), ctrl.output() + sim.output()
+
+    seen: set[int] = set()
+    done = [0, 0]  # samples, answers looked at so far (incremental: pred runs per message)
+    hits = [0]
+
+    def answering() -> bool:
+        seen.update(stamp(m) for m in samples[done[0] :])
+        done[0] = len(samples)
+        hits[0] += sum(stamp(m) in seen for m in answers[done[1] :])
+        done[1] = len(answers)
+        return hits[0] >= 20
+
+    assert probe.spin_until(answering, 20.0), ctrl.output() + sim.output()
     probe.spin_for(0.3)
     return ctrl, sim
 
@@ -68,14 +98,22 @@ def test_kill_9_controller_zeroes_the_drive_within_command_timeout(
     running = drive[-200:]
     assert all(m.data[D["watchdog_tripped"]] == 0.0 for m in running)
     assert any(m.data[D["setpoint1"]] != 0.0 for m in running)
-    t_kill = drive[-1].data[D["t"]]  # sim time when SIGKILL is sent (the last command <= it)
+    t_kill = drive[-1].data[D["t"]]  # sim time when SIGKILL is sent, as this probe sees it
     ctrl.kill()
     assert probe.spin_until(lambda: drive[-1].data[D["watchdog_tripped"]] == 1.0, 5.0)
     after = drive[drive.index(next(m for m in reversed(drive) if m.data[D["t"]] <= t_kill)) :]
     trip = next(m for m in after if m.data[D["watchdog_tripped"]] == 1.0)
-    # Trip at (last command) + 0.1 s <= t_kill + 0.1 s; +50 ms: delivery of drive_state to
-    # this probe (t_kill lags the sim by it), 1 ms sampling, and a loaded machine's jitter.
-    assert trip.data[D["t"]] - t_kill <= 0.1 + 0.05
+    # In sim time, on every drive_state sample (robust to a stalled realtime sim publishing
+    # late): the watchdog never trips before (last command) + 0.1 s and has always tripped
+    # one 1 ms sample after it.
+    for m in after:
+        age = m.data[D["t"]] - m.data[D["last_command_t"]]
+        if age < 0.1 - 1e-9:
+            assert m.data[D["watchdog_tripped"]] == 0.0, age
+        elif age >= 0.1 + 0.001:
+            assert m.data[D["watchdog_tripped"]] == 1.0, age
+    # The last command came after the kill was sent only by delivery lag to this probe.
+    assert abs(trip.data[D["last_command_t"]] - t_kill) < 2.0
     assert trip.data[D["setpoint1"]] == 0.0 and trip.data[D["setpoint2"]] == 0.0
     probe.spin_until(lambda: drive[-1].data[D["t"]] > trip.data[D["t"]] + 0.05, 5.0)
     # The 50 us current loop then holds the motor current at 0 up to its tracking error
@@ -102,14 +140,13 @@ def test_silenced_sim_makes_the_controller_safe_within_input_timeout(
     try:
         probe.spin_for(0.2 + 0.1)  # past input_timeout
 
-        def safe_seen() -> bool:
-            # This probe may lag behind the nodes on a loaded machine: wait (bounded) until
-            # it has drained its backlog up to a command that answers no sample.
-            stamps = {stamp(m) for m in js}
-            top = max(stamps, default=0)
-            return any(stamp(m) not in stamps and stamp(m) > top for m in cmd[-100:])
-
-        assert probe.spin_until(safe_seen, 10.0), "no safe command after the sim went silent"
+        # This probe may lag behind the nodes on a loaded machine: drain (bounded) every
+        # sample the stopped sim sent, then wait for a command answering none of them.
+        assert drain(probe, js), "the probe kept receiving samples from a stopped sim"
+        top = max(stamp(m) for m in js)
+        assert probe.spin_until(lambda: any(stamp(m) > top for m in cmd[-100:]), 10.0), (
+            "no safe command after the sim went silent"
+        )
         probe.spin_for(0.1)
         sample_stamps = {stamp(m): m for m in js}
         last = [m for m in cmd if stamp(m) in sample_stamps][-1]
