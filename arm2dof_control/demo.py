@@ -112,8 +112,8 @@ def _laws(text: str) -> list[str]:
 class Progress:
     """One status line, rewritten in place on a terminal, printed sparsely otherwise."""
 
-    def __init__(self, stream: TextIO = sys.stdout) -> None:
-        self.stream = stream
+    def __init__(self, stream: TextIO | None = None) -> None:
+        self.stream = sys.stdout if stream is None else stream  # the stream of the moment
         self.tty = stream.isatty()
         self._last = 0.0
 
