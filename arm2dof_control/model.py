@@ -313,3 +313,24 @@ def total_energy(
 ) -> float:
     """Kinetic plus potential energy in J."""
     return kinetic_energy(p, q, qd) + potential_energy(p, q)
+
+
+# --- kinematics ------------------------------------------------------------------------------
+
+
+def joint_positions(p: ArmParams, q: Sequence[float] | FloatArray) -> FloatArray:
+    """Positions (x, y, z) in m of the elbow (row 0) and the tip (row 1) in the base frame.
+
+    The arm moves in the base's x-z plane and both joints turn about +y, so with the
+    conventions above (``q = 0`` straight up, +z): ``elbow = L1 (sin th1, 0, cos th1)``,
+    ``tip = elbow + L2 (sin(th1 + th2), 0, cos(th1 + th2))``. The point masses sit at these
+    points (``potential_energy`` is ``g`` times their masses times their heights).
+    """
+    q1, q2 = _vec(q)
+    elbow = (p.l1 * math.sin(q1), 0.0, p.l1 * math.cos(q1))
+    tip = (
+        elbow[0] + p.l2 * math.sin(q1 + q2),
+        0.0,
+        elbow[2] + p.l2 * math.cos(q1 + q2),
+    )
+    return np.array([elbow, tip])

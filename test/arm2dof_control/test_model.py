@@ -119,3 +119,41 @@ def test_bad_params_are_rejected(field: str, value: float) -> None:
 def test_bad_rotor_inertia_is_rejected() -> None:
     with pytest.raises(ValueError, match="rotor_inertia"):
         ArmParams(rotor_inertia=(-1.0, 0.0))
+
+
+def test_joint_positions_by_hand_at_the_four_poses() -> None:
+    l1, l2 = P.l1, P.l2
+    cases = {
+        (0.0, 0.0): [[0, 0, l1], [0, 0, l1 + l2]],  # straight up
+        (math.pi / 2, 0.0): [[l1, 0, 0], [l1 + l2, 0, 0]],  # along +x (turned about +y)
+        (0.0, math.pi / 2): [[0, 0, l1], [l2, 0, l1]],  # forearm horizontal
+        (math.pi, math.pi): [[0, 0, -l1], [0, 0, l2 - l1]],  # folded, hanging
+    }
+    for q, want in cases.items():
+        np.testing.assert_allclose(model.joint_positions(P, q), want, atol=1e-15)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_joint_positions_carry_the_models_energies(seed: int) -> None:
+    # The point masses of M(q) and G(q) sit at the elbow and the tip: their kinetic energy
+    # (velocities by central differences) and potential energy are the model's.
+    rng = np.random.default_rng(seed)
+    p = ArmParams(l1=0.2 + rng.random(), l2=0.2 + rng.random(), m1=0.5, m2=1.5)
+    q, qd = rng.uniform(-3, 3, 2), rng.uniform(-2, 2, 2)
+    h = 1e-6
+    vel = (model.joint_positions(p, q + h * qd) - model.joint_positions(p, q - h * qd)) / (2 * h)
+    masses = np.array([p.m1, p.m2])
+    kinetic = 0.5 * float(masses @ (vel**2).sum(axis=1))
+    assert kinetic == pytest.approx(model.kinetic_energy(p, q, qd), rel=1e-8)
+    heights = model.joint_positions(p, q)[:, 2]
+    assert p.g * float(masses @ heights) == pytest.approx(
+        model.potential_energy(p, q), rel=1e-12, abs=1e-12
+    )
+
+
+def test_the_arm_stays_in_the_x_z_plane_with_rigid_links() -> None:
+    for q in itertools.product(GRID, GRID):
+        elbow, tip = model.joint_positions(P, q)
+        assert elbow[1] == 0.0 and tip[1] == 0.0
+        assert np.linalg.norm(elbow) == pytest.approx(P.l1, rel=1e-15)
+        assert np.linalg.norm(tip - elbow) == pytest.approx(P.l2, rel=1e-15)
