@@ -6,7 +6,10 @@ The one list of Python dependencies (pins: constraints.txt; ``make`` installs th
 - ``pip install '.[ros]'``: adds ROS 2 Jazzy from PyPI wheels, for a plain venv. On a ROS 2
   install rclpy and the messages come from the system (package.xml, rosdep) and ``[ros]``
   is not used; colcon ignores install_requires, so no second ROS is pulled in.
-- ``pip install '.[ros,dev]'``: adds the test, lint and build tools (``make test``).
+- ``pip install '.[live]'``: adds the Foxglove SDK for ``arm2dof live`` (the live view; not
+  in ``[ros]``: its wheel installs about 54 MB, most of a lean run venv's budget).
+- ``pip install '.[ros,dev]'``: adds the test, lint and build tools (``make test``), and
+  ``[live]`` with the WebSocket client and protobuf decoder its test uses.
 """
 
 from glob import glob
@@ -21,10 +24,14 @@ PACKAGE = "arm2dof"
 RUNTIME = ["numpy", "numba", "zstandard", "lz4", "matplotlib", "rosbags"]
 #: ROS 2 Jazzy for a plain venv (the nodes, ``arm2dof demo`` in a ROS mode, record, param).
 ROS = ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"]
-#: Tests, linters, type checker and the colcon build test.
+#: The live Foxglove view (``arm2dof live``, ``live_node``).
+LIVE = ["foxglove-sdk"]
+#: Tests, linters, type checker and the colcon build test (plus ``LIVE``, see extras_require).
 DEV = [
     "mcap",
     "mcap-ros2-support",
+    "websockets",
+    "protobuf",
     "scipy",
     "pytest",
     "pytest-timeout",
@@ -47,10 +54,11 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml"))),
+        (f"share/{PACKAGE}/config/foxglove", sorted(glob("config/foxglove/*.json"))),
         (f"share/{PACKAGE}/launch", sorted(glob("launch/*.py"))),
     ],
     install_requires=RUNTIME,
-    extras_require={"ros": ROS, "dev": DEV},
+    extras_require={"ros": ROS, "live": LIVE, "dev": LIVE + DEV},
     zip_safe=True,
     python_requires=">=3.10",
     maintainer="arm2dof developers",
@@ -63,6 +71,7 @@ setup(
             "controller_node = arm2dof_control.rosenv:controller_node",
             "sim_node = arm2dof_control.rosenv:sim_node",
             "recorder_node = arm2dof_control.rosenv:recorder_node",
+            "live_node = arm2dof_control.rosenv:live_node",
             "arm2dof = arm2dof_control.cli:main",
         ],
     },

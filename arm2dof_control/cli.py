@@ -37,6 +37,11 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "param_main",
         "list/get/set/load a running node's parameters (no ros2cli needed)",
     ),
+    "live": (
+        "arm2dof_control.rosenv",
+        "live_main",
+        "serve the running nodes to Foxglove (WebSocket, 127.0.0.1 by default)",
+    ),
     "presets": ("arm2dof_control.cli", "presets_main", "list the installed parameter files"),
 }
 #: Subcommands that always need ROS (``demo`` checks for itself: its offline mode does not).

@@ -21,6 +21,7 @@ from arm2dof_control import controller
 CONTROLLER_NODE = "arm2dof_controller"
 SIM_NODE = "arm2dof_sim"
 RECORDER_NODE = "arm2dof_recorder"
+LIVE_NODE = "arm2dof_live"
 
 #: Joint names of the rig, in the order of every array (parameter ``joints`` defaults).
 DEFAULT_JOINTS: tuple[str, str] = ("shoulder", "elbow")

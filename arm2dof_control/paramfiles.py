@@ -1,9 +1,11 @@
 """The generated parameter files (config/*.yaml) and parameter tables (docs/ros_interface.md).
 
-Everything here is derived from the configuration dataclasses of the three nodes
+Everything here is derived from the configuration dataclasses of the nodes
 (:mod:`arm2dof_control.params`, :mod:`arm2dof_sim.params`,
-:mod:`arm2dof_control.record_config`). ``python -m arm2dof_control.paramfiles --write``
-regenerates the files; without ``--write`` it lists the stale ones and exits 1 (the test).
+:mod:`arm2dof_control.record_config`, :mod:`arm2dof_control.live`); the Foxglove layout
+config/foxglove/arm2dof.json is :func:`arm2dof_control.live.layout_text`.
+``python -m arm2dof_control.paramfiles --write`` regenerates the files; without ``--write``
+it lists the stale ones and exits 1 (the test).
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import argparse
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from arm2dof_control import interface, schema
+from arm2dof_control import interface, live, schema
 from arm2dof_control.laws import presets
 from arm2dof_control.params import controller_params, preset_values
 from arm2dof_control.record_config import recorder_params
@@ -49,6 +51,7 @@ def doc_sections() -> dict[str, str]:
         "controller parameters": schema.markdown_table(controller_params()),
         "sim parameters": schema.markdown_table(sim_params()),
         "recorder parameters": schema.markdown_table(recorder_params()),
+        "live parameters": schema.markdown_table(live.live_params()),
     }
 
 
@@ -68,8 +71,10 @@ def render_doc(text: str, sections: Mapping[str, str] | None = None) -> str:
 
 
 def generated_files(root: Path) -> dict[Path, str]:
-    """Every generated file under ``root`` (config/*.yaml, docs/ros_interface.md) -> text."""
+    """Every generated file under ``root`` (config/*.yaml, the Foxglove layout,
+    docs/ros_interface.md) -> text."""
     wanted = {root / "config" / n: t for n, t in config_files().items()}
+    wanted[root / "config" / live.LAYOUT_FILE] = live.layout_text()
     doc = root / "docs" / "ros_interface.md"
     wanted[doc] = render_doc(doc.read_text())
     return wanted
@@ -85,6 +90,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     stale = [p for p, t in wanted.items() if not p.is_file() or p.read_text() != t]
     if args.write:
         for p in stale:
+            p.parent.mkdir(parents=True, exist_ok=True)
             p.write_text(wanted[p])
             print(f"wrote {p}")
         return 0

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import importlib
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 #: Every ROS module the nodes, the recorder and ``arm2dof param`` import.
 ROS_MODULES = (
@@ -74,3 +74,35 @@ def sim_node() -> int:
 def recorder_node() -> int:
     """Console script ``recorder_node``: :func:`arm2dof_control.recorder_node.main`."""
     return _run_node("recorder_node", "arm2dof_control.recorder_node")
+
+
+def require_foxglove(prog: str) -> None:
+    """Return if the Foxglove SDK imports; else print one line naming the fix and exit 2."""
+    try:
+        importlib.import_module("foxglove")
+    except ImportError as exc:
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        print(
+            f"{prog}: needs the Foxglove SDK, which does not import here ({first}); fix: "
+            f"pip install -c constraints.txt '.[live]' from the arm2dof source",
+            file=sys.stderr,
+        )
+        raise SystemExit(EXIT_NO_ROS) from None
+
+
+def live_node() -> int:
+    """Console script ``live_node``: :func:`arm2dof_control.live_node.main`."""
+    require_ros("live_node")
+    require_foxglove("live_node")
+    return _run_node("live_node", "arm2dof_control.live_node")
+
+
+def live_main(argv: Sequence[str]) -> int:
+    """``arm2dof live``: :func:`arm2dof_control.live_node.live_main` once ROS and the SDK
+    import."""
+    require_ros("arm2dof live")
+    require_foxglove("arm2dof live")
+    main: Callable[[Sequence[str]], int] = importlib.import_module(
+        "arm2dof_control.live_node"
+    ).live_main
+    return int(main(argv) or 0)

@@ -33,7 +33,8 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_control.rosenv",
     ),
     # The pure numerical core: model, laws, references, actuation, controller, its params,
-    # and the ROS interface's names and layouts (pure constants; ~/state is the controller's).
+    # the ROS interface's names and layouts (pure constants; ~/state is the controller's),
+    # and what the live view computes (frames, bounds, payloads, layout).
     "core": (
         "arm2dof_control.interface",
         "arm2dof_control.model",
@@ -42,6 +43,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_control.actuation",
         "arm2dof_control.controller",
         "arm2dof_control.params",
+        "arm2dof_control.live",
         "arm2dof_control.safety",
         "arm2dof_control.analysis",
         "arm2dof_control.analysis.metrics",
@@ -90,6 +92,7 @@ ALLOWED_FROM: dict[str, str] = {
     "diagnostic_msgs": "ros",
     "builtin_interfaces": "ros",
     "lifecycle_msgs": "ros",
+    "foxglove": "ros",
     "matplotlib": "report",
     "yaml": "app",
 }
@@ -229,6 +232,7 @@ def test_every_module_follows_the_declared_direction() -> None:
         ("arm2dof_sim.sim_node", "arm2dof_control.controller_node", "another node"),
         ("arm2dof_control.schema", "arm2dof_control.laws", "against the direction"),
         ("arm2dof_control.cdr", "arm2dof_control.analysis.plots", "against the direction"),
+        ("arm2dof_control.live", "foxglove", "reaches foxglove"),
     ],
 )
 def test_a_planted_violation_is_found(module: str, dep: str, fragment: str) -> None:

@@ -21,7 +21,7 @@ import pytest
 from arm2dof_control import rosenv
 
 ROOT = Path(__file__).resolve().parent.parent
-EXECUTABLES = ("controller_node", "sim_node", "recorder_node", "arm2dof")
+EXECUTABLES = ("controller_node", "sim_node", "recorder_node", "live_node", "arm2dof")
 PY = "from arm2dof_control.paths import config_dir; print(config_dir())"
 
 
@@ -112,25 +112,35 @@ def setup_list(name: str) -> list[str]:
     raise AssertionError(f"setup.py assigns no {name}")
 
 
-def third_party_imports() -> set[str]:
-    """Top-level modules the package imports that are neither stdlib, ours, nor ROS."""
+def third_party_imports_by_file() -> dict[str, set[str]]:
+    """Per source file (relative path): the top-level modules it imports that are neither
+    stdlib, ours, nor ROS."""
     ros = {m.split(".")[0] for m in rosenv.ROS_MODULES}
     own = {"arm2dof_control", "arm2dof_sim"}
-    found: set[str] = set()
+    out: dict[str, set[str]] = {}
     for pkg in own:
         for path in (ROOT / pkg).rglob("*.py"):
+            found: set[str] = set()
             for node in ast.walk(ast.parse(path.read_text())):
                 if isinstance(node, ast.Import):
                     found.update(a.name.split(".")[0] for a in node.names)
                 elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
                     found.add(node.module.split(".")[0])
-    return found - set(sys.stdlib_module_names) - own - ros - {"__future__"}
+            rel = str(path.relative_to(ROOT))
+            out[rel] = found - set(sys.stdlib_module_names) - own - ros - {"__future__"}
+    return out
+
+
+def third_party_imports() -> set[str]:
+    """Top-level modules the package imports that are neither stdlib, ours, nor ROS."""
+    return set().union(*third_party_imports_by_file().values())
 
 
 def test_install_requires_covers_every_import_and_keeps_ros_in_the_extra() -> None:
     # pip, make and colcon all read setup.py; no requirements file may drift from it.
     assert not list(ROOT.glob("requirements*.txt"))
     runtime = {r.lower() for r in setup_list("RUNTIME")}
+    optional = {r.lower() for r in setup_list("LIVE")}
     ros = setup_list("ROS")
     assert not [r for r in runtime if r.startswith(("ros-", "rclpy"))]
     assert {r.split("[")[0] for r in ros} == {"ros-jazzy-rclpy", "ros-jazzy-common-interfaces"}
@@ -138,9 +148,17 @@ def test_install_requires_covers_every_import_and_keeps_ros_in_the_extra() -> No
     missing = {
         mod: dists.get(mod)
         for mod in third_party_imports()
-        if not runtime & {d.lower() for d in dists.get(mod, [])}
+        if not (runtime | optional) & {d.lower() for d in dists.get(mod, [])}
     }
     assert not missing, f"imported but not in setup.py RUNTIME (module: distributions): {missing}"
+    # The live extra is imported only by the live view's node (rosenv checks it first).
+    importers = {
+        f
+        for f, mods in third_party_imports_by_file().items()
+        for mod in mods
+        if optional & {d.lower() for d in dists.get(mod, [])}
+    }
+    assert importers == {"arm2dof_control/live_node.py"}, importers
     imported = {d.lower() for mod in third_party_imports() for d in dists.get(mod, [])}
     assert runtime <= imported, f"in RUNTIME but never imported: {runtime - imported}"
 

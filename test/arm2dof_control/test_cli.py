@@ -31,3 +31,14 @@ def test_demo_help_names_the_reading_option(capsys: pytest.CaptureFixture[str]) 
     out = capsys.readouterr().out
     assert out.startswith("usage: arm2dof demo") and "--reading {a,b}" in out
     assert "--variant" not in out
+
+
+def test_live_help_names_its_options_and_the_layout(capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("rclpy")
+    pytest.importorskip("foxglove")
+    with pytest.raises(SystemExit) as exc:
+        main(["live", "--help"])
+    assert exc.value.code == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert out.startswith("usage: arm2dof live") and "--host HOST" in out and "--rate" in out
+    assert "foxglove/arm2dof.json" in out and "default 127.0.0.1" in out

@@ -34,6 +34,8 @@ ROS_COMMANDS = {
     "controller_node": "from arm2dof_control.rosenv import controller_node as f; f()",
     "sim_node": "from arm2dof_control.rosenv import sim_node as f; f()",
     "recorder_node": "from arm2dof_control.rosenv import recorder_node as f; f()",
+    "live_node": "from arm2dof_control.rosenv import live_node as f; f()",
+    "live": CLI.format(["live"]),
     "demo (lockstep)": CLI.format(["demo", "--out", "out"]),
     "demo (realtime)": CLI.format(["demo", "--mode", "realtime", "--out", "out"]),
     "record": CLI.format(["record", "-o", "out/"]),
@@ -97,3 +99,17 @@ def test_with_ros_installed_require_ros_returns() -> None:
     pytest.importorskip("rclpy")
     assert rosenv.ros_import_error() is None
     rosenv.require_ros("test")  # does not exit
+
+
+@pytest.mark.parametrize("command", ["live_node", "live"])
+def test_the_live_view_without_the_foxglove_sdk_names_the_live_extra(
+    command: str, tmp_path: Path
+) -> None:
+    pytest.importorskip("rclpy")
+    out = run_blocked(ROS_COMMANDS[command], tmp_path, blocked="foxglove")
+    assert out.returncode == 2, out.stderr
+    prog = "live_node" if command == "live_node" else "arm2dof live"
+    assert out.stderr.splitlines() == [
+        f"{prog}: needs the Foxglove SDK, which does not import here (No module named "
+        "'foxglove'); fix: pip install -c constraints.txt '.[live]' from the arm2dof source"
+    ]
