@@ -10,6 +10,10 @@
   <maintainer email="arm2dof@example.org">arm2dof developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Every name below exists in ros/rosdistro (jazzy/distribution.yaml, rosdep/python.yaml);
+       test/rosdistro_keys.txt lists them with the rosdistro commit they were checked at.
+       zstandard, lz4 and foxglove-sdk have no rosdep key: pip-install them (README,
+       "On a ROS 2 install"). -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
@@ -21,15 +25,20 @@
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-zstandard</exec_depend>
-  <!-- pip-only dependencies (rosdep pip keys); in a venv: pip install -c constraints.txt . (setup.py) -->
-  <exec_depend>python3-mcap-pip</exec_depend>
-  <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-numba</exec_depend>
+  <!-- a pip key: rosdep runs pip (on Ubuntu 24.04 only with PIP_BREAK_SYSTEM_PACKAGES=1) -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-pytest-timeout</test_depend>
+  <test_depend>python3-yaml</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <test_depend>python3-scipy</test_depend>
+  <test_depend>python3-websockets</test_depend>
+  <test_depend>python3-protobuf</test_depend>
+  <!-- a pip key; installs the mcap library too -->
+  <test_depend>mcap-ros2-support</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ast
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -163,6 +164,65 @@ def test_install_requires_covers_every_import_and_keeps_ros_in_the_extra() -> No
     assert runtime <= imported, f"in RUNTIME but never imported: {runtime - imported}"
 
 
+ROSDISTRO_KEYS = ROOT / "test" / "rosdistro_keys.txt"
+
+
+def rosdistro_names() -> dict[str, str]:
+    """test/rosdistro_keys.txt: name -> the PyPI distribution it provides (``-``: ROS)."""
+    out = {}
+    for line in ROSDISTRO_KEYS.read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            name, _, pypi = line.split()
+            out[name] = pypi
+    return out
+
+
+def package_xml_depends() -> dict[str, list[str]]:
+    """Every ``*depend`` element of package.xml: tag -> names, in order."""
+    out: dict[str, list[str]] = {}
+    for e in ET.parse(ROOT / "package.xml").getroot():
+        if isinstance(e.tag, str) and e.tag.endswith("depend"):
+            out.setdefault(e.tag, []).append((e.text or "").strip())
+    return out
+
+
+def test_every_package_xml_name_exists_in_rosdistro() -> None:
+    # The list was checked against ros/rosdistro's rosdep/python.yaml and
+    # jazzy/distribution.yaml at the commit its header names; nothing else may be used.
+    header = ROSDISTRO_KEYS.read_text()
+    assert re.search(r"at commit\n# [0-9a-f]{40} \(\d{4}-\d\d-\d\d\)", header)
+    deps = package_xml_depends()
+    names = [n for tag in deps.values() for n in tag]
+    assert len(names) == len(set(names)), names
+    assert not sorted(set(names) - set(rosdistro_names())), "not checked against rosdistro"
+    for absent in ("python3-zstandard", "python3-lz4", "python3-mcap-pip"):
+        assert absent in header and absent not in names
+
+
+def test_package_xml_runs_what_setup_py_runs_and_the_readme_pips_the_rest() -> None:
+    runtime = {r.lower() for r in setup_list("RUNTIME")}
+    live = {r.lower() for r in setup_list("LIVE")}
+    known = {k: v.lower() for k, v in rosdistro_names().items()}
+    deps = package_xml_depends()
+    assert set(deps) == {"exec_depend", "test_depend"}
+    for tag, names in deps.items():
+        for name in names:
+            runs = known[name] == "-" or known[name] in runtime
+            assert tag == ("exec_depend" if runs else "test_depend"), (tag, name)
+    provided = {known[n] for n in deps["exec_depend"]}
+    readme = (ROOT / "README.md").read_text()
+    m = re.search(
+        r"pip install --break-system-packages -c src/arm2dof/constraints\.txt "
+        r"([\w\- ]+?)\s+#",
+        readme,
+    )
+    assert m is not None, "README: the pip command for what rosdep cannot install"
+    pip_only = set(m.group(1).split())
+    assert pip_only == (runtime - provided) | live, pip_only
+    pins = (ROOT / "constraints.txt").read_text()
+    assert all(re.search(rf"^{re.escape(d)}==", pins, re.M | re.I) for d in pip_only)
+
+
 @pytest.mark.slow
 def test_colcon_build_installs_where_ros2_run_looks(tmp_path: Path) -> None:
     colcon = Path(sys.prefix) / "bin" / "colcon"
@@ -192,6 +252,7 @@ def test_colcon_build_installs_where_ros2_run_looks(tmp_path: Path) -> None:
     prefix = tmp_path / "install" / "arm2dof"
     assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / "arm2dof").is_file()
     assert (prefix / "share" / "arm2dof" / "package.xml").is_file()
+    assert (prefix / "share" / "arm2dof" / "config" / "foxglove" / "arm2dof.json").is_file()
     # What `ros2 run arm2dof X` does: prefix from the ament index, then lib/<pkg>/X.
     run_env = clean_env(AMENT_PREFIX_PATH=f"{prefix}{os.pathsep}{sys.prefix}")
     found = subprocess.run(
