@@ -1,6 +1,6 @@
 """ROS 2 node ``arm2dof_live`` (``arm2dof live``, ``live_node``): a run, live in Foxglove.
 
-Subscribes (best effort, so a viewer never holds the loop back) to ``/joint_states``,
+Subscribes (best effort, so a viewer never blocks a publisher) to ``/joint_states``,
 ``~/reference``, ``/effort_controller/commands``, the controller's ``~/state`` and
 ``/diagnostics``, and serves them with the Foxglove SDK's WebSocket server (bound to
 ``host``, 127.0.0.1 by default): joint states, reference and commands as
@@ -61,7 +61,7 @@ from arm2dof_control.live import LiveConfig
 from arm2dof_control.model import ArmParams
 from arm2dof_control.paths import config_dir
 
-#: Subscriptions of the viewer: best effort, shallow (it shows the latest, it never blocks).
+#: Subscriptions of the viewer: best effort, shallow (it shows the latest; no backpressure).
 VIEW_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
 #: Period of the slow work: scene, law repeat, reading the controller's parameters, s.
 SLOW_PERIOD = 1.0

@@ -357,3 +357,19 @@ def test_a_lockstep_run_is_served_with_the_controllers_bounds_and_law(
             f"{rate:.0f} joint states/s to Foxglove"
         )
     assert proc.stop() == 0
+
+
+def test_a_busy_port_is_one_line_and_exit_2(nodes: Nodes) -> None:
+    import socket
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        proc = nodes.node("arm2dof_control.live_node", "-p", f"port:={port}", name="live")
+        assert proc.wait(60.0) == 2, proc.output()
+    lines = [ln for ln in proc.output().splitlines() if ln.strip()]
+    assert lines[-1].startswith(
+        f"arm2dof_live: cannot serve Foxglove WebSocket on 127.0.0.1:{port}"
+    )
+    assert "Traceback" not in proc.output()
