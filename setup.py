@@ -6,7 +6,10 @@ The one list of Python dependencies (pins: constraints.txt; ``make`` installs th
 - ``pip install '.[ros]'``: adds ROS 2 Jazzy from PyPI wheels, for a plain venv. On a ROS 2
   install rclpy and the messages come from the system (package.xml, rosdep) and ``[ros]``
   is not used; colcon ignores install_requires, so no second ROS is pulled in.
-- ``pip install '.[ros,dev]'``: adds the test, lint and build tools (``make test``).
+- ``pip install '.[ros,hardware]'``: adds CANopen (python-canopen, python-can and the
+  loopback hub python-can-remote) for the real arm's drive node and the emulated drives.
+- ``pip install '.[ros,dev]'``: adds the test, lint and build tools (``make test``; dev
+  includes ``hardware``).
 """
 
 from glob import glob
@@ -20,8 +23,11 @@ PACKAGE = "arm2dof"
 RUNTIME = ["numpy", "numba", "zstandard", "lz4", "matplotlib"]
 #: ROS 2 Jazzy for a plain venv (the nodes, ``arm2dof demo`` in a ROS mode, record, param).
 ROS = ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"]
+#: The real arm: CANopen master and emulated drives (drive_node, drive_emulator).
+HARDWARE = ["canopen", "python-can", "python-can-remote"]
 #: Tests, linters, type checker and the colcon build test.
 DEV = [
+    *HARDWARE,
     "rosbags",
     "mcap",
     "mcap-ros2-support",
@@ -46,11 +52,11 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml"))),
+        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml") + glob("config/*.eds"))),
         (f"share/{PACKAGE}/launch", sorted(glob("launch/*.py"))),
     ],
     install_requires=RUNTIME,
-    extras_require={"ros": ROS, "dev": DEV},
+    extras_require={"ros": ROS, "hardware": HARDWARE, "dev": DEV},
     zip_safe=True,
     python_requires=">=3.10",
     maintainer="arm2dof developers",
@@ -63,6 +69,8 @@ setup(
             "controller_node = arm2dof_control.rosenv:controller_node",
             "sim_node = arm2dof_control.rosenv:sim_node",
             "recorder_node = arm2dof_control.rosenv:recorder_node",
+            "drive_node = arm2dof_control.rosenv:drive_node",
+            "drive_emulator = arm2dof_control.drive.emulator:main",
             "arm2dof = arm2dof_control.cli:main",
         ],
     },

@@ -74,3 +74,8 @@ def sim_node() -> int:
 def recorder_node() -> int:
     """Console script ``recorder_node``: :func:`arm2dof_control.recorder_node.main`."""
     return _run_node("recorder_node", "arm2dof_control.recorder_node")
+
+
+def drive_node() -> int:
+    """Console script ``drive_node``: :func:`arm2dof_control.drive_node.main`."""
+    return _run_node("drive_node", "arm2dof_control.drive_node")

@@ -45,6 +45,11 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_control.safety",
         "arm2dof_control.analysis",
         "arm2dof_control.analysis.metrics",
+        "arm2dof_control.drive",
+        "arm2dof_control.drive.cia402",
+        "arm2dof_control.drive.profile",
+        "arm2dof_control.drive.pdo",
+        "arm2dof_control.drive.eds",
     ),
     # The plant side: plant, drives, sensors, simulator, offline engine, sim params.
     "plant": (
@@ -55,6 +60,15 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_sim.simulator",
         "arm2dof_sim.engine",
         "arm2dof_sim.params",
+    ),
+    # The CANopen side of the real arm (python-can, python-canopen; no ROS): bus, master,
+    # the per-SYNC control loop, the drive node's parameters and the emulated drives.
+    "drive": (
+        "arm2dof_control.drive.bus",
+        "arm2dof_control.drive.master",
+        "arm2dof_control.drive.loop",
+        "arm2dof_control.drive.params",
+        "arm2dof_control.drive.emulator",
     ),
     # The bag format and what reads or writes bags without ROS.
     "bag": (
@@ -90,6 +104,9 @@ ALLOWED_FROM: dict[str, str] = {
     "diagnostic_msgs": "ros",
     "builtin_interfaces": "ros",
     "lifecycle_msgs": "ros",
+    "can": "drive",
+    "canopen": "drive",
+    "can_remote": "drive",
     "matplotlib": "report",
     "yaml": "app",
 }

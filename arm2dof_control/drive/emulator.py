@@ -1,0 +1,397 @@
+"""Two emulated CiA 402 drives on a CAN bus, with the simulated arm behind them.
+
+Console script ``drive_emulator``. Each drive is a :class:`canopen.LocalNode` whose object
+dictionary is our EDS (:mod:`arm2dof_control.drive.eds`): an SDO server, NMT slave,
+heartbeat producer (0x1017) and EMCY producer. The emulator honours the PDO mapping the
+master wrote (it reads 0x1600/0x1A00 back when the node goes operational), so a wrong
+mapping breaks the chain as it would on a drive. Behind the drives is
+:class:`arm2dof_sim.simulator.Simulator`, the same physics as sim_node:
+
+- on each SYNC (but the first after going operational) the simulator advances by the
+  communication cycle period (0x1006, written by the master): time is SYNC-driven, so a run
+  is deterministic whatever the wall clock does; then the drives report TPDO1 (statusword,
+  the Hall position of the true motor angle, torque actual) and, every TPDO2 period,
+  TPDO2 (velocity, current actual);
+- a target torque (RPDO1, asynchronous) takes effect at once, i.e. at the simulated time
+  of the last SYNC, as motor current ``pm / 1000 * rated current``; a drive that is not
+  *Operation enabled* (CiA 402, :func:`cia402.transition`) or not in CST gives 0 A;
+- quick stop: the current goes to 0 and, one cycle later, the drive is *switch on
+  disabled* (quick stop option code 2).
+
+Fault injection (``--inject KIND[:JOINT]@SECONDS`` of simulated time, joint 1 or 2, both if
+omitted): ``overcurrent`` (EMCY 0x2310), ``hall`` (EMCY 0x7305), ``following_error``
+(EMCY 0x8611): the drive sends the EMCY and goes to *Fault*; ``heartbeat_loss`` stops the
+heartbeat only; ``silence`` stops every answer (PDO, SDO, heartbeat); ``refuse_enable``
+keeps the drive out of *Operation enabled*.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import struct
+import sys
+import threading
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import canopen
+
+from arm2dof_control.drive import cia402, pdo
+from arm2dof_control.drive.bus import REMOTE, LoopbackHub, open_bus, remote_url
+from arm2dof_control.drive.cia402 import OBJECTS, Command, State
+from arm2dof_control.drive.eds import eds_path
+from arm2dof_control.drive.profile import DriveProfile, JointDrive, JointUnits
+from arm2dof_sim.engine import default_scenario
+from arm2dof_sim.simulator import SimConfig, Simulator
+
+#: Injections that make a drive send an EMCY and go to Fault, with their EMCY code.
+EMCY_FAULTS: dict[str, int] = {"overcurrent": 0x2310, "hall": 0x7305, "following_error": 0x8611}
+KINDS: tuple[str, ...] = (*EMCY_FAULTS, "heartbeat_loss", "silence", "refuse_enable")
+#: Error register (0x1001) bits per injected fault (CiA 301: bit 0 generic, 1 current).
+_ERROR_REGISTER = {"overcurrent": 0x03, "hall": 0x01, "following_error": 0x01}
+#: COB-ID bit 31: the PDO is not valid (CiA 301).
+_PDO_NOT_VALID = 1 << 31
+
+_Tx = tuple[struct.Struct, tuple[str, ...], int, int]  # layout, names, COB-ID, every n-th SYNC
+
+
+@dataclass(frozen=True)
+class Injection:
+    """A fault to inject: ``kind`` (:data:`KINDS`), joint index (None: both), sim time (s)."""
+
+    kind: str
+    joint: int | None
+    at: float
+
+    @classmethod
+    def parse(cls, text: str) -> Injection:
+        """``KIND[:JOINT]@SECONDS`` (JOINT 1 or 2)."""
+        what, _, when = text.partition("@")
+        kind, _, joint = what.partition(":")
+        if kind not in KINDS:
+            raise ValueError(f"unknown fault {kind!r}; choose one of {', '.join(KINDS)}")
+        if joint not in ("", "1", "2"):
+            raise ValueError(f"joint must be 1 or 2, got {joint!r}")
+        at = float(when) if when else 0.0
+        return cls(kind, int(joint) - 1 if joint else None, at)
+
+
+class EmulatedDrive:
+    """One CiA 402 slave (node ``node_id``) of joint ``j``."""
+
+    def __init__(self, emu: DriveEmulator, j: int, node: canopen.LocalNode, units: JointUnits):
+        self.emu = emu
+        self.j = j
+        self.node = node
+        self.units = units
+        self.state = State.SWITCH_ON_DISABLED
+        self.previous_cw = 0
+        self.target = 0
+        self.mode = 0
+        self.refuse = False
+        self.silent = False
+        self.mapped = False
+        self._quick_stop_cycles = 0
+        self._tx: list[_Tx] = []
+        self._rpdo: dict[int, tuple[struct.Struct, tuple[str, ...]]] = {}
+        self.set("statusword", cia402.statusword(self.state))
+        node.add_write_callback(self._on_write)
+
+    def set(self, name: str, value: int) -> None:
+        """Store ``value`` in the object dictionary entry ``name`` (no access check)."""
+        o = OBJECTS[name]
+        var = self.node.object_dictionary[o.index]
+        if isinstance(var, canopen.objectdictionary.ODRecord):
+            var = var[o.subindex]
+        self.node.set_data(o.index, o.subindex, var.encode_raw(value))
+
+    def get(self, index: int, sub: int) -> int:
+        """The stored value of ``index:sub``."""
+        var = self.node.object_dictionary[index]
+        if not isinstance(var, canopen.objectdictionary.ODVariable):
+            var = var[sub]
+        return int(var.decode_raw(self.node.get_data(index, sub)))
+
+    # -------------------------------------------------------------- SDO / RPDO input
+    def _on_write(self, index: int, subindex: int, od: object, data: bytes) -> None:
+        if index == OBJECTS["controlword"].index:
+            self.apply_controlword(struct.unpack("<H", data)[0])
+        elif index == OBJECTS["mode"].index:
+            self.mode = struct.unpack("<b", data)[0]
+            self.node.data_store.setdefault(OBJECTS["mode_display"].index, {})[0] = bytes(data)
+        elif index == OBJECTS["cycle_period"].index:
+            self.emu.period_ns = struct.unpack("<I", data)[0] * 1000
+
+    def apply_controlword(self, cw: int) -> None:
+        """The drive's reaction to a controlword (CiA 402 transition, or a refusal)."""
+        cmd = cia402.decode_command(cw, self.previous_cw)
+        self.previous_cw = cw
+        new = cia402.transition(self.state, cmd)
+        if new is State.OPERATION_ENABLED and self.refuse:
+            new = self.state
+        if cmd is Command.FAULT_RESET and self.state is State.FAULT:
+            self.set("error_register", 0)
+            self.node.emcy.reset()
+        self.set_state(new)
+
+    def set_state(self, state: State) -> None:
+        """Enter ``state``: statusword updated, current re-applied."""
+        if state is State.QUICK_STOP_ACTIVE and self.state is not state:
+            self._quick_stop_cycles = 0
+        self.state = state
+        self.set("statusword", cia402.statusword(state))
+        self.emu.apply_currents()
+
+    def fault(self, kind: str) -> None:
+        """Inject an EMCY fault: EMCY sent, error register set, state Fault."""
+        code = EMCY_FAULTS[kind]
+        reg = _ERROR_REGISTER[kind]
+        self.set("error_register", reg)
+        self.node.emcy.send(code, reg)
+        self.set_state(State.FAULT)
+
+    def current(self) -> float:
+        """The motor current this drive gives now (A, joint direction)."""
+        if self.state is State.OPERATION_ENABLED and self.mode == cia402.MODE_CST:
+            return self.units.current(self.target)
+        return 0.0
+
+    def read_mapping(self) -> None:
+        """Read the PDO configuration the master wrote (CiA 301 records 0x1400/0x1600,
+        0x1800/0x1A00) and subscribe to the valid RPDOs."""
+        net = self.emu.network
+        for cob in list(self._rpdo):
+            net.unsubscribe(cob, self._on_rpdo)
+        self._rpdo = {}
+        self._tx = []
+        for k in range(2):
+            rx = self._pdo(0x1400 + k, 0x1600 + k)
+            if rx is not None:
+                layout, names, cob, _ = rx
+                self._rpdo[cob] = (layout, names)
+                net.subscribe(cob, self._on_rpdo)
+            tx = self._pdo(0x1800 + k, 0x1A00 + k)
+            if tx is not None:
+                self._tx.append(tx)
+        self.mapped = True
+
+    def _pdo(self, comm: int, mapping: int) -> _Tx | None:
+        """One PDO's layout, mapped names, COB-ID and transmission type (None: not valid)."""
+        count = self.get(mapping, 0)
+        cob = self.get(comm, 1)
+        if not count or cob & _PDO_NOT_VALID:
+            return None
+        layout, names = pdo.layout_of_entries([self.get(mapping, i) for i in range(1, count + 1)])
+        return layout, names, cob & 0x7FF, self.get(comm, 2)
+
+    def _on_rpdo(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        if self.silent or not self.emu.operational(self):
+            return
+        layout, names = self._rpdo[can_id]
+        for name, value in zip(names, layout.unpack_from(data), strict=True):
+            if name == "controlword":
+                self.apply_controlword(value)
+            elif name == "target_torque":
+                self.target = value
+                self.emu.apply_currents()
+
+    # -------------------------------------------------------------- SYNC output
+    def values(self) -> dict[str, int]:
+        """Every mappable value now, in drive units."""
+        sim = self.emu.sim
+        q, qd = sim.true_state().q[self.j], sim.true_state().qd[self.j]
+        pm = self.units.per_mille_for_current(sim.currents()[self.j])
+        return {
+            "statusword": cia402.statusword(self.state),
+            "position_actual": self.units.increments(q),
+            "velocity_actual": self.units.velocity_raw(qd),
+            "torque_actual": pm,
+            "current_actual": pm,
+        }
+
+    def on_sync(self, count: int) -> None:
+        """Advance this drive's own state by one cycle and send its synchronous TPDOs."""
+        if self.state is State.QUICK_STOP_ACTIVE:
+            self._quick_stop_cycles += 1
+            if self._quick_stop_cycles >= 1:  # option code 2: stopped -> switch on disabled
+                self.set_state(State.SWITCH_ON_DISABLED)
+        vals = self.values()
+        self.set("statusword", vals["statusword"])
+        send = self.emu.network.send_message
+        for layout, names, cob, every in self._tx:
+            if 1 <= every <= 240 and count % every == 0:  # synchronous, every n-th SYNC
+                send(cob, layout.pack(*(vals[n] for n in names)))
+
+
+class DriveEmulator:
+    """Two emulated drives with the simulated arm (see the module docstring)."""
+
+    def __init__(
+        self,
+        network: canopen.Network,
+        profile: DriveProfile,
+        sim_config: SimConfig,
+        injections: Sequence[Injection] = (),
+        identity: tuple[int, int] | None = None,
+    ) -> None:
+        self.network = network
+        self.profile = profile
+        self.sim = Simulator(sim_config)
+        self.period_ns = 1_000_000
+        self.syncs = 0
+        self.started = False
+        self.injections = sorted(injections, key=lambda i: i.at)
+        vendor, product = identity if identity is not None else (profile.vendor_id, 0)
+        self.drives: list[EmulatedDrive] = []
+        for j, jd in enumerate(profile.joints):
+            node_id = int(jd.node_id)
+            od = canopen.import_od(eds_path(), node_id)
+            node = canopen.LocalNode(node_id, od)
+            network.add_node(node)
+            const = sim_config.drives[j].constants
+            d = EmulatedDrive(self, j, node, JointUnits(profile, jd, const))
+            d.set("vendor_id", vendor)
+            d.set("product_code", product)
+            d.set("rated_torque", d.units.rated_torque_raw())
+            d.set("rated_current", round(profile.rated_current * 1000.0))
+            d.set("heartbeat_time", 0)
+            self.drives.append(d)
+        network.subscribe(0, self._on_nmt)
+        network.subscribe(0x80, self._on_sync)
+        self._inject_due(0)
+        for d in self.drives:
+            d.node.nmt.send_command(0x81)  # reset node: boot-up message
+            d.node.nmt.send_command(0x80)  # -> pre-operational
+
+    def operational(self, d: EmulatedDrive) -> bool:
+        """True if drive ``d`` is NMT operational."""
+        return d.node.nmt.state == "OPERATIONAL"
+
+    def apply_currents(self) -> None:
+        """Give the simulator the drives' currents, effective at its current time."""
+        self.sim.set_current_command([d.current() for d in self.drives], self.sim.t_ns)
+
+    def _on_nmt(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        for d in self.drives:
+            if d.silent:
+                continue
+            if self.operational(d) and not d.mapped:
+                d.read_mapping()
+            elif not self.operational(d):
+                d.mapped = False
+
+    def _inject_due(self, t_ns: int) -> None:
+        while self.injections and round(self.injections[0].at * 1e9) <= t_ns:
+            inj = self.injections.pop(0)
+            for d in self.drives if inj.joint is None else [self.drives[inj.joint]]:
+                self._inject(d, inj.kind)
+
+    def _inject(self, d: EmulatedDrive, kind: str) -> None:
+        print(
+            f"drive_emulator: inject {kind} on node {d.node.id} at t = "
+            f"{self.sim.t_ns * 1e-9:.6f} s",
+            flush=True,
+        )
+        if kind in EMCY_FAULTS:
+            d.fault(kind)
+        elif kind == "heartbeat_loss":
+            d.node.nmt.stop_heartbeat()
+        elif kind == "silence":
+            d.silent = True
+            d.node.nmt.stop_heartbeat()
+            self.network.unsubscribe(d.node.sdo.rx_cobid, d.node.sdo.on_request)
+        elif kind == "refuse_enable":
+            d.refuse = True
+
+    def _on_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        active = [d for d in self.drives if not d.silent and self.operational(d) and d.mapped]
+        if not active:
+            return
+        if self.started:
+            self.sim.advance_to(self.sim.t_ns + self.period_ns)
+        self.started = True
+        self.syncs += 1
+        self._inject_due(self.sim.t_ns)
+        for d in active:
+            if not d.silent:
+                d.on_sync(self.syncs)
+
+
+def _sim_config(args: argparse.Namespace) -> SimConfig:
+    cfg = default_scenario().sim
+    if args.q0 is not None:
+        cfg = replace(cfg, q0=(args.q0[0], args.q0[1]))
+    if args.no_disturbance:
+        plant = replace(
+            cfg.plant,
+            disturbance=replace(
+                cfg.plant.disturbance, sine_amplitude=(0.0, 0.0), noise_std=(0.0, 0.0)
+            ),
+        )
+        cfg = replace(cfg, plant=plant)
+    return cfg
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``drive_emulator``."""
+    ap = argparse.ArgumentParser(prog="drive_emulator", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--interface", default=REMOTE, help="python-can interface (default remote)")
+    ap.add_argument("--channel", default="", help="bus channel (remote: ws://127.0.0.1:PORT/)")
+    ap.add_argument("--bitrate", type=int, default=1_000_000)
+    ap.add_argument("--serve", type=int, metavar="PORT", help="also host the loopback CAN hub")
+    ap.add_argument("--node-ids", type=int, nargs=2, default=[1, 2])
+    ap.add_argument("--sign", type=float, nargs=2, default=[1.0, 1.0])
+    ap.add_argument("--zero-offset", type=float, nargs=2, default=[0.0, 0.0])
+    ap.add_argument("--vendor-id", type=lambda s: int(s, 0), default=None)
+    ap.add_argument("--product-code", type=lambda s: int(s, 0), default=0)
+    ap.add_argument("--q0", type=float, nargs=2, default=None, help="initial joint angles (rad)")
+    ap.add_argument("--no-disturbance", action="store_true", help="no external disturbance")
+    ap.add_argument(
+        "--inject", action="append", default=[], metavar="KIND[:JOINT]@S", type=Injection.parse
+    )
+    return ap
+
+
+def profile_of(args: argparse.Namespace) -> DriveProfile:
+    """The drive profile the command line describes (node ids, signs, zero offsets)."""
+    joints = tuple(
+        JointDrive(node_id=float(n), sign=s, zero_offset=z)
+        for n, s, z in zip(args.node_ids, args.sign, args.zero_offset, strict=True)
+    )
+    return DriveProfile(joints=(joints[0], joints[1]))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``drive_emulator``: run until SIGINT/SIGTERM."""
+    args = build_parser().parse_args(argv)
+    hub = LoopbackHub(args.serve).start() if args.serve is not None else None
+    channel = args.channel or (hub.url if hub is not None else remote_url(54701))
+    stop = threading.Event()
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, lambda *_: stop.set())
+    profile = profile_of(args)
+    bus = open_bus(args.interface, channel, args.bitrate)
+    network = canopen.Network(bus)
+    network.connect()
+    vendor = profile.vendor_id if args.vendor_id is None else args.vendor_id
+    emu = DriveEmulator(
+        network, profile, _sim_config(args), args.inject, (vendor, args.product_code)
+    )
+    print(f"drive_emulator: ready, nodes {list(profile.node_ids)} on {channel}", flush=True)
+    try:
+        while not stop.wait(0.2):
+            pass
+    finally:
+        print(
+            f"drive_emulator: {emu.syncs} SYNC cycles, sim t = {emu.sim.t_ns * 1e-9:.6f} s",
+            flush=True,
+        )
+        network.disconnect()
+        if hub is not None:
+            hub.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
