@@ -37,10 +37,20 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "param_main",
         "list/get/set/load a running node's parameters (no ros2cli needed)",
     ),
+    "lifecycle": (
+        "arm2dof_control.lifecycle_cli",
+        "lifecycle_main",
+        "get or change a lifecycle node's state, e.g. configure/activate the drive node",
+    ),
+    "canbus": (
+        "arm2dof_control.lifecycle_cli",
+        "canbus_main",
+        "serve a CAN bus shared by local processes (127.0.0.1; for the emulated drives)",
+    ),
     "presets": ("arm2dof_control.cli", "presets_main", "list the installed parameter files"),
 }
 #: Subcommands that always need ROS (``demo`` checks for itself: its offline mode does not).
-NEEDS_ROS = frozenset({"record", "param"})
+NEEDS_ROS = frozenset({"record", "param", "lifecycle"})
 
 
 def presets_main(argv: Sequence[str]) -> int:

@@ -21,6 +21,7 @@ from arm2dof_control import controller
 CONTROLLER_NODE = "arm2dof_controller"
 SIM_NODE = "arm2dof_sim"
 RECORDER_NODE = "arm2dof_recorder"
+DRIVE_NODE = "arm2dof_drive"
 
 #: Joint names of the rig, in the order of every array (parameter ``joints`` defaults).
 DEFAULT_JOINTS: tuple[str, str] = ("shoulder", "elbow")
@@ -68,6 +69,10 @@ DIAGNOSTICS = Topic("/diagnostics", DIAGNOSTIC_ARRAY_TYPE)
 TRUE_JOINT_STATES = _private(SIM_NODE, "true_joint_states", JOINT_STATE_TYPE)
 DRIVE_STATE = _private(SIM_NODE, "drive_state", FLOAT64_MULTI_ARRAY_TYPE)
 CLOCK = Topic("/clock", CLOCK_TYPE)
+#: The drive node's own outputs in ``control: internal`` (the controller_node topics' twins).
+DRIVE_COMMAND = _private(DRIVE_NODE, "command", JOINT_STATE_TYPE)
+DRIVE_REFERENCE = _private(DRIVE_NODE, "reference", JOINT_STATE_TYPE)
+DRIVE_CONTROL_STATE = _private(DRIVE_NODE, "state", FLOAT64_MULTI_ARRAY_TYPE)
 
 #: Every topic the nodes publish, in the order of docs/ros_interface.md's table.
 ALL_TOPICS: tuple[Topic, ...] = (
@@ -81,6 +86,9 @@ ALL_TOPICS: tuple[Topic, ...] = (
     TRUE_JOINT_STATES,
     DRIVE_STATE,
     CLOCK,
+    DRIVE_COMMAND,
+    DRIVE_REFERENCE,
+    DRIVE_CONTROL_STATE,
 )
 
 #: What the recorder records by default: every topic but ``~/drive_state``.

@@ -82,12 +82,18 @@ LAYERS: dict[str, tuple[str, ...]] = {
     # Figures and the report (matplotlib).
     "report": ("arm2dof_control.analysis.plots", "arm2dof_control.analysis.report"),
     # Thin rclpy shells: the shared node plumbing and the nodes.
-    "ros": ("arm2dof_control.rosnode", "arm2dof_control.*_node", "arm2dof_sim.*_node"),
+    "ros": (
+        "arm2dof_control.rosnode",
+        "arm2dof_control.step_publisher",
+        "arm2dof_control.*_node",
+        "arm2dof_sim.*_node",
+    ),
     # Applications: command lines, the demo, process management.
     "app": (
         "arm2dof_control.cli",
         "arm2dof_control.demo",
         "arm2dof_control.param_cli",
+        "arm2dof_control.lifecycle_cli",
         "arm2dof_control.processes",
         "arm2dof_control.paramfiles",
         "arm2dof_control.analysis.cli",

@@ -28,6 +28,7 @@ keeps the drive out of *Operation enabled*.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import signal
 import struct
 import sys
@@ -75,6 +76,44 @@ class Injection:
             raise ValueError(f"joint must be 1 or 2, got {joint!r}")
         at = float(when) if when else 0.0
         return cls(kind, int(joint) - 1 if joint else None, at)
+
+
+class _Periodic:
+    """A frame sent every ``period`` s by a thread of this process (``stop``, ``update``: what
+    canopen's heartbeat producer calls on the task it gets)."""
+
+    def __init__(self, network: canopen.Network, can_id: int, data: bytes, period: float):
+        self._net, self._id, self._data, self._period = network, can_id, bytes(data), period
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=f"periodic-{can_id:X}", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(self._period):
+            try:
+                canopen.Network.send_message(self._net, self._id, self._data)
+            except Exception:  # the bus went away: the emulator is ending
+                return
+
+    def update(self, data: bytes) -> None:
+        """Send ``data`` from now on."""
+        self._data = bytes(data)
+
+    def stop(self) -> None:
+        """Stop sending."""
+        self._stop.set()
+
+
+class EmulatorNetwork(canopen.Network):
+    """A :class:`canopen.Network` whose periodic frames (the heartbeat) come from a thread
+    of this process, not from the bus: the hub's remote periodic tasks cannot change their
+    data (python-can-remote 0.3.0), and a killed emulator must fall silent at once."""
+
+    def send_periodic(  # type: ignore[override]
+        self, can_id: int, data: bytes, period: float, remote: bool = False
+    ) -> _Periodic:
+        """Start sending ``data`` on ``can_id`` every ``period`` s."""
+        return _Periodic(self, can_id, data, period)
 
 
 class EmulatedDrive:
@@ -372,7 +411,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         signal.signal(s, lambda *_: stop.set())
     profile = profile_of(args)
     bus = open_bus(args.interface, channel, args.bitrate)
-    network = canopen.Network(bus)
+    network = EmulatorNetwork(bus)
     network.connect()
     vendor = profile.vendor_id if args.vendor_id is None else args.vendor_id
     emu = DriveEmulator(
@@ -387,7 +426,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"drive_emulator: {emu.syncs} SYNC cycles, sim t = {emu.sim.t_ns * 1e-9:.6f} s",
             flush=True,
         )
-        network.disconnect()
+        with contextlib.suppress(Exception):  # the hub may be gone already
+            network.disconnect()
         if hub is not None:
             hub.close()
     return 0

@@ -278,6 +278,23 @@ class Master:
                 last = cw
                 time.sleep(0.002)
 
+    def reset_faults_sdo(self, timeout: float) -> None:
+        """Fault reset (the 0 -> 1 edge of controlword bit 7) on every drive in *Fault*, by
+        SDO; raises :class:`MasterError` if one stays in Fault."""
+        for j, node in enumerate(self.nodes):
+            if self.state_sdo(j) is not State.FAULT:
+                continue
+            _write(node, "controlword", cia402.DISABLE_VOLTAGE)
+            _write(node, "controlword", cia402.FAULT_RESET)
+            deadline = time.monotonic() + timeout
+            while self.state_sdo(j) is State.FAULT:
+                if time.monotonic() > deadline:
+                    raise MasterError(f"drive {self.ids[j]}: fault reset did not clear the fault")
+                time.sleep(0.002)
+            _write(node, "controlword", cia402.DISABLE_VOLTAGE)
+            self._last_cw[j] = cia402.DISABLE_VOLTAGE
+        self._faults.clear()
+
     def disable_sdo(self, timeout: float) -> list[State]:
         """Quick stop, then disable voltage, on every drive (SDO); the states read back."""
         for j, node in enumerate(self.nodes):

@@ -1,0 +1,173 @@
+"""The drive node's parameters: its configuration dataclass, declared once.
+
+:class:`DriveNodeConfig` = the bus and cycle settings, the drive profile
+(:class:`~arm2dof_control.drive.profile.DriveProfile`, ``profile.*``), the Hall velocity
+estimate (:class:`~arm2dof_sim.sensors.SensorParams`, ``sensors.*``, the sim's defaults)
+and the controller core (:class:`~arm2dof_control.controller.ControllerConfig`, hoisted:
+the same law, gain, model, reference and ``drive.*`` parameters as controller_node, used by
+``control: internal``; its ``drive.*`` constants convert units in both modes). Only the
+controller core's parameters change at run time; the rest is read-only. The parameter
+file ``config/epos4_ec45.yaml`` and the doc table are generated from it
+(:mod:`arm2dof_control.paramfiles`). No ROS.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+
+from arm2dof_control import interface, schema
+from arm2dof_control.controller import ControllerConfig
+from arm2dof_control.drive.loop import LoopConfig
+from arm2dof_control.drive.profile import DriveProfile
+from arm2dof_control.params import executor_param
+from arm2dof_control.schema import ParamError, ParamSpec, Value
+from arm2dof_sim.sensors import SensorParams
+
+CONTROL_MODES: tuple[str, ...] = ("internal", "external")
+COMMAND_INPUTS: tuple[str, ...] = ("effort", "command", "current")
+
+
+@dataclass(frozen=True)
+class CanConfig:
+    """Which python-can bus the drives are on."""
+
+    interface: str = schema.value(
+        "socketcan",
+        "python-can interface (socketcan on the rig; remote = the loopback hub of the emulator)",
+    )
+    channel: str = schema.value("can0", "python-can channel (can0; remote: ws://127.0.0.1:PORT/)")
+    bitrate: int = schema.value(1_000_000, "CAN bit rate", "bit/s", low=10_000.0, high=1e6)
+
+
+@dataclass(frozen=True)
+class DriveNodeConfig:
+    """Everything the drive node reads (see the module docstring)."""
+
+    joints: tuple[str, str] = schema.value(
+        interface.DEFAULT_JOINTS,
+        "joint names, in the order of every array (drive 1 = first joint)",
+        unique=True,
+    )
+    control: str = schema.value(
+        "internal",
+        "internal: the controller core runs in this node on every SYNC; external: commands "
+        "come from the command topic (command_input)",
+        choices=CONTROL_MODES,
+    )
+    command_input: str = schema.value(
+        "effort",
+        "external: effort = /effort_controller/commands (N m), command = "
+        "/arm2dof_controller/command (N m), current = /arm2dof_controller/current_commands (A)",
+        choices=COMMAND_INPUTS,
+    )
+    can: CanConfig = schema.group(CanConfig)
+    sync_period_ns: int = schema.positive(
+        1_000_000,
+        "SYNC rate = control rate of internal control (paper's sensor rate: 1 kHz)",
+        "Hz",
+        name="sync_rate_hz",
+        codec=schema.RATE_HZ,
+    )
+    pace: bool = schema.value(
+        True,
+        "SYNC on the wall clock; false: the next SYNC right after each cycle (lockstep with "
+        "the emulator, deterministic; never on a real drive)",
+    )
+    tpdo_timeout: float = schema.positive(
+        0.01, "wait at most this long for every drive's TPDO1 after a SYNC", "s", high=10.0
+    )
+    max_missed_cycles: int = schema.value(
+        10, "this many cycles in a row without every TPDO1 -> fault", low=1.0, high=1e6
+    )
+    command_timeout: float = schema.positive(
+        0.05, "external: no command for this long -> target 0 and quick stop", "s", high=10.0
+    )
+    reenable: bool = schema.value(
+        False, "external: re-enable the drives when commands return after a timeout"
+    )
+    enable_timeout: float = schema.positive(
+        1.0, "a drive not in operation enabled this long after enabling -> fault", "s", high=60.0
+    )
+    sdo_timeout: float = schema.positive(
+        1.0, "bound of each SDO state-machine step (enable, disable, fault reset)", "s"
+    )
+    profile: DriveProfile = schema.group(DriveProfile)
+    sensors: SensorParams = schema.group(SensorParams)
+    core: ControllerConfig = schema.group(ControllerConfig, name="")
+    executor: str = executor_param()
+
+    def __post_init__(self) -> None:
+        schema.check(self)
+
+    def loop_config(self) -> LoopConfig:
+        """The cycle's settings."""
+        lim = self.core.law.torque_limit
+        return LoopConfig(
+            period_ns=self.sync_period_ns,
+            pace=self.pace,
+            tpdo_timeout=self.tpdo_timeout,
+            max_missed=self.max_missed_cycles,
+            command_timeout=self.command_timeout,
+            enable_timeout=self.enable_timeout,
+            reenable=self.reenable,
+            torque_limit=(
+                min(lim[0], self.core.drives[0].max_torque),
+                min(lim[1], self.core.drives[1].max_torque),
+            ),
+        )
+
+
+def _core_names() -> frozenset[str]:
+    return frozenset(s.name for s in schema.specs(ControllerConfig()))
+
+
+def drive_params(base: DriveNodeConfig | None = None) -> tuple[ParamSpec, ...]:
+    """The drive node's parameter specs: the controller core's as on controller_node (the
+    drive constants read-only), everything else read-only."""
+    core = _core_names()
+    out = []
+    for s in schema.specs(base if base is not None else DriveNodeConfig()):
+        ro = s.read_only or s.name not in core or s.name.startswith("drive.")
+        out.append(replace(s, read_only=ro) if ro != s.read_only else s)
+    return tuple(out)
+
+
+def drive_config(
+    values: Mapping[str, object], base: DriveNodeConfig | None = None
+) -> DriveNodeConfig:
+    """Validate a whole drive-node parameter set and build it (missing: ``base``'s values,
+    else the defaults). Raises :class:`ParamError` naming the parameter."""
+    cfg: DriveNodeConfig = schema.build(base if base is not None else DriveNodeConfig(), values)
+    return cfg
+
+
+def drive_values(cfg: DriveNodeConfig) -> dict[str, Value]:
+    """Every drive-node parameter's value for ``cfg``."""
+    return schema.values(cfg)
+
+
+#: What the hardware profile file (config/epos4_ec45.yaml) sets: the drive profile, the
+#: bus and the cycle, not the law (presets do that).
+PROFILE_KEYS: tuple[str, ...] = (
+    "can.",
+    "sync_rate_hz",
+    "tpdo_timeout",
+    "max_missed_cycles",
+    "command_timeout",
+    "enable_timeout",
+    "profile.",
+    "drive.",
+)
+
+__all__ = [
+    "COMMAND_INPUTS",
+    "CONTROL_MODES",
+    "PROFILE_KEYS",
+    "CanConfig",
+    "DriveNodeConfig",
+    "ParamError",
+    "drive_config",
+    "drive_params",
+    "drive_values",
+]

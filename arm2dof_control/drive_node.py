@@ -1,0 +1,349 @@
+"""ROS 2 lifecycle node ``arm2dof_drive``: the real arm's two CiA 402 drives over CANopen.
+
+A thin shell around :class:`arm2dof_control.drive.master.Master` (CANopen) and
+:class:`arm2dof_control.drive.loop.DriveLoop` (the per-SYNC cycle); parameters:
+:class:`arm2dof_control.drive.params.DriveNodeConfig` through
+:class:`arm2dof_control.rosnode.ParamBinding` (the controller core's parameters change live,
+bumplessly, as on controller_node; everything else is read-only). Nothing is armed until
+the node is activated (``arm2dof lifecycle set /arm2dof_drive configure`` then
+``activate``, or ``ros2 lifecycle set``).
+
+- configure: open the bus, :meth:`Master.configure` (identity, CST, units, limits, SYNC
+  period, heartbeat, PDO mapping); a failure returns FAILURE (unconfigured) with the reason
+  in the log and on /diagnostics.
+- activate: NMT operational, fault reset; ``internal``: the drives to *Operation enabled*
+  by SDO with target 0, then the cycle; ``external``: the cycle, enabling the drives only
+  once a fresh, valid command arrived.
+- each cycle (its own thread): ``/joint_states`` (the sim's contract; stamp = activation
+  time + k SYNC periods) and, internal, ``~/command``, ``~/reference``, ``~/state``.
+- deactivate: the cycle ends, quick stop, disable voltage, the statusword read back (the
+  states are on /diagnostics); cleanup: close the bus.
+- a fault (EMCY, heartbeat, NMT, statusword, missed PDOs, position limit, enable): target 0
+  and quick stop at once (in the cycle), an ERROR status naming the joint, code and text,
+  then the lifecycle error path: deactivate returns ERROR, on_error disables what still
+  answers and closes the bus, and the node is unconfigured again.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import threading
+from collections.abc import Mapping
+from typing import Any
+
+import canopen
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from arm2dof_control import interface as ifc
+from arm2dof_control import rosnode
+from arm2dof_control.controller import Controller
+from arm2dof_control.drive.bus import open_bus
+from arm2dof_control.drive.eds import eds_path
+from arm2dof_control.drive.loop import CURRENT, TORQUE, Cycle, DriveLoop
+from arm2dof_control.drive.master import Fault, Master, MasterError
+from arm2dof_control.drive.params import DriveNodeConfig, drive_config, drive_params
+from arm2dof_control.rosnode import PUB_QOS, SUB_QOS
+from arm2dof_control.step_publisher import StepPublisher
+
+OK = TransitionCallbackReturn.SUCCESS
+FAILURE = TransitionCallbackReturn.FAILURE
+ERROR = TransitionCallbackReturn.ERROR
+
+
+class DriveNode(LifecycleNode):
+    """The ``arm2dof_drive`` node (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(ifc.DRIVE_NODE, **kwargs)
+        self._binding = rosnode.ParamBinding(self, drive_params(), drive_config, self._reconfigure)
+        cfg: DriveNodeConfig = self._binding.config
+        self.cfg = cfg
+        self.joints = cfg.joints
+        self.master: Master | None = None
+        self.loop: DriveLoop | None = None
+        self.controller: Controller | None = None
+        self._thread: threading.Thread | None = None
+        self.fault: Fault | None = None
+        self.problem = ""  # the last configure/activate failure
+        self.disabled_states: list[str] = []
+        self.rejected = 0
+        self._t0_ns = 0
+        self.pub_js = self.create_publisher(JointState, ifc.JOINT_STATES.name, PUB_QOS)
+        self._js = JointState(
+            name=list(cfg.joints), position=[0.0, 0.0], velocity=[0.0, 0.0], effort=[0.0, 0.0]
+        )
+        self.steps = StepPublisher(
+            self, cfg.joints, ifc.DRIVE_COMMAND, ifc.DRIVE_REFERENCE, ifc.DRIVE_CONTROL_STATE
+        )
+        self.sub = None
+        if cfg.control == "external":
+            self.sub = self._subscribe(cfg.command_input)
+        self.diagnostics = rosnode.Diagnostics(self, "drives", "arm2dof_drive", self._diagnose)
+        self.watch = self.create_timer(0.02, self._watch)
+        self.get_logger().info(
+            f"control {cfg.control}, bus {cfg.can.interface}:{cfg.can.channel}, drives "
+            f"{list(cfg.profile.node_ids)}, SYNC {1e9 / cfg.sync_period_ns:g} Hz; unconfigured"
+        )
+
+    # ---------------------------------------------------------------- parameters, input
+    def _reconfigure(self, cfg: DriveNodeConfig, names: list[str]) -> None:
+        old, self.cfg = self.cfg, cfg
+        if self.controller is not None and cfg.core != old.core:
+            self.controller.reconfigure(cfg.core)
+            self.get_logger().info(f"reconfigure ({', '.join(names)}): at the next cycle")
+
+    def _subscribe(self, inp: str) -> Any:
+        if inp == "command":
+            return self.create_subscription(JointState, ifc.COMMAND.name, self._on_cmd, SUB_QOS)
+        topic = ifc.CURRENT_COMMANDS if inp == "current" else ifc.EFFORT_COMMANDS
+        return self.create_subscription(Float64MultiArray, topic.name, self._on_array, SUB_QOS)
+
+    def _accept(self, values: tuple[float, float] | None) -> None:
+        loop = self.loop
+        if values is None or not (math.isfinite(values[0]) and math.isfinite(values[1])):
+            self.rejected += 1
+            self.get_logger().warning(f"rejected command {values}", throttle_duration_sec=1.0)
+            return
+        if loop is not None:
+            loop.command(CURRENT if self.cfg.command_input == "current" else TORQUE, values)
+
+    def _on_array(self, msg: Float64MultiArray) -> None:
+        d = msg.data
+        self._accept((float(d[0]), float(d[1])) if len(d) == 2 else None)
+
+    def _on_cmd(self, msg: JointState) -> None:
+        names, eff = list(msg.name), list(msg.effort)
+        if names and len(names) == len(eff) and all(j in names for j in self.joints):
+            self._accept(tuple(float(eff[names.index(j)]) for j in self.joints))  # type: ignore[arg-type]
+        else:
+            self._accept(None)
+
+    # ---------------------------------------------------------------- cycle output
+    def _on_cycle(self, c: Cycle) -> None:
+        st = self._t0_ns + c.t_ns
+        js = self._js
+        a = js.position
+        a[0], a[1] = c.q
+        a = js.velocity
+        a[0], a[1] = c.qd
+        a = js.effort
+        a[0], a[1] = c.effort
+        js.header.stamp.sec, js.header.stamp.nanosec = divmod(st, 1_000_000_000)
+        self.pub_js.publish(js)
+        if c.step is not None:
+            self.steps.publish(st, c.step)
+
+    # ---------------------------------------------------------------- lifecycle
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        cfg = self.cfg
+        self.fault, self.problem = None, ""
+        try:
+            bus = open_bus(cfg.can.interface, cfg.can.channel, cfg.can.bitrate)
+        except Exception as exc:
+            return self._refuse("configure", str(exc))
+        network = canopen.Network(bus)
+        network.connect()
+        try:
+            self.master = Master(
+                network, cfg.profile, cfg.core.drives, eds_path(), cfg.sync_period_ns
+            )
+            self.master.configure()
+        except (MasterError, OSError) as exc:
+            self._close()
+            return self._refuse("configure", str(exc))
+        self.get_logger().info("configured: identity, CST, units, limits, PDOs and heartbeat set")
+        return OK
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        cfg, m = self.cfg, self.master
+        assert m is not None
+        self.fault, self.problem = None, ""
+        try:
+            m.start()
+            m.reset_faults_sdo(cfg.sdo_timeout)
+            self.controller = None
+            if cfg.control == "internal":
+                self.controller = Controller(cfg.core)
+                m.enable_sdo(cfg.sdo_timeout)
+        except (MasterError, OSError) as exc:
+            self._safe_disable()
+            m.stop_operational()
+            return self._refuse("activate", str(exc))
+        self.loop = DriveLoop(
+            m, cfg.loop_config(), cfg.sensors, self.controller, on_cycle=self._on_cycle
+        )
+        self._t0_ns = int(self.get_clock().now().nanoseconds)
+        self._thread = threading.Thread(target=self._run_loop, name="drive-cycle", daemon=True)
+        self._thread.start()
+        how = "enabled" if cfg.control == "internal" else "armed (enable on a fresh command)"
+        self.get_logger().info(f"active: drives {how}, SYNC running")
+        return OK
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop_loop()
+        if self.fault is not None:
+            return ERROR  # -> on_error
+        self._safe_disable()
+        if self.master is not None:
+            self.master.stop_operational()
+        self.get_logger().info(f"inactive: drives {', '.join(self.disabled_states)}")
+        return OK
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._close()
+        return OK
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.shutdown_drives()
+        return OK
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop_loop()
+        self._safe_disable()
+        self._close()
+        self.get_logger().error(f"error processing done: bus closed; {self._fault_text()}")
+        return OK
+
+    # ---------------------------------------------------------------- helpers
+    def _refuse(self, what: str, why: str) -> TransitionCallbackReturn:
+        self.problem = f"{what} failed: {why}"
+        self.get_logger().error(self.problem)
+        self.diagnostics.publish()
+        return FAILURE
+
+    def _run_loop(self) -> None:
+        loop = self.loop
+        assert loop is not None
+        try:
+            loop.run()
+        except Exception as exc:  # a bus error while sending: the chain is broken
+            loop.fault = Fault("bus", None, 0, f"{type(exc).__name__}: {exc}")
+            loop.phase = "fault"
+
+    def _stop_loop(self) -> None:
+        if self.loop is not None:
+            self.loop.stop()
+        if self._thread is not None:
+            self._thread.join(5.0)
+            self._thread = None
+        if self.loop is not None and self.loop.fault is not None:
+            self.fault = self.loop.fault
+
+    def _safe_disable(self) -> None:
+        """Quick stop and disable voltage by SDO, best effort (a silent drive cannot)."""
+        m = self.master
+        if m is None:
+            return
+        try:
+            m.write_targets([0, 0])
+            states = m.disable_sdo(self.cfg.sdo_timeout)
+            self.disabled_states = [s.value for s in states]
+        except Exception as exc:
+            self.disabled_states = [f"unknown ({rosnode.one_line(exc)})"]
+
+    def _close(self) -> None:
+        if self.master is not None:
+            self.master.close()
+            self.master = None
+
+    def shutdown_drives(self) -> None:
+        """Stop the cycle, disable the drives and close the bus (process exit)."""
+        self._stop_loop()
+        self._safe_disable()
+        self._close()
+
+    def _fault_text(self) -> str:
+        return self.fault.describe(self.joints) if self.fault is not None else "no fault"
+
+    def _watch(self) -> None:
+        """Executor timer: a fault seen by the cycle takes the lifecycle error path."""
+        loop = self.loop
+        if loop is None or loop.fault is None or self.fault is not None:
+            return
+        self.fault = loop.fault
+        self.get_logger().error(f"{self._fault_text()}: target 0, quick stop; error path")
+        self.diagnostics.publish()
+        if self._state_machine.current_state[1] == "active":
+            self.trigger_deactivate()
+
+    # ---------------------------------------------------------------- diagnostics
+    def diagnostic_values(self) -> dict[str, str]:
+        """The key/value pairs published on /diagnostics."""
+        vals = {
+            "lifecycle": str(self._state_machine.current_state[1]),
+            "control": self.cfg.control,
+            "rejected_commands": str(self.rejected),
+        }
+        loop = self.loop
+        if loop is not None:
+            p50, p99, mx = loop.latency_percentiles()
+            vals.update(
+                {
+                    "phase": loop.phase,
+                    "cycles": str(loop.k),
+                    "missed_cycles": str(loop.missed),
+                    "late_cycles": str(loop.late),
+                    "command_timeouts": str(loop.timeouts),
+                    "latency_p50_us": f"{p50 * 1e6:.0f}",
+                    "latency_p99_us": f"{p99 * 1e6:.0f}",
+                    "latency_max_us": f"{mx * 1e6:.0f}",
+                }
+            )
+            if loop.last is not None:
+                for name, st in zip(self.joints, loop.last.states, strict=True):
+                    vals[f"state_{name}"] = st.value
+        if self.master is not None:
+            vals["frames_sent"] = str(self.master.frames_sent)
+            vals["tpdo_received"] = str(self.master.tpdo_received)
+        if self.disabled_states:
+            vals["disabled_states"] = ",".join(self.disabled_states)
+        f = self.fault or (loop.fault if loop is not None else None)
+        if f is not None:
+            vals.update(
+                {
+                    "fault_kind": f.kind,
+                    "fault_joint": "" if f.joint is None else self.joints[f.joint],
+                    "fault_code": f"0x{f.code:04X}",
+                    "fault_text": f.text,
+                }
+            )
+        if self.problem:
+            vals["problem"] = self.problem
+        return vals
+
+    def _diagnose(self) -> tuple[bytes, str, Mapping[str, str]]:
+        vals = self.diagnostic_values()
+        loop = self.loop
+        f = self.fault or (loop.fault if loop is not None else None)
+        if f is not None:
+            return rosnode.ERROR, f.describe(self.joints), vals
+        if self.problem:
+            return rosnode.ERROR, self.problem, vals
+        if loop is not None and loop.phase == "timed_out":
+            return rosnode.ERROR, "command timeout: target 0, quick stop", vals
+        if loop is not None and loop.phase == "armed":
+            return rosnode.WARN, "active, drives disabled until a fresh command arrives", vals
+        if loop is not None and loop.phase == "running":
+            if loop.missed or loop.late:
+                return rosnode.WARN, "running; missed or late cycles", vals
+            return rosnode.OK, "running", vals
+        return rosnode.OK, f"{vals['lifecycle']}", vals
+
+
+def _spin(node: DriveNode, stop: rosnode.StopFlag) -> int:
+    rosnode.spin(node, node.cfg.executor)
+    return 0
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``drive_node`` (accepts ``--ros-args``)."""
+    return rosnode.run_node(
+        ifc.DRIVE_NODE, args, DriveNode, _spin, finish=lambda n: n.shutdown_drives()
+    )
+
+
+if __name__ == "__main__":
+    sys.exit(main())
