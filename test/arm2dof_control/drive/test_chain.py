@@ -1,0 +1,279 @@
+"""Master, cycle and emulated drives in one process on python-can's virtual bus.
+
+The same code the drive node and drive_emulator run, without ROS or the loopback hub:
+configuration checks, the PDO mapping the emulator reads back, the CiA 402 path to
+operation enabled and back, every injected fault, and the emulated lockstep run against
+the offline closed loop.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
+
+import can
+import canopen
+import numpy as np
+import pytest
+
+from arm2dof_control.controller import Controller, ControllerConfig
+from arm2dof_control.drive import cia402, pdo
+from arm2dof_control.drive.cia402 import State
+from arm2dof_control.drive.eds import eds_path
+from arm2dof_control.drive.emulator import DriveEmulator, EmulatorNetwork, Injection
+from arm2dof_control.drive.loop import Cycle, DriveLoop, LoopConfig
+from arm2dof_control.drive.master import Master, MasterError
+from arm2dof_control.drive.profile import DriveProfile, JointDrive
+from arm2dof_sim.engine import Scenario, default_scenario, run
+from arm2dof_sim.sensors import SensorParams
+from arm2dof_sim.simulator import SimConfig, Simulator
+
+_channels = itertools.count()
+PERIOD = 1_000_000
+
+
+@dataclass
+class Chain:
+    emu: DriveEmulator
+    master: Master
+    networks: tuple[canopen.Network, canopen.Network]
+
+
+@pytest.fixture
+def chain_factory() -> Iterator[object]:
+    made: list[Chain] = []
+
+    def make(
+        injections: tuple[Injection, ...] = (),
+        identity: tuple[int, int] | None = None,
+        sim: SimConfig | None = None,
+        emu_profile: DriveProfile | None = None,
+        profile: DriveProfile | None = None,
+    ) -> Chain:
+        ch = f"arm2dof-test-{next(_channels)}"
+        n1 = EmulatorNetwork(can.Bus(channel=ch, interface="virtual"))
+        n1.connect()
+        scen = default_scenario()
+        emu = DriveEmulator(
+            n1, emu_profile or DriveProfile(), sim or scen.sim, injections, identity
+        )
+        n2 = canopen.Network(can.Bus(channel=ch, interface="virtual"))
+        n2.connect()
+        drives = scen.controller.drives
+        m = Master(n2, profile or DriveProfile(), drives, eds_path(), PERIOD)
+        c = Chain(emu, m, (n1, n2))
+        made.append(c)
+        return c
+
+    yield make
+    for c in made:
+        c.master.close()
+        c.networks[0].disconnect()
+
+
+def run_loop(
+    c: Chain, cycles: int, controller: Controller | None = None, **cfg: object
+) -> tuple[DriveLoop, list[Cycle]]:
+    out: list[Cycle] = []
+    lc = replace(LoopConfig(period_ns=PERIOD, pace=False, tpdo_timeout=0.5), **cfg)  # type: ignore[arg-type]
+    loop = DriveLoop(c.master, lc, SensorParams(), controller, on_cycle=out.append)
+
+    def stop_after() -> None:
+        while loop.k < cycles and loop.fault is None and th.is_alive():
+            time.sleep(0.001)
+        loop.stop()
+
+    th = threading.Thread(target=loop.run)
+    th.start()
+    stop_after()
+    th.join(10.0)
+    return loop, out
+
+
+def started(c: Chain, enable: bool = True) -> Chain:
+    c.master.configure()
+    c.master.start()
+    time.sleep(0.02)
+    if enable:
+        c.master.enable_sdo(1.0)
+    return c
+
+
+def test_configure_checks_identity_and_rated_torque(chain_factory) -> None:
+    with pytest.raises(MasterError, match="vendor id 0x00001234"):
+        chain_factory(identity=(0x1234, 0)).master.configure()
+    with pytest.raises(MasterError, match="product code"):
+        chain_factory(profile=DriveProfile(product_code=0x5555)).master.configure()
+    wrong = DriveProfile(rated_current=2.0)  # the drive holds 3.21 A x kt
+    with pytest.raises(MasterError, match="motor rated torque"):
+        chain_factory(emu_profile=wrong).master.configure()
+
+
+def test_configuration_reaches_the_drives(chain_factory) -> None:
+    c = started(chain_factory(), enable=False)
+    for d in c.emu.drives:
+        assert d.mode == cia402.MODE_CST == d.get(0x6061, 0)
+        assert d.get(0x6072, 0) == c.master.units[d.j].max_per_mille()
+        assert d.get(0x1006, 0) == 1000 and d.get(0x1017, 0) == 100
+        assert d.mapped
+        # The emulator decodes the mapping the master wrote, object for object.
+        (l1, n1, cob1, t1), (l2, n2, cob2, t2) = d._tx
+        assert (n1, t1, cob1) == (pdo.TPDO1, 1, 0x180 + d.node.id)
+        assert (n2, t2, cob2) == (pdo.TPDO2, pdo.TPDO2_EVERY, 0x280 + d.node.id)
+        rx = {cob: names for cob, (_, names) in d._rpdo.items()}
+        assert rx == {0x200 + d.node.id: pdo.RPDO1, 0x300 + d.node.id: pdo.RPDO2}
+
+
+def test_state_machine_to_operation_enabled_and_back(chain_factory) -> None:
+    c = started(chain_factory())
+    assert [d.state for d in c.emu.drives] == [State.OPERATION_ENABLED] * 2
+    assert [c.master.state_sdo(j) for j in range(2)] == [State.OPERATION_ENABLED] * 2
+    assert c.master.disable_sdo(1.0) == [State.SWITCH_ON_DISABLED] * 2
+    assert cia402.decode_state(c.emu.drives[0].get(0x6041, 0)) is State.SWITCH_ON_DISABLED
+
+
+def test_pdo_values_are_the_emulated_arm_in_drive_units(chain_factory) -> None:
+    sim = replace(default_scenario().sim, q0=(0.3, -0.2))
+    prof = DriveProfile(joints=(JointDrive(node_id=1.0, sign=-1.0, zero_offset=1000.0),
+                                JointDrive(node_id=2.0)))  # fmt: skip
+    c = started(chain_factory(sim=sim, emu_profile=prof, profile=prof), enable=False)
+    loop, cycles = run_loop(c, 20)
+    assert loop.fault is None and len(cycles) >= 20
+    first = cycles[0]
+    # Cycle 0 reports the start: the Hall angle of q0 through sign and zero offset.
+    step = c.master.units[0].hall_step
+    assert first.q == (step * round(0.3 / step), step * round(-0.2 / step))
+    # Raw increments run against the joint (sign -1) from the zero offset.
+    raw = c.master.feedback.position[0]
+    assert raw < 1000 and c.master.units[0].increments(cycles[-1].q[0]) == raw
+    assert all(s is State.SWITCH_ON_DISABLED for s in first.states)
+
+
+def test_emulated_lockstep_equals_the_offline_loop_with_the_drives_torque_unit(chain_factory):
+    """Internal control through the CAN chain, lockstep: every sample and command equals
+    an offline loop (Controller + Simulator, 1 ms control period) whose torque goes through
+    the drive's per mille unit; the plain engine differs only by that quantisation."""
+    n = 1500
+    scen = default_scenario()
+    c = started(chain_factory())
+    loop, cycles = run_loop(c, n, Controller(scen.controller))
+    assert loop.fault is None, loop.fault
+    got_q = np.array([cy.q for cy in cycles[:n]])
+    got_tau = np.array([cy.tau for cy in cycles[:n]])
+    units = c.master.units
+    sim, ctrl = Simulator(scen.sim), Controller(scen.controller)
+    ref_q, ref_tau = [], []
+    for k in range(n):
+        if k:
+            sim.advance_to(k * PERIOD)
+        s = sim.latest_sample()
+        step = ctrl.step(k * PERIOD * 1e-9, s.q, s.qd)
+        pm = [u.per_mille_for_torque(t) for u, t in zip(units, step.tau, strict=True)]
+        sim.set_current_command([u.current(p) for u, p in zip(units, pm, strict=True)], k * PERIOD)
+        ref_q.append(s.q)
+        ref_tau.append(step.tau)
+    assert np.array_equal(got_q, np.array(ref_q))
+    assert np.array_equal(got_tau, np.array(ref_tau))
+    # Against the plain engine at the same control period: torque differs by at most half a
+    # per mille step per sample, the tracking by a fraction of the engine's own error.
+    plain = run(Scenario(duration=(n - 1) * 1e-3, controller=scen.controller, sim=scen.sim,
+                         control_period_ns=PERIOD))  # fmt: skip
+    dq = np.abs(plain.q - got_q).max()
+    e_plain = np.abs(plain.q_d - plain.q).max()
+    assert dq < 0.25 * e_plain, (dq, e_plain)
+
+
+@pytest.mark.parametrize(
+    ("kind", "code"), [("overcurrent", 0x2310), ("hall", 0x7305), ("following_error", 0x8611)]
+)
+def test_injected_emcy_is_a_fault_with_its_code(chain_factory, kind: str, code: int) -> None:
+    c = started(chain_factory(injections=(Injection(kind, 1, 0.05),)))
+    scen = default_scenario()
+    loop, cycles = run_loop(c, 500, Controller(scen.controller))
+    f = loop.fault
+    assert f is not None and (f.kind, f.joint, f.code) in {("emcy", 1, code), ("statusword", 1, 0)}
+    assert 45 <= len(cycles) <= 60  # within a few cycles of t = 0.05 s
+    # The fault reaction: targets 0 and quick stop to both drives.
+    time.sleep(0.05)
+    assert c.emu.drives[0].target == 0 and c.emu.drives[1].state is State.FAULT
+    assert c.emu.drives[0].state in (State.QUICK_STOP_ACTIVE, State.SWITCH_ON_DISABLED)
+    assert c.master.health() is not None and c.master.health().code == code
+
+
+def test_heartbeat_loss_is_a_fault(chain_factory) -> None:
+    c = started(chain_factory(injections=(Injection("heartbeat_loss", 0, 0.1),)))
+    loop, _ = run_loop(c, 100_000, Controller(default_scenario().controller), pace=True)
+    assert loop.fault is not None and (loop.fault.kind, loop.fault.joint) == ("heartbeat", 0)
+    assert loop.fault.code == 0x8130
+
+
+def test_silence_is_a_fault_within_max_missed_cycles(chain_factory) -> None:
+    c = started(chain_factory(injections=(Injection("silence", 1, 0.1),)))
+    loop, cycles = run_loop(c, 10_000, Controller(default_scenario().controller),
+                            tpdo_timeout=0.002, max_missed=5)  # fmt: skip
+    assert loop.fault is not None and loop.fault.kind in ("pdo", "heartbeat"), loop.fault
+    assert loop.missed == 5 and len(cycles) == 100
+
+
+def test_refused_enable_fails_activation(chain_factory) -> None:
+    c = started(chain_factory(injections=(Injection("refuse_enable", 0, 0.0),)), enable=False)
+    with pytest.raises(MasterError, match="did not reach operation enabled"):
+        c.master.enable_sdo(0.2)
+
+
+def test_fault_reset_clears_a_drive_fault(chain_factory) -> None:
+    c = started(chain_factory(injections=(Injection("overcurrent", None, 0.0),)), enable=False)
+    assert [d.state for d in c.emu.drives] == [State.FAULT] * 2
+    c.master.reset_faults_sdo(1.0)
+    c.master.enable_sdo(1.0)
+    assert [d.state for d in c.emu.drives] == [State.OPERATION_ENABLED] * 2
+
+
+def test_external_commands_enable_only_when_fresh_and_time_out(chain_factory) -> None:
+    c = started(chain_factory(), enable=False)
+    lc = LoopConfig(period_ns=PERIOD, pace=True, tpdo_timeout=0.5, command_timeout=0.05)
+    loop = DriveLoop(c.master, lc, SensorParams(), None)
+    th = threading.Thread(target=loop.run)
+    th.start()
+    try:
+        time.sleep(0.2)
+        assert loop.phase == "armed" and c.emu.drives[0].state is State.READY
+        deadline = time.monotonic() + 2.0
+        while loop.phase != "running" and time.monotonic() < deadline:
+            loop.command("torque", (1.0, -0.5))
+            time.sleep(0.005)
+        assert loop.phase == "running"
+        for _ in range(20):
+            loop.command("torque", (1.0, -0.5))
+            time.sleep(0.005)
+        assert [d.state for d in c.emu.drives] == [State.OPERATION_ENABLED] * 2
+        assert c.emu.drives[0].target == c.master.units[0].per_mille_for_torque(1.0)
+        t_last = time.monotonic()
+        while loop.phase == "running" and time.monotonic() - t_last < 1.0:
+            time.sleep(0.001)
+        assert loop.phase == "timed_out"
+        assert time.monotonic() - t_last < 0.05 + 0.1  # command_timeout + cycle slack
+        time.sleep(0.05)
+        assert c.emu.drives[0].target == 0
+        assert [d.state for d in c.emu.drives] == [State.SWITCH_ON_DISABLED] * 2
+    finally:
+        loop.stop()
+        th.join(5.0)
+
+
+def test_a_joint_beyond_its_limit_is_a_fault(chain_factory) -> None:
+    prof = DriveProfile(
+        joints=(JointDrive(node_id=1.0, position_max=0.1), JointDrive(node_id=2.0))
+    )
+    sim = replace(default_scenario().sim, q0=(0.2, 0.0))
+    c = started(chain_factory(sim=sim, profile=prof))
+    loop, _ = run_loop(c, 100, Controller(default_scenario().controller))
+    assert loop.fault is not None and (loop.fault.kind, loop.fault.joint) == ("limit", 0)
+    assert math.isclose(c.emu.drives[0].target, 0.0)
+
+
+_ = ControllerConfig
