@@ -140,9 +140,8 @@ class EmulatedDrive:
     def set(self, name: str, value: int) -> None:
         """Store ``value`` in the object dictionary entry ``name`` (no access check)."""
         o = OBJECTS[name]
-        var = self.node.object_dictionary[o.index]
-        if isinstance(var, canopen.objectdictionary.ODRecord):
-            var = var[o.subindex]
+        obj = self.node.object_dictionary[o.index]
+        var = obj if isinstance(obj, canopen.objectdictionary.ODVariable) else obj[o.subindex]
         self.node.set_data(o.index, o.subindex, var.encode_raw(value))
 
     def get(self, index: int, sub: int) -> int:

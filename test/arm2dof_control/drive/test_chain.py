@@ -20,7 +20,7 @@ import canopen
 import numpy as np
 import pytest
 
-from arm2dof_control.controller import Controller, ControllerConfig
+from arm2dof_control.controller import Controller
 from arm2dof_control.drive import cia402, pdo
 from arm2dof_control.drive.cia402 import State
 from arm2dof_control.drive.eds import eds_path
@@ -121,11 +121,12 @@ def test_configuration_reaches_the_drives(chain_factory) -> None:
         assert d.get(0x1006, 0) == 1000 and d.get(0x1017, 0) == 100
         assert d.mapped
         # The emulator decodes the mapping the master wrote, object for object.
-        (l1, n1, cob1, t1), (l2, n2, cob2, t2) = d._tx
-        assert (n1, t1, cob1) == (pdo.TPDO1, 1, 0x180 + d.node.id)
-        assert (n2, t2, cob2) == (pdo.TPDO2, pdo.TPDO2_EVERY, 0x280 + d.node.id)
+        nid = c.master.ids[d.j]
+        (_, n1, cob1, t1), (_, n2, cob2, t2) = d._tx
+        assert (n1, t1, cob1) == (pdo.TPDO1, 1, 0x180 + nid)
+        assert (n2, t2, cob2) == (pdo.TPDO2, pdo.TPDO2_EVERY, 0x280 + nid)
         rx = {cob: names for cob, (_, names) in d._rpdo.items()}
-        assert rx == {0x200 + d.node.id: pdo.RPDO1, 0x300 + d.node.id: pdo.RPDO2}
+        assert rx == {0x200 + nid: pdo.RPDO1, 0x300 + nid: pdo.RPDO2}
 
 
 def test_state_machine_to_operation_enabled_and_back(chain_factory) -> None:
@@ -201,7 +202,8 @@ def test_injected_emcy_is_a_fault_with_its_code(chain_factory, kind: str, code: 
     time.sleep(0.05)
     assert c.emu.drives[0].target == 0 and c.emu.drives[1].state is State.FAULT
     assert c.emu.drives[0].state in (State.QUICK_STOP_ACTIVE, State.SWITCH_ON_DISABLED)
-    assert c.master.health() is not None and c.master.health().code == code
+    seen = c.master.health()
+    assert seen is not None and seen.code == code
 
 
 def test_heartbeat_loss_is_a_fault(chain_factory) -> None:
@@ -274,6 +276,3 @@ def test_a_joint_beyond_its_limit_is_a_fault(chain_factory) -> None:
     loop, _ = run_loop(c, 100, Controller(default_scenario().controller))
     assert loop.fault is not None and (loop.fault.kind, loop.fault.joint) == ("limit", 0)
     assert math.isclose(c.emu.drives[0].target, 0.0)
-
-
-_ = ControllerConfig

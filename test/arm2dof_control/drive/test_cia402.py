@@ -86,7 +86,7 @@ STANDARD = [
 ]
 
 
-@pytest.mark.parametrize(("n", "a", "cmd", "b"), STANDARD, ids=lambda x: str(x))
+@pytest.mark.parametrize(("n", "a", "cmd", "b"), STANDARD, ids=str)
 def test_transition_follows_the_standard(n: int, a: State, cmd: Command, b: State) -> None:
     assert cia402.transition(a, cmd) is b
 
@@ -135,16 +135,16 @@ def test_every_object_cites_its_source_and_none_claims_a_real_drive_check() -> N
     for o in cia402.OBJECTS.values():
         assert "CiA 30" in o.source or "CiA 402" in o.source, o
         assert not o.checked, o
-    o = cia402.OBJECTS
-    assert (o["controlword"].index, o["statusword"].index, o["mode"].index) == (
+    by = cia402.OBJECTS
+    assert (by["controlword"].index, by["statusword"].index, by["mode"].index) == (
         0x6040,
         0x6041,
         0x6060,
     )
-    assert (o["target_torque"].index, o["rated_torque"].index) == (0x6071, 0x6076)
-    assert (o["position_actual"].index, o["velocity_actual"].index) == (0x6064, 0x606C)
-    assert (o["torque_actual"].index, o["current_actual"].index) == (0x6077, 0x6078)
-    assert (o["heartbeat_time"].index, o["cob_id_sync"].index, o["cycle_period"].index) == (
+    assert (by["target_torque"].index, by["rated_torque"].index) == (0x6071, 0x6076)
+    assert (by["position_actual"].index, by["velocity_actual"].index) == (0x6064, 0x606C)
+    assert (by["torque_actual"].index, by["current_actual"].index) == (0x6077, 0x6078)
+    assert (by["heartbeat_time"].index, by["cob_id_sync"].index, by["cycle_period"].index) == (
         0x1017,
         0x1005,
         0x1006,

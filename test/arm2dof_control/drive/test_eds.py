@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import canopen
 
@@ -19,13 +20,14 @@ def test_shipped_eds_is_the_generated_one() -> None:
 def test_eds_loads_with_canopen_and_holds_the_objects() -> None:
     od = canopen.import_od(str(ROOT / "config" / eds.EDS_NAME), 5)
     for o in OBJECTS.values():
-        var = od[o.index]
+        var: Any = od[o.index]
         if o.index == 0x1018:
             var = var[o.subindex]
         assert var.name == o.name
         assert var.writable == ("w" in o.access), o
-    assert od[0x1800][1].default == 0x185 and od[0x1401][1].default == 0x305
-    assert od[0x1A00][0].writable  # the master sets the number of mapped objects
+    rec: Any = od
+    assert rec[0x1800][1].default == 0x185 and rec[0x1401][1].default == 0x305
+    assert rec[0x1A00][0].writable  # the master sets the number of mapped objects
     ids = {o.index for o in OBJECTS.values()} | {0x1400, 0x1401, 0x1600, 0x1601}
     ids |= {0x1800, 0x1801, 0x1A00, 0x1A01}
     assert {i for i in od.indices} == ids
