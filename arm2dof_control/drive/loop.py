@@ -10,6 +10,7 @@ Per cycle ``k`` (``t_ns = k * period``, the SYNC period):
 3. faults (:meth:`Master.health`, a statusword fault bit, a drive that left *Operation
    enabled*, a joint beyond its position limits): target 0, quick stop, the loop ends with
    :attr:`DriveLoop.fault` set;
+   the sample's time is the SYNC count times the period (a missed cycle is a gap);
 4. the command: ``internal`` steps the :class:`~arm2dof_control.controller.Controller`
    on the sample (no DDS hop); ``external`` takes the latest command given to
    :meth:`DriveLoop.command` if it is younger than ``command_timeout``, else target 0 and
@@ -112,6 +113,7 @@ class DriveLoop:
         self._words = [first, first]
         self._enable_deadline = 0.0
         self._stop = threading.Event()
+        self._sync0 = master.syncs + 1  # the first SYNC of this loop is t = 0
 
     # ------------------------------------------------------------------ inputs
     def command(self, kind: str, values: tuple[float, float]) -> None:
@@ -191,7 +193,8 @@ class DriveLoop:
                 jd = self.units[j].joint
                 text = f"q = {q[j]:.4f} rad beyond [{jd.position_min:g}, {jd.position_max:g}]"
                 return self._fail(Fault("limit", j, 0, text))
-        t_ns = self.k * cfg.period_ns
+        # Time is the SYNC count: a missed cycle leaves a gap in the stamps (and is counted).
+        t_ns = (m.syncs - self._sync0) * cfg.period_ns
         step: ControlStep | None = None
         tau = (0.0, 0.0)
         targets = (0, 0)

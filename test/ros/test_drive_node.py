@@ -1,0 +1,295 @@
+"""The drive node against the emulated drives, each in its own process, over the loopback hub.
+
+hub (``arm2dof canbus``) + ``drive_emulator`` + ``drive_node`` (+ ``controller_node`` for
+``control: external``), DDS on loopback with the test's domain. A bus monitor in this
+process joins the hub to see the frames themselves (zero targets after a fault).
+"""
+
+from __future__ import annotations
+
+import signal
+import socket
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import can
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from lifecycle_msgs.msg import TransitionEvent
+from lifecycle_msgs.srv import ChangeState, GetState
+from rosproc import Nodes, Probe
+from sensor_msgs.msg import JointState
+
+from arm2dof_control import interface as ifc
+from arm2dof_control import schema
+from arm2dof_control.controller import Controller
+from arm2dof_control.drive.bus import open_bus, remote_url
+from arm2dof_control.drive.profile import DriveProfile, joint_units
+from arm2dof_control.params import preset_values
+from arm2dof_control.processes import Process, module_argv
+from arm2dof_sim.engine import default_scenario
+from arm2dof_sim.params import scenario_values
+from arm2dof_sim.simulator import Simulator
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+DRIVE = "/" + ifc.DRIVE_NODE
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def params_file(tmp_path: Path, node: str, preset: str, **extra: Any) -> str:
+    """The default scenario's controller section and ``preset``'s law, for ``node``."""
+    values = {**scenario_values(default_scenario())[ifc.CONTROLLER_NODE], **preset_values(preset)}
+    values.update(extra)
+    path = tmp_path / f"{node}_{preset}.yaml"
+    path.write_text(schema.yaml_text({node: values}))
+    return str(path)
+
+
+class Monitor:
+    """A passive client of the hub: every frame with its arrival time."""
+
+    def __init__(self, port: int) -> None:
+        self.bus = open_bus("remote", remote_url(port), 1_000_000)
+        self.frames: list[tuple[float, int, bytes]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                msg = self.bus.recv(0.1)
+            except Exception:
+                return
+            if msg is not None:
+                self.frames.append((time.monotonic(), msg.arbitration_id, bytes(msg.data)))
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)
+
+
+def lifecycle(probe: Probe, transition: str, timeout: float = 20.0) -> bool:
+    from lifecycle_msgs.msg import Transition
+
+    req = ChangeState.Request(transition=Transition(label=transition))
+    return bool(probe._call(ChangeState, f"{DRIVE}/change_state", req, timeout).success)
+
+
+def state_of(probe: Probe) -> str:
+    return str(
+        probe._call(GetState, f"{DRIVE}/get_state", GetState.Request(), 10.0).current_state.label
+    )
+
+
+def drive_status(diag: list[DiagnosticArray]) -> tuple[int, str, dict[str, str]] | None:
+    for arr in reversed(diag):
+        for st in arr.status:
+            if st.name.startswith(f"{ifc.DRIVE_NODE}: "):
+                return (
+                    int.from_bytes(st.level, "little"),
+                    st.message,
+                    {kv.key: kv.value for kv in st.values},
+                )
+    return None
+
+
+def start_chain(
+    nodes: Nodes,
+    probe: Probe,
+    tmp_path: Path,
+    drive_args: tuple[str, ...] = (),
+    emu_args: tuple[str, ...] = (),
+    preset: str = "smc",
+) -> tuple[int, Process, Process]:
+    """Hub, emulator and drive node; the drive node configured (inactive)."""
+    port = free_port()
+    hub = nodes.start("hub", module_argv("arm2dof_control.cli", "canbus", "--port", str(port)))
+    hub.wait_ready(log_line="serving", timeout=20.0)
+    emu = nodes.start(
+        "emulator",
+        module_argv("arm2dof_control.drive.emulator", "--channel", remote_url(port), *emu_args),
+    )
+    emu.wait_ready(log_line="drive_emulator: ready", timeout=30.0)
+    drive = nodes.node(
+        "arm2dof_control.drive_node",
+        "--params-file", params_file(tmp_path, ifc.DRIVE_NODE, preset),
+        "-p", "can.interface:=remote", "-p", f"can.channel:={remote_url(port)}",
+        *drive_args,
+        name="drive",
+    )  # fmt: skip
+    assert probe.spin_until(lambda: probe.node.count_publishers(ifc.JOINT_STATES.path) >= 1, 30)
+    assert lifecycle(probe, "configure"), drive.output() + emu.output()
+    assert state_of(probe) == "inactive"
+    return port, emu, drive
+
+
+def test_internal_lockstep_equals_the_offline_loop_and_deactivate_disables(
+    nodes: Nodes, probe: Probe, tmp_path: Path
+) -> None:
+    """Internal SMC through processes and the hub, lockstep: the published joint states are
+    the offline loop's samples (drive torque unit applied), bit for bit; deactivate leaves
+    both drives switch on disabled (statusword read back)."""
+    js = probe.collect(JointState, ifc.JOINT_STATES.path, depth=5000)
+    diag = probe.collect(DiagnosticArray, ifc.DIAGNOSTICS.path)
+    lockstep = ("-p", "pace:=false", "-p", "tpdo_timeout:=2.0")  # wait, never skip a cycle
+    _, emu, drive = start_chain(nodes, probe, tmp_path, lockstep)
+    assert lifecycle(probe, "activate"), drive.output()
+    n = 1000
+    assert probe.spin_until(lambda: len(js) >= n, 60.0), drive.output() + emu.output()
+    assert lifecycle(probe, "deactivate"), drive.output()
+    t0 = js[0].header.stamp.sec * 10**9 + js[0].header.stamp.nanosec
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec - t0 for m in js[:n]]
+    assert stamps == [k * 1_000_000 for k in range(n)]
+    scen = default_scenario()
+    units = joint_units(DriveProfile(), scen.controller.drives)
+    sim, ctrl = Simulator(scen.sim), Controller(scen.controller)
+    ref = []
+    for k in range(n):
+        if k:
+            sim.advance_to(k * 1_000_000)
+        s = sim.latest_sample()
+        step = ctrl.step(k * 1_000_000 * 1e-9, s.q, s.qd)  # the engine's time arithmetic
+        pm = [u.per_mille_for_torque(t) for u, t in zip(units, step.tau, strict=True)]
+        sim.set_current_command(
+            [u.current(p) for u, p in zip(units, pm, strict=True)], k * 1_000_000
+        )
+        ref.append((*s.q, *s.qd))
+    got = np.array([(*m.position, *m.velocity) for m in js[:n]])
+    bad = np.nonzero((got != np.array(ref)).any(axis=1))[0]
+    assert bad.size == 0, (bad[:5], got[bad[:3]], np.array(ref)[bad[:3]])
+    assert probe.spin_until(lambda: "disabled_states" in (drive_status(diag) or (0, "", {}))[2], 5)
+    status = drive_status(diag)
+    assert status is not None
+    assert status[2]["disabled_states"] == "switch_on_disabled,switch_on_disabled"
+    assert state_of(probe) == "inactive"
+
+
+@pytest.mark.parametrize("preset", ["smc", "nismc_b", "hnismc_b"])
+def test_internal_control_converges_with_each_law(
+    nodes: Nodes, probe: Probe, tmp_path: Path, preset: str
+) -> None:
+    js = probe.collect(JointState, ifc.JOINT_STATES.path, depth=10000)
+    ref = probe.collect(JointState, ifc.DRIVE_REFERENCE.path, depth=10000)
+    lockstep = ("-p", "pace:=false", "-p", "tpdo_timeout:=2.0")
+    _, _, drive = start_chain(nodes, probe, tmp_path, lockstep, preset=preset)
+    assert lifecycle(probe, "activate"), drive.output()
+    assert probe.spin_until(lambda: len(js) >= 3000 and len(ref) >= 3000, 90.0), drive.output()
+    lifecycle(probe, "deactivate")
+    q = np.array([m.position for m in js[2000:3000]])
+    qd = np.array([m.position for m in ref[2000:3000]])
+    rmse = np.sqrt(np.mean((qd - q) ** 2, axis=0))
+    assert (rmse < 0.02).all(), rmse  # rad, seconds 2-3 of the 0.5 rad sine
+
+
+def test_external_control_then_killing_the_controller_quick_stops(
+    nodes: Nodes, probe: Probe, tmp_path: Path
+) -> None:
+    """control: external with controller_node over DDS converges; kill -9 of the controller
+    -> target 0 and quick stop within command_timeout (seen on the bus and in the efforts)."""
+    js = probe.collect(JointState, ifc.JOINT_STATES.path, depth=20000)
+    diag = probe.collect(DiagnosticArray, ifc.DIAGNOSTICS.path)
+    arrival: list[float] = []
+    probe.subscriptions["t"] = probe.node.create_subscription(
+        JointState, ifc.JOINT_STATES.path, lambda m: arrival.append(time.monotonic()), 1000
+    )
+    port, emu, drive = start_chain(
+        nodes, probe, tmp_path, ("-p", "control:=external", "-p", "command_timeout:=0.1")
+    )
+    ctrl = nodes.controller(
+        "--params-file", params_file(tmp_path, ifc.CONTROLLER_NODE, "smc"), "-p", "rate_hz:=0.0"
+    )
+    assert probe.spin_until(lambda: probe.node.count_subscribers(ifc.JOINT_STATES.path) >= 2, 30)
+    mon = Monitor(port)
+    try:
+        assert lifecycle(probe, "activate"), drive.output()
+        assert probe.spin_until(
+            lambda: (drive_status(diag) or (0, "", {}))[2].get("phase") == "running", 20.0
+        ), drive.output() + ctrl.output()
+        probe.spin_for(3.0)
+        q = np.array([m.position for m in js[-1000:]])
+        assert np.abs(q).max() < 0.7 and np.abs(q).max() > 0.3  # follows the 0.5 rad sine
+        t_kill = time.monotonic()
+        ctrl.send(signal.SIGKILL)
+        assert probe.spin_until(
+            lambda: (drive_status(diag) or (0, "", {}))[2].get("phase") == "timed_out", 10.0
+        ), drive.output()
+        probe.spin_for(0.5)
+        # The first all-zero RPDO1 pair after the kill: within command_timeout + one cycle
+        # of the last command (the controller answered every sample until killed).
+        zero = [
+            t
+            for t, cid, data in mon.frames
+            if cid in (0x201, 0x202) and t > t_kill and data == b"\0\0"
+        ]
+        assert zero, "no zero target after the kill"
+        assert zero[0] - t_kill < 0.1 + 0.05
+        quick = [
+            t
+            for t, cid, data in mon.frames
+            if cid in (0x301, 0x302) and t > t_kill and data[0] == 0x02
+        ]
+        assert quick and quick[0] - t_kill < 0.15
+        i = next(k for k, t in enumerate(arrival) if t > t_kill + 0.3)
+        assert all(m.effort[0] == 0.0 and m.effort[1] == 0.0 for m in js[i : i + 50])
+        status = drive_status(diag)
+        assert status is not None and status[0] == 2 and "command timeout" in status[1]
+    finally:
+        mon.close()
+
+
+def test_killing_the_emulator_is_a_heartbeat_fault_and_the_error_path(
+    nodes: Nodes, probe: Probe, tmp_path: Path
+) -> None:
+    diag = probe.collect(DiagnosticArray, ifc.DIAGNOSTICS.path)
+    events = probe.collect(TransitionEvent, f"{DRIVE}/transition_event")
+    port, emu, drive = start_chain(nodes, probe, tmp_path, ("-p", "max_missed_cycles:=1000"))
+    mon = Monitor(port)
+    try:
+        assert lifecycle(probe, "activate"), drive.output()
+        probe.spin_for(1.0)
+        t_kill = time.monotonic()
+        emu.send(signal.SIGKILL)
+        assert probe.spin_until(lambda: state_of(probe) == "unconfigured", 10.0), drive.output()
+        status = drive_status(diag)
+        assert status is not None and status[0] == 2, status
+        assert status[2]["fault_kind"] == "heartbeat" and status[2]["fault_code"] == "0x8130"
+        goals = [e.goal_state.label for e in events]
+        assert "errorprocessing" in goals and goals[-1] == "unconfigured", goals
+        zero = [
+            t
+            for t, cid, data in mon.frames
+            if cid in (0x201, 0x202) and t > t_kill and data == b"\0\0"
+        ]
+        assert zero and zero[0] - t_kill < 0.35 + 0.2  # heartbeat_timeout + margin
+    finally:
+        mon.close()
+
+
+def test_injected_emcy_is_a_fault_with_its_code(
+    nodes: Nodes, probe: Probe, tmp_path: Path
+) -> None:
+    diag = probe.collect(DiagnosticArray, ifc.DIAGNOSTICS.path)
+    _, emu, drive = start_chain(nodes, probe, tmp_path, emu_args=("--inject", "overcurrent:2@0.5"))
+    assert lifecycle(probe, "activate"), drive.output()
+    assert probe.spin_until(lambda: state_of(probe) == "unconfigured", 20.0), drive.output()
+    status = drive_status(diag)
+    assert status is not None and status[0] == 2
+    assert (status[2]["fault_kind"], status[2]["fault_joint"], status[2]["fault_code"]) == (
+        "emcy",
+        "elbow",
+        "0x2310",
+    ), status
+    assert "over-current" in status[1]
+    # Configure and activate again: the fault is reset and the drives run.
+    assert lifecycle(probe, "configure") and lifecycle(probe, "activate"), drive.output()
+    probe.spin_for(0.5)
+    assert state_of(probe) == "active"
