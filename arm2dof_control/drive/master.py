@@ -114,6 +114,7 @@ class Master:
         self._faults: list[Fault] = []
         self._heartbeat = [0.0] * n
         self._nmt = [0] * n
+        self._confirmed = [False] * n  # a heartbeat said operational since start()
         self._operational = False
         self._last_cw: list[int | None] = [None] * n
         # RPDO COB-IDs (the predefined connection set until the mapping says otherwise).
@@ -138,7 +139,10 @@ class Master:
     def _on_heartbeat(self, j: int) -> Any:
         def cb(state: int) -> None:
             self._heartbeat[j] = time.monotonic()
-            self._nmt[j] = state
+            if state == NMT_OPERATIONAL:
+                self._confirmed[j] = True
+            if self._confirmed[j]:  # (a heartbeat sent before our NMT start may still come)
+                self._nmt[j] = state
 
         return cb
 
@@ -240,6 +244,7 @@ class Master:
         """NMT operational for every drive; the heartbeat watch starts now."""
         now = time.monotonic()
         for j, node in enumerate(self.nodes):
+            self._confirmed[j] = False
             node.nmt.state = "OPERATIONAL"
             self._heartbeat[j] = now
             self._nmt[j] = NMT_OPERATIONAL

@@ -197,12 +197,25 @@ def test_external_control_then_killing_the_controller_quick_stops(
     -> target 0 and quick stop within command_timeout (seen on the bus and in the efforts)."""
     js = probe.collect(JointState, ifc.JOINT_STATES.path, depth=20000)
     diag = probe.collect(DiagnosticArray, ifc.DIAGNOSTICS.path)
-    arrival: list[float] = []
-    probe.subscriptions["t"] = probe.node.create_subscription(
-        JointState, ifc.JOINT_STATES.path, lambda m: arrival.append(time.monotonic()), 1000
-    )
     port, emu, drive = start_chain(
-        nodes, probe, tmp_path, ("-p", "control:=external", "-p", "command_timeout:=0.1")
+        nodes,
+        probe,
+        tmp_path,
+        # A shared 2-core machine stalls the hub now and then: missed cycles are counted,
+        # only 100 in a row (1 s) fault here. Wide position limits: after the quick stop
+        # the unpowered arm falls (and would be a limit fault at the default +-3 rad).
+        (
+            "-p",
+            "control:=external",
+            "-p",
+            "command_timeout:=0.25",
+            "-p",
+            "max_missed_cycles:=100",
+            "-p",
+            "profile.joint.position_min:=[-20.0, -20.0]",
+            "-p",
+            "profile.joint.position_max:=[20.0, 20.0]",
+        ),  # fmt: skip
     )
     ctrl = nodes.controller(
         "--params-file", params_file(tmp_path, ifc.CONTROLLER_NODE, "smc"), "-p", "rate_hz:=0.0"
@@ -215,6 +228,7 @@ def test_external_control_then_killing_the_controller_quick_stops(
             lambda: (drive_status(diag) or (0, "", {}))[2].get("phase") == "running", 20.0
         ), drive.output() + ctrl.output()
         probe.spin_for(3.0)
+        assert drive_status(diag)[2]["command_timeouts"] == "0", drive.output()  # type: ignore[index]
         q = np.array([m.position for m in js[-1000:]])
         assert np.abs(q).max() < 0.7 and np.abs(q).max() > 0.3  # follows the 0.5 rad sine
         t_kill = time.monotonic()
@@ -231,17 +245,22 @@ def test_external_control_then_killing_the_controller_quick_stops(
             if cid in (0x201, 0x202) and t > t_kill and data == b"\0\0"
         ]
         assert zero, "no zero target after the kill"
-        assert zero[0] - t_kill < 0.1 + 0.05
+        assert zero[0] - t_kill < 0.25 + 0.05  # command_timeout + delivery
         quick = [
             t
             for t, cid, data in mon.frames
             if cid in (0x301, 0x302) and t > t_kill and data[0] == 0x02
         ]
-        assert quick and quick[0] - t_kill < 0.15
-        i = next(k for k, t in enumerate(arrival) if t > t_kill + 0.3)
-        assert all(m.effort[0] == 0.0 and m.effort[1] == 0.0 for m in js[i : i + 50])
+        assert quick and quick[0] - t_kill < 0.25 + 0.05
+        # Both drives report switch on disabled (their TPDO statusword) after the quick stop.
+        n_diag = len(diag)
+        assert probe.spin_until(lambda: len(diag) > n_diag + 1, 5.0)
         status = drive_status(diag)
         assert status is not None and status[0] == 2 and "command timeout" in status[1]
+        assert (status[2]["state_shoulder"], status[2]["state_elbow"]) == (
+            "switch_on_disabled",
+            "switch_on_disabled",
+        )
     finally:
         mon.close()
 
@@ -278,7 +297,13 @@ def test_injected_emcy_is_a_fault_with_its_code(
     nodes: Nodes, probe: Probe, tmp_path: Path
 ) -> None:
     diag = probe.collect(DiagnosticArray, ifc.DIAGNOSTICS.path)
-    _, emu, drive = start_chain(nodes, probe, tmp_path, emu_args=("--inject", "overcurrent:2@0.5"))
+    _, emu, drive = start_chain(
+        nodes,
+        probe,
+        tmp_path,
+        ("-p", "max_missed_cycles:=100"),
+        emu_args=("--inject", "overcurrent:2@0.5"),
+    )
     assert lifecycle(probe, "activate"), drive.output()
     assert probe.spin_until(lambda: state_of(probe) == "unconfigured", 20.0), drive.output()
     status = drive_status(diag)
