@@ -14,7 +14,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import can
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
@@ -190,32 +189,28 @@ def test_internal_control_converges_with_each_law(
     assert (rmse < 0.02).all(), rmse  # rad, seconds 2-3 of the 0.5 rad sine
 
 
+EXTERNAL = (
+    *("-p", "control:=external", "-p", "command_timeout:=0.25", "-p", "max_missed_cycles:=100"),
+    *("-p", "profile.joint.position_min:=[-20.0, -20.0]"),
+    *("-p", "profile.joint.position_max:=[20.0, 20.0]"),
+)
+
+
 def test_external_control_then_killing_the_controller_quick_stops(
     nodes: Nodes, probe: Probe, tmp_path: Path
 ) -> None:
     """control: external with controller_node over DDS converges; kill -9 of the controller
-    -> target 0 and quick stop within command_timeout (seen on the bus and in the efforts)."""
+    -> target 0 and quick stop within command_timeout (seen on the bus), drives disabled."""
     js = probe.collect(JointState, ifc.JOINT_STATES.path, depth=20000)
     diag = probe.collect(DiagnosticArray, ifc.DIAGNOSTICS.path)
-    port, emu, drive = start_chain(
+    port, _, drive = start_chain(
         nodes,
         probe,
         tmp_path,
         # A shared 2-core machine stalls the hub now and then: missed cycles are counted,
         # only 100 in a row (1 s) fault here. Wide position limits: after the quick stop
         # the unpowered arm falls (and would be a limit fault at the default +-3 rad).
-        (
-            "-p",
-            "control:=external",
-            "-p",
-            "command_timeout:=0.25",
-            "-p",
-            "max_missed_cycles:=100",
-            "-p",
-            "profile.joint.position_min:=[-20.0, -20.0]",
-            "-p",
-            "profile.joint.position_max:=[20.0, 20.0]",
-        ),  # fmt: skip
+        EXTERNAL,
     )
     ctrl = nodes.controller(
         "--params-file", params_file(tmp_path, ifc.CONTROLLER_NODE, "smc"), "-p", "rate_hz:=0.0"
@@ -297,7 +292,7 @@ def test_injected_emcy_is_a_fault_with_its_code(
     nodes: Nodes, probe: Probe, tmp_path: Path
 ) -> None:
     diag = probe.collect(DiagnosticArray, ifc.DIAGNOSTICS.path)
-    _, emu, drive = start_chain(
+    _, _, drive = start_chain(
         nodes,
         probe,
         tmp_path,
