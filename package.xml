@@ -16,6 +16,7 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>
@@ -27,6 +28,8 @@
   <!-- pip-only dependencies (rosdep pip keys); in a venv: pip install -c constraints.txt . (setup.py) -->
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-numba</exec_depend>
+  <!-- drive_node / drive_emulator also need canopen, python-can and python-can-remote:
+       pip install -c constraints.txt '.[hardware]' (setup.py's hardware extra) -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-rosbags-pip</test_depend>

@@ -70,7 +70,7 @@ setup(
             "sim_node = arm2dof_control.rosenv:sim_node",
             "recorder_node = arm2dof_control.rosenv:recorder_node",
             "drive_node = arm2dof_control.rosenv:drive_node",
-            "drive_emulator = arm2dof_control.drive.emulator:main",
+            "drive_emulator = arm2dof_control.rosenv:drive_emulator",
             "arm2dof = arm2dof_control.cli:main",
         ],
     },

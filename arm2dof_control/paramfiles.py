@@ -1,4 +1,5 @@
-"""The generated parameter files (config/*.yaml) and parameter tables (docs/ros_interface.md).
+"""The generated parameter files (config/*.yaml, the emulated drive's EDS) and parameter tables
+(docs/ros_interface.md).
 
 Everything here is derived from the configuration dataclasses of the three nodes
 (:mod:`arm2dof_control.params`, :mod:`arm2dof_sim.params`,
@@ -13,6 +14,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from arm2dof_control import interface, schema
+from arm2dof_control.drive import cia402, eds
+from arm2dof_control.drive.params import PROFILE_KEYS, DriveNodeConfig, drive_params
 from arm2dof_control.laws import presets
 from arm2dof_control.params import controller_params, preset_values
 from arm2dof_control.record_config import recorder_params
@@ -40,7 +43,45 @@ def config_files() -> dict[str, str]:
         "docs/scenario.md) for both nodes; combine with a controller preset.\n" + _GENERATED
     )
     out["sim_default.yaml"] = schema.yaml_text(scenario_values(default_scenario()), header)
+    out["epos4_ec45.yaml"] = drive_profile_text()
     return out
+
+
+def _hex(o: cia402.ObjectInfo) -> str:
+    return f"0x{o.index:04X}" + (f":{o.subindex}" if o.index == 0x1018 else "")
+
+
+def drive_profile_text() -> str:
+    """``config/epos4_ec45.yaml``: the drive node's profile, bus and cycle parameters, each
+    with its description (and source) as a comment, after the table of the objects used."""
+    head = [
+        "Drive profile: maxon EPOS4 (CANopen, CiA 402) + EC45 flat 70 W with Hall sensors,",
+        "100:1 harmonic drive; for drive_node (docs/hardware.md).",
+        _GENERATED,
+        "Use: drive_node --ros-args --params-file epos4_ec45.yaml [--params-file <law>.yaml]",
+        "",
+        "Objects used (index, name, type, unit; source). NONE is checked on a real EPOS4:",
+        "this package was tested against the emulated drive only.",
+    ]
+    for o in cia402.OBJECTS.values():
+        head.append(f"  {_hex(o):<9} {o.name:<18} {o.data_type:<10} {o.unit}; {o.source}")
+    head += [
+        "Mode of operation 0x6060 = 10 (cyclic synchronous torque, CST; CiA 402). EPOS4 has",
+        "no cyclic current mode, so current commands (A) are sent as torque per mille.",
+        "PDOs (CiA 301): TPDO1 on every SYNC: statusword, position actual, torque actual;",
+        "TPDO2 every 10th SYNC: velocity actual, current actual; RPDO1 (event): target",
+        "torque; RPDO2 (event): controlword. EMCY codes: CiA 301/402 code list.",
+    ]
+    specs = {sp.name: sp for sp in drive_params()}
+    values = schema.sections_of(PROFILE_KEYS, schema.values(DriveNodeConfig()))
+    lines = [f"# {line}".rstrip() for line in head]
+    lines += [f"{interface.DRIVE_NODE}:", "  ros__parameters:"]
+    for name, x in values.items():
+        sp = specs[name]
+        unit = f" [{sp.unit}]" if sp.unit else ""
+        lines.append(f"    # {sp.description}{unit}")
+        lines.append(f"    {name}: {schema.yaml_value(x)}")
+    return "\n".join(lines) + "\n"
 
 
 def doc_sections() -> dict[str, str]:
@@ -49,7 +90,14 @@ def doc_sections() -> dict[str, str]:
         "controller parameters": schema.markdown_table(controller_params()),
         "sim parameters": schema.markdown_table(sim_params()),
         "recorder parameters": schema.markdown_table(recorder_params()),
+        "drive parameters": schema.markdown_table(drive_only_params()),
     }
+
+
+def drive_only_params() -> list[schema.ParamSpec]:
+    """The drive node's parameters that controller_node does not have (it has those too)."""
+    ctrl = {sp.name for sp in controller_params()}
+    return [sp for sp in drive_params() if sp.name not in ctrl]
 
 
 def _markers(tag: str) -> tuple[str, str]:
@@ -70,6 +118,7 @@ def render_doc(text: str, sections: Mapping[str, str] | None = None) -> str:
 def generated_files(root: Path) -> dict[Path, str]:
     """Every generated file under ``root`` (config/*.yaml, docs/ros_interface.md) -> text."""
     wanted = {root / "config" / n: t for n, t in config_files().items()}
+    wanted[root / "config" / eds.EDS_NAME] = eds.eds_text()
     doc = root / "docs" / "ros_interface.md"
     wanted[doc] = render_doc(doc.read_text())
     return wanted

@@ -20,6 +20,7 @@ ROS_MODULES = (
     "sensor_msgs.msg",
     "std_msgs.msg",
     "diagnostic_msgs.msg",
+    "lifecycle_msgs.msg",
 )
 #: Exit code of a command that needs ROS where ROS does not import.
 EXIT_NO_ROS = 2
@@ -76,6 +77,33 @@ def recorder_node() -> int:
     return _run_node("recorder_node", "arm2dof_control.recorder_node")
 
 
+#: What the real arm's CANopen side imports (the ``hardware`` extra of setup.py).
+HARDWARE_MODULES: tuple[str, ...] = ("can", "canopen", "can_remote")
+
+
+def require_hardware(prog: str) -> None:
+    """Return if the CANopen packages import; else one line naming the fix, exit 2."""
+    for mod in HARDWARE_MODULES:
+        try:
+            importlib.import_module(mod)
+        except ImportError as exc:
+            print(
+                f"{prog}: needs the hardware extra, which does not import here ({exc}); fix: "
+                "pip install -c constraints.txt '.[ros,hardware]' from the arm2dof source",
+                file=sys.stderr,
+            )
+            raise SystemExit(EXIT_NO_ROS) from None
+
+
 def drive_node() -> int:
     """Console script ``drive_node``: :func:`arm2dof_control.drive_node.main`."""
+    require_hardware("drive_node")
     return _run_node("drive_node", "arm2dof_control.drive_node")
+
+
+def drive_emulator() -> int:
+    """Console script ``drive_emulator`` (no ROS needed):
+    :func:`arm2dof_control.drive.emulator.main`."""
+    require_hardware("drive_emulator")
+    main: Callable[[], int] = importlib.import_module("arm2dof_control.drive.emulator").main
+    return int(main() or 0)

@@ -21,7 +21,14 @@ import pytest
 from arm2dof_control import rosenv
 
 ROOT = Path(__file__).resolve().parent.parent
-EXECUTABLES = ("controller_node", "sim_node", "recorder_node", "arm2dof")
+EXECUTABLES = (
+    "controller_node",
+    "sim_node",
+    "recorder_node",
+    "drive_node",
+    "drive_emulator",
+    "arm2dof",
+)
 PY = "from arm2dof_control.paths import config_dir; print(config_dir())"
 
 
@@ -131,6 +138,7 @@ def test_install_requires_covers_every_import_and_keeps_ros_in_the_extra() -> No
     # pip, make and colcon all read setup.py; no requirements file may drift from it.
     assert not list(ROOT.glob("requirements*.txt"))
     runtime = {r.lower() for r in setup_list("RUNTIME")}
+    hardware = {r.lower() for r in setup_list("HARDWARE")}
     ros = setup_list("ROS")
     assert not [r for r in runtime if r.startswith(("ros-", "rclpy"))]
     assert {r.split("[")[0] for r in ros} == {"ros-jazzy-rclpy", "ros-jazzy-common-interfaces"}
@@ -138,9 +146,17 @@ def test_install_requires_covers_every_import_and_keeps_ros_in_the_extra() -> No
     missing = {
         mod: dists.get(mod)
         for mod in third_party_imports()
-        if not runtime & {d.lower() for d in dists.get(mod, [])}
+        if not (runtime | hardware) & {d.lower() for d in dists.get(mod, [])}
     }
     assert not missing, f"imported but not in setup.py RUNTIME (module: distributions): {missing}"
+    # The CANopen packages are the hardware extra's: only the drive modules import them.
+    assert {
+        m for m in third_party_imports() if {d.lower() for d in dists.get(m, [])} & hardware
+    } == {
+        "can",
+        "canopen",
+        "can_remote",
+    }
     imported = {d.lower() for mod in third_party_imports() for d in dists.get(mod, [])}
     assert runtime <= imported, f"in RUNTIME but never imported: {runtime - imported}"
 

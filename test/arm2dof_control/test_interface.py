@@ -26,6 +26,7 @@ def test_topics_and_types_are_the_documented_ones_in_order() -> None:
 def test_node_names_and_joints_are_the_documented_ones() -> None:
     nodes = re.findall(r"\(node\s+`(\w+)`", DOC)
     assert nodes == [ifc.CONTROLLER_NODE, ifc.SIM_NODE, ifc.RECORDER_NODE]
+    assert f"lifecycle node `{ifc.DRIVE_NODE}`" in DOC
     assert nodes == ["arm2dof_controller", "arm2dof_sim", "arm2dof_recorder"]
     joints = re.search(r"joints `(\w+)`, `(\w+)` \(matched by name", DOC)
     assert joints is not None and joints.groups() == ifc.DEFAULT_JOINTS

@@ -7,6 +7,7 @@ from pathlib import Path
 import yaml
 
 from arm2dof_control import paramfiles
+from arm2dof_control.drive.params import drive_params
 from arm2dof_control.params import controller_params
 from arm2dof_control.record_config import recorder_params
 from arm2dof_sim.params import sim_params
@@ -21,7 +22,7 @@ def test_generated_files_are_up_to_date() -> None:
 
 def test_doc_tables_list_every_parameter_of_every_node() -> None:
     text = (REPO / "docs" / "ros_interface.md").read_text()
-    for s in (*controller_params(), *sim_params(), *recorder_params()):
+    for s in (*controller_params(), *sim_params(), *recorder_params(), *drive_params()):
         assert f"| `{s.name}` |" in text, s.name
         assert s.description, s.name
 
