@@ -1,0 +1,88 @@
+"""launch/hardware.launch.py imports and builds its node set (launch faked: not in the venv)."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+import types
+from pathlib import Path
+from typing import Any, ClassVar
+
+import pytest
+
+from arm2dof_control import interface
+from arm2dof_control.params import preset_values
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+class Recorder:
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self.args, self.kwargs = args, kwargs
+
+
+class Config(Recorder):
+    values: ClassVar[dict[str, str]] = {}
+
+    def perform(self, context: Any) -> str:
+        return self.values[self.args[0]]
+
+
+def load(monkeypatch: pytest.MonkeyPatch) -> Any:
+    names = (
+        "launch",
+        "launch.actions",
+        "launch.substitutions",
+        "launch_ros",
+        "launch_ros.actions",
+    )
+    mods = {n: types.ModuleType(n) for n in names}
+    for mod, attrs in {
+        "launch": ("LaunchContext", "LaunchDescription"),
+        "launch.actions": ("DeclareLaunchArgument", "ExecuteProcess", "OpaqueFunction"),
+        "launch_ros.actions": ("Node",),
+    }.items():
+        for n in attrs:
+            setattr(mods[mod], n, type(n, (Recorder,), {}))
+    mods["launch.substitutions"].LaunchConfiguration = Config  # type: ignore[attr-defined]
+    for name, m in mods.items():
+        monkeypatch.setitem(sys.modules, name, m)
+    path = REPO / "launch" / "hardware.launch.py"
+    spec = importlib.util.spec_from_file_location("hardware_launch", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def nodes(module: Any, **values: str) -> list[Any]:
+    desc = module.generate_launch_description()
+    defaults = {a.args[0]: a.kwargs["default_value"] for a in desc.args[0][:-1]}
+    Config.values = {**defaults, **values}
+    return module._nodes(None)
+
+
+def test_internal_runs_only_the_drive_node_with_profile_and_law(monkeypatch) -> None:
+    module = load(monkeypatch)
+    out = nodes(module, law="hnismc", reading="b")
+    assert [n.kwargs["executable"] for n in out] == ["drive_node"]
+    params = out[0].kwargs["parameters"]
+    assert params[0].endswith("config/epos4_ec45.yaml") and Path(params[0]).is_file()
+    assert params[1] == {"control": "internal"} and params[2] == preset_values("hnismc_b")
+    assert out[0].kwargs["name"] == interface.DRIVE_NODE
+
+
+def test_external_emulated_recorded(monkeypatch) -> None:
+    module = load(monkeypatch)
+    out = nodes(module, control="external", emulated="true", record="true", port="47001")
+    kinds = [n.kwargs.get("executable") or n.kwargs["cmd"][2] for n in out]
+    assert kinds == [
+        "arm2dof_control.cli",
+        "arm2dof_control.drive.emulator",
+        "drive_node",
+        "controller_node",
+        "recorder_node",
+    ]
+    drive = out[2].kwargs["parameters"]
+    assert {"can.interface": "remote", "can.channel": "ws://127.0.0.1:47001/"} in drive
+    assert out[3].kwargs["parameters"][0].endswith("config/smc.yaml")
