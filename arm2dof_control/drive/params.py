@@ -99,6 +99,13 @@ class DriveNodeConfig:
 
     def __post_init__(self) -> None:
         schema.check(self)
+        p, z = self.profile, self.sensors
+        if (z.pole_pairs, z.hall_states) != (p.pole_pairs, p.hall_states):
+            raise ParamError(
+                "sensors.pole_pairs / sensors.hall_states must equal profile.pole_pairs / "
+                f"profile.hall_states ({p.pole_pairs}, {p.hall_states}): the velocity "
+                "estimate quantises to the drive's Hall steps"
+            )
 
     def loop_config(self) -> LoopConfig:
         """The cycle's settings."""
