@@ -20,6 +20,7 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>
@@ -29,6 +30,8 @@
   <exec_depend>python3-numba</exec_depend>
   <!-- a pip key: rosdep runs pip (on Ubuntu 24.04 only with PIP_BREAK_SYSTEM_PACKAGES=1) -->
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- drive_node / drive_emulator also need canopen, python-can and python-can-remote:
+       pip install -c constraints.txt '.[hardware]' (setup.py's hardware extra) -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-pytest-timeout</test_depend>

@@ -10,6 +10,8 @@ The one list of Python dependencies (pins: constraints.txt; ``make`` installs th
   in ``[ros]``: its wheel installs about 54 MB, most of a lean run venv's budget).
 - ``pip install '.[ros,dev]'``: adds the test, lint and build tools (``make test``), and
   ``[live]`` with the WebSocket client and protobuf decoder its test uses.
+- ``pip install '.[ros,hardware]'``: adds CANopen (python-canopen, python-can and the
+  loopback hub python-can-remote) for the real arm's drive node and the emulated drives.
 """
 
 from glob import glob
@@ -26,7 +28,9 @@ RUNTIME = ["numpy", "numba", "zstandard", "lz4", "matplotlib", "rosbags"]
 ROS = ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"]
 #: The live Foxglove view (``arm2dof live``, ``live_node``).
 LIVE = ["foxglove-sdk"]
-#: Tests, linters, type checker and the colcon build test (plus ``LIVE``, see extras_require).
+#: The real arm: CANopen master and emulated drives (drive_node, drive_emulator).
+HARDWARE = ["canopen", "python-can", "python-can-remote"]
+#: Tests, linters, type checker and the colcon build test (plus ``LIVE`` and ``HARDWARE``).
 DEV = [
     "mcap",
     "mcap-ros2-support",
@@ -53,12 +57,17 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml"))),
+        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml") + glob("config/*.eds"))),
         (f"share/{PACKAGE}/config/foxglove", sorted(glob("config/foxglove/*.json"))),
         (f"share/{PACKAGE}/launch", sorted(glob("launch/*.py"))),
     ],
     install_requires=RUNTIME,
-    extras_require={"ros": ROS, "live": LIVE, "dev": LIVE + DEV},
+    extras_require={
+        "ros": ROS,
+        "live": LIVE,
+        "hardware": HARDWARE,
+        "dev": LIVE + HARDWARE + DEV,
+    },
     zip_safe=True,
     python_requires=">=3.10",
     maintainer="arm2dof developers",
@@ -72,6 +81,8 @@ setup(
             "sim_node = arm2dof_control.rosenv:sim_node",
             "recorder_node = arm2dof_control.rosenv:recorder_node",
             "live_node = arm2dof_control.rosenv:live_node",
+            "drive_node = arm2dof_control.rosenv:drive_node",
+            "drive_emulator = arm2dof_control.rosenv:drive_emulator",
             "arm2dof = arm2dof_control.cli:main",
         ],
     },

@@ -42,10 +42,20 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "live_main",
         "serve the running nodes to Foxglove (WebSocket, 127.0.0.1 by default)",
     ),
+    "lifecycle": (
+        "arm2dof_control.lifecycle_cli",
+        "lifecycle_main",
+        "get or change a lifecycle node's state, e.g. configure/activate the drive node",
+    ),
+    "canbus": (
+        "arm2dof_control.lifecycle_cli",
+        "canbus_main",
+        "serve a CAN bus shared by local processes (127.0.0.1; for the emulated drives)",
+    ),
     "presets": ("arm2dof_control.cli", "presets_main", "list the installed parameter files"),
 }
 #: Subcommands that always need ROS (``demo`` checks for itself: its offline mode does not).
-NEEDS_ROS = frozenset({"record", "param"})
+NEEDS_ROS = frozenset({"record", "param", "lifecycle"})
 
 
 def presets_main(argv: Sequence[str]) -> int:

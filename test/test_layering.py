@@ -47,6 +47,11 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_control.safety",
         "arm2dof_control.analysis",
         "arm2dof_control.analysis.metrics",
+        "arm2dof_control.drive",
+        "arm2dof_control.drive.cia402",
+        "arm2dof_control.drive.profile",
+        "arm2dof_control.drive.pdo",
+        "arm2dof_control.drive.eds",
     ),
     # The plant side: plant, drives, sensors, simulator, offline engine, sim params.
     "plant": (
@@ -57,6 +62,15 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_sim.simulator",
         "arm2dof_sim.engine",
         "arm2dof_sim.params",
+    ),
+    # The CANopen side of the real arm (python-can, python-canopen; no ROS): bus, master,
+    # the per-SYNC control loop, the drive node's parameters and the emulated drives.
+    "drive": (
+        "arm2dof_control.drive.bus",
+        "arm2dof_control.drive.master",
+        "arm2dof_control.drive.loop",
+        "arm2dof_control.drive.params",
+        "arm2dof_control.drive.emulator",
     ),
     # The bag format and what reads or writes bags without ROS.
     "bag": (
@@ -70,12 +84,18 @@ LAYERS: dict[str, tuple[str, ...]] = {
     # Figures and the report (matplotlib).
     "report": ("arm2dof_control.analysis.plots", "arm2dof_control.analysis.report"),
     # Thin rclpy shells: the shared node plumbing and the nodes.
-    "ros": ("arm2dof_control.rosnode", "arm2dof_control.*_node", "arm2dof_sim.*_node"),
+    "ros": (
+        "arm2dof_control.rosnode",
+        "arm2dof_control.step_publisher",
+        "arm2dof_control.*_node",
+        "arm2dof_sim.*_node",
+    ),
     # Applications: command lines, the demo, process management.
     "app": (
         "arm2dof_control.cli",
         "arm2dof_control.demo",
         "arm2dof_control.param_cli",
+        "arm2dof_control.lifecycle_cli",
         "arm2dof_control.processes",
         "arm2dof_control.paramfiles",
         "arm2dof_control.analysis.cli",
@@ -93,6 +113,9 @@ ALLOWED_FROM: dict[str, str] = {
     "builtin_interfaces": "ros",
     "lifecycle_msgs": "ros",
     "foxglove": "ros",
+    "can": "drive",
+    "canopen": "drive",
+    "can_remote": "drive",
     "matplotlib": "report",
     "yaml": "app",
 }

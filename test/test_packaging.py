@@ -22,7 +22,15 @@ import pytest
 from arm2dof_control import rosenv
 
 ROOT = Path(__file__).resolve().parent.parent
-EXECUTABLES = ("controller_node", "sim_node", "recorder_node", "live_node", "arm2dof")
+EXECUTABLES = (
+    "controller_node",
+    "sim_node",
+    "recorder_node",
+    "live_node",
+    "drive_node",
+    "drive_emulator",
+    "arm2dof",
+)
 PY = "from arm2dof_control.paths import config_dir; print(config_dir())"
 
 
@@ -142,6 +150,7 @@ def test_install_requires_covers_every_import_and_keeps_ros_in_the_extra() -> No
     assert not list(ROOT.glob("requirements*.txt"))
     runtime = {r.lower() for r in setup_list("RUNTIME")}
     optional = {r.lower() for r in setup_list("LIVE")}
+    hardware = {r.lower() for r in setup_list("HARDWARE")}
     ros = setup_list("ROS")
     assert not [r for r in runtime if r.startswith(("ros-", "rclpy"))]
     assert {r.split("[")[0] for r in ros} == {"ros-jazzy-rclpy", "ros-jazzy-common-interfaces"}
@@ -149,7 +158,7 @@ def test_install_requires_covers_every_import_and_keeps_ros_in_the_extra() -> No
     missing = {
         mod: dists.get(mod)
         for mod in third_party_imports()
-        if not (runtime | optional) & {d.lower() for d in dists.get(mod, [])}
+        if not (runtime | optional | hardware) & {d.lower() for d in dists.get(mod, [])}
     }
     assert not missing, f"imported but not in setup.py RUNTIME (module: distributions): {missing}"
     # The live extra is imported only by the live view's node (rosenv checks it first).
@@ -160,6 +169,14 @@ def test_install_requires_covers_every_import_and_keeps_ros_in_the_extra() -> No
         if optional & {d.lower() for d in dists.get(mod, [])}
     }
     assert importers == {"arm2dof_control/live_node.py"}, importers
+    # The CANopen packages are the hardware extra's: only the drive modules import them.
+    assert {
+        m for m in third_party_imports() if {d.lower() for d in dists.get(m, [])} & hardware
+    } == {
+        "can",
+        "canopen",
+        "can_remote",
+    }
     imported = {d.lower() for mod in third_party_imports() for d in dists.get(mod, [])}
     assert runtime <= imported, f"in RUNTIME but never imported: {runtime - imported}"
 
