@@ -1,4 +1,4 @@
-"""``arm2dof``: the user-facing command (demo, analyze, record, simulate, param, bag, presets).
+"""``arm2dof``: the user-facing command (demo, analyze, record, simulate, param, bag, live, ...).
 
 Each subcommand lives in its own module and is imported only when used, so ``arm2dof
 analyze`` works without ROS and ``arm2dof --help`` is instant.
@@ -42,16 +42,38 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "bag_main",
         "inspect a bag (info) or make a torn one complete again (recover)",
     ),
+    "live": (
+        "arm2dof_control.rosenv",
+        "live_main",
+        "serve the running nodes to Foxglove (WebSocket, 127.0.0.1 by default)",
+    ),
+    "lifecycle": (
+        "arm2dof_control.lifecycle_cli",
+        "lifecycle_main",
+        "get or change a lifecycle node's state, e.g. configure/activate the drive node",
+    ),
+    "canbus": (
+        "arm2dof_control.lifecycle_cli",
+        "canbus_main",
+        "serve a CAN bus shared by local processes (127.0.0.1; for the emulated drives)",
+    ),
     "presets": ("arm2dof_control.cli", "presets_main", "list the installed parameter files"),
 }
 #: Subcommands that always need ROS (``demo`` checks for itself: its offline mode does not).
-NEEDS_ROS = frozenset({"record", "param"})
+NEEDS_ROS = frozenset({"record", "param", "lifecycle"})
 
 
 def presets_main(argv: Sequence[str]) -> int:
     """Print every installed parameter file, one path per line."""
+    import argparse
+
     from arm2dof_control.paths import config_dir
 
+    argparse.ArgumentParser(
+        prog="arm2dof presets",
+        description="Print the path of every installed parameter file (config/*.yaml): one "
+        "preset per law and gain reading, and the default scenario sim_default.yaml.",
+    ).parse_args(list(argv))
     for path in sorted(config_dir().glob("*.yaml")):
         print(path)
     return 0
@@ -68,7 +90,10 @@ def _usage() -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``arm2dof`` console script."""
     args = list(sys.argv[1:] if argv is None else argv)
-    if not args or args[0] in ("-h", "--help", "help"):
+    if not args:
+        print(_usage(), file=sys.stderr)
+        return 2
+    if args[0] in ("-h", "--help", "help"):
         print(_usage())
         return 0
     if args[0] == "--version":

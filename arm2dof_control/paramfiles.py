@@ -1,9 +1,12 @@
-"""The generated parameter files (config/*.yaml) and parameter tables (docs/ros_interface.md).
+"""The generated parameter files (config/*.yaml, the emulated drive's EDS) and parameter tables
+(docs/ros_interface.md).
 
-Everything here is derived from the configuration dataclasses of the three nodes
+Everything here is derived from the configuration dataclasses of the nodes
 (:mod:`arm2dof_control.params`, :mod:`arm2dof_sim.params`,
-:mod:`arm2dof_control.record_config`). ``python -m arm2dof_control.paramfiles --write``
-regenerates the files; without ``--write`` it lists the stale ones and exits 1 (the test).
+:mod:`arm2dof_control.record_config`, :mod:`arm2dof_control.live`); the Foxglove layout
+config/foxglove/arm2dof.json is :func:`arm2dof_control.live.layout_text`.
+``python -m arm2dof_control.paramfiles --write`` regenerates the files; without ``--write``
+it lists the stale ones and exits 1 (the test).
 """
 
 from __future__ import annotations
@@ -12,7 +15,9 @@ import argparse
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from arm2dof_control import interface, schema
+from arm2dof_control import interface, live, schema
+from arm2dof_control.drive import cia402, eds
+from arm2dof_control.drive.params import PROFILE_KEYS, DriveNodeConfig, drive_params
 from arm2dof_control.laws import presets
 from arm2dof_control.params import controller_params, preset_values
 from arm2dof_control.record_config import recorder_params
@@ -37,10 +42,52 @@ def config_files() -> dict[str, str]:
         out[f"{stem}.yaml"] = schema.yaml_text(sections, header)
     header = (
         "The offline engine's default scenario (arm2dof_sim.engine.default_scenario,\n"
-        "docs/scenario.md) for both nodes; combine with a controller preset.\n" + _GENERATED
+        "docs/scenario.md) for both nodes; combine with a controller preset. The sim runs\n"
+        "until stopped (duration 0); the demo and the launch file pass their own duration.\n"
+        + _GENERATED
     )
-    out["sim_default.yaml"] = schema.yaml_text(scenario_values(default_scenario()), header)
+    sections = scenario_values(default_scenario())
+    sections[interface.SIM_NODE]["duration"] = 0.0
+    out["sim_default.yaml"] = schema.yaml_text(sections, header)
+    out["epos4_ec45.yaml"] = drive_profile_text()
     return out
+
+
+def _hex(o: cia402.ObjectInfo) -> str:
+    return f"0x{o.index:04X}" + (f":{o.subindex}" if o.index == 0x1018 else "")
+
+
+def drive_profile_text() -> str:
+    """``config/epos4_ec45.yaml``: the drive node's profile, bus and cycle parameters, each
+    with its description (and source) as a comment, after the table of the objects used."""
+    head = [
+        "Drive profile: maxon EPOS4 (CANopen, CiA 402) + EC45 flat 70 W with Hall sensors,",
+        "100:1 harmonic drive; for drive_node (docs/hardware.md).",
+        _GENERATED,
+        "Use: drive_node --ros-args --params-file epos4_ec45.yaml [--params-file <law>.yaml]",
+        "",
+        "Objects used (index, name, type, unit; source). NONE is checked on a real EPOS4:",
+        "this package was tested against the emulated drive only.",
+    ]
+    for o in cia402.OBJECTS.values():
+        head.append(f"  {_hex(o):<9} {o.name:<18} {o.data_type:<10} {o.unit}; {o.source}")
+    head += [
+        "Mode of operation 0x6060 = 10 (cyclic synchronous torque, CST; CiA 402). EPOS4 has",
+        "no cyclic current mode, so current commands (A) are sent as torque per mille.",
+        "PDOs (CiA 301): TPDO1 on every SYNC: statusword, position actual, torque actual;",
+        "TPDO2 every 10th SYNC: velocity actual, current actual; RPDO1 (event): target",
+        "torque; RPDO2 (event): controlword. EMCY codes: CiA 301/402 code list.",
+    ]
+    specs = {sp.name: sp for sp in drive_params()}
+    values = schema.sections_of(PROFILE_KEYS, schema.values(DriveNodeConfig()))
+    lines = [f"# {line}".rstrip() for line in head]
+    lines += [f"{interface.DRIVE_NODE}:", "  ros__parameters:"]
+    for name, x in values.items():
+        sp = specs[name]
+        unit = f" [{sp.unit}]" if sp.unit else ""
+        lines.append(f"    # {sp.description}{unit}")
+        lines.append(f"    {name}: {schema.yaml_value(x)}")
+    return "\n".join(lines) + "\n"
 
 
 def doc_sections() -> dict[str, str]:
@@ -49,7 +96,15 @@ def doc_sections() -> dict[str, str]:
         "controller parameters": schema.markdown_table(controller_params()),
         "sim parameters": schema.markdown_table(sim_params()),
         "recorder parameters": schema.markdown_table(recorder_params()),
+        "live parameters": schema.markdown_table(live.live_params()),
+        "drive parameters": schema.markdown_table(drive_only_params()),
     }
+
+
+def drive_only_params() -> list[schema.ParamSpec]:
+    """The drive node's parameters that controller_node does not have (it has those too)."""
+    ctrl = {sp.name for sp in controller_params()}
+    return [sp for sp in drive_params() if sp.name not in ctrl]
 
 
 def _markers(tag: str) -> tuple[str, str]:
@@ -68,8 +123,11 @@ def render_doc(text: str, sections: Mapping[str, str] | None = None) -> str:
 
 
 def generated_files(root: Path) -> dict[Path, str]:
-    """Every generated file under ``root`` (config/*.yaml, docs/ros_interface.md) -> text."""
+    """Every generated file under ``root`` (config/*.yaml, the Foxglove layout,
+    docs/ros_interface.md) -> text."""
     wanted = {root / "config" / n: t for n, t in config_files().items()}
+    wanted[root / "config" / live.LAYOUT_FILE] = live.layout_text()
+    wanted[root / "config" / eds.EDS_NAME] = eds.eds_text()
     doc = root / "docs" / "ros_interface.md"
     wanted[doc] = render_doc(doc.read_text())
     return wanted
@@ -85,6 +143,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     stale = [p for p, t in wanted.items() if not p.is_file() or p.read_text() != t]
     if args.write:
         for p in stale:
+            p.parent.mkdir(parents=True, exist_ok=True)
             p.write_text(wanted[p])
             print(f"wrote {p}")
         return 0

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import importlib
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 #: Every ROS module the nodes, the recorder and ``arm2dof param`` import.
 ROS_MODULES = (
@@ -20,6 +20,7 @@ ROS_MODULES = (
     "sensor_msgs.msg",
     "std_msgs.msg",
     "diagnostic_msgs.msg",
+    "lifecycle_msgs.msg",
 )
 #: Exit code of a command that needs ROS where ROS does not import.
 EXIT_NO_ROS = 2
@@ -74,3 +75,67 @@ def sim_node() -> int:
 def recorder_node() -> int:
     """Console script ``recorder_node``: :func:`arm2dof_control.recorder_node.main`."""
     return _run_node("recorder_node", "arm2dof_control.recorder_node")
+
+
+def require_foxglove(prog: str) -> None:
+    """Return if the Foxglove SDK imports; else print one line naming the fix and exit 2."""
+    try:
+        importlib.import_module("foxglove")
+    except ImportError as exc:
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        print(
+            f"{prog}: needs the Foxglove SDK, which does not import here ({first}); fix: "
+            f"pip install -c constraints.txt '.[live]' from the arm2dof source",
+            file=sys.stderr,
+        )
+        raise SystemExit(EXIT_NO_ROS) from None
+
+
+def live_node() -> int:
+    """Console script ``live_node``: :func:`arm2dof_control.live_node.main`."""
+    require_ros("live_node")
+    require_foxglove("live_node")
+    return _run_node("live_node", "arm2dof_control.live_node")
+
+
+def live_main(argv: Sequence[str]) -> int:
+    """``arm2dof live``: :func:`arm2dof_control.live_node.live_main` once ROS and the SDK
+    import."""
+    require_ros("arm2dof live")
+    require_foxglove("arm2dof live")
+    main: Callable[[Sequence[str]], int] = importlib.import_module(
+        "arm2dof_control.live_node"
+    ).live_main
+    return int(main(argv) or 0)
+
+
+#: What the real arm's CANopen side imports (the ``hardware`` extra of setup.py).
+HARDWARE_MODULES: tuple[str, ...] = ("can", "canopen", "can_remote")
+
+
+def require_hardware(prog: str) -> None:
+    """Return if the CANopen packages import; else one line naming the fix, exit 2."""
+    for mod in HARDWARE_MODULES:
+        try:
+            importlib.import_module(mod)
+        except ImportError as exc:
+            print(
+                f"{prog}: needs the hardware extra, which does not import here ({exc}); fix: "
+                "pip install -c constraints.txt '.[ros,hardware]' from the arm2dof source",
+                file=sys.stderr,
+            )
+            raise SystemExit(EXIT_NO_ROS) from None
+
+
+def drive_node() -> int:
+    """Console script ``drive_node``: :func:`arm2dof_control.drive_node.main`."""
+    require_hardware("drive_node")
+    return _run_node("drive_node", "arm2dof_control.drive_node")
+
+
+def drive_emulator() -> int:
+    """Console script ``drive_emulator`` (no ROS needed):
+    :func:`arm2dof_control.drive.emulator.main`."""
+    require_hardware("drive_emulator")
+    main: Callable[[], int] = importlib.import_module("arm2dof_control.drive.emulator").main
+    return int(main() or 0)

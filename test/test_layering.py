@@ -33,7 +33,8 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_control.rosenv",
     ),
     # The pure numerical core: model, laws, references, actuation, controller, its params,
-    # and the ROS interface's names and layouts (pure constants; ~/state is the controller's).
+    # the ROS interface's names and layouts (pure constants; ~/state is the controller's),
+    # and what the live view computes (frames, bounds, payloads, layout).
     "core": (
         "arm2dof_control.interface",
         "arm2dof_control.model",
@@ -42,9 +43,15 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_control.actuation",
         "arm2dof_control.controller",
         "arm2dof_control.params",
+        "arm2dof_control.live",
         "arm2dof_control.safety",
         "arm2dof_control.analysis",
         "arm2dof_control.analysis.metrics",
+        "arm2dof_control.drive",
+        "arm2dof_control.drive.cia402",
+        "arm2dof_control.drive.profile",
+        "arm2dof_control.drive.pdo",
+        "arm2dof_control.drive.eds",
     ),
     # The plant side: plant, drives, sensors, simulator, offline engine, sim params.
     "plant": (
@@ -55,6 +62,15 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_sim.simulator",
         "arm2dof_sim.engine",
         "arm2dof_sim.params",
+    ),
+    # The CANopen side of the real arm (python-can, python-canopen; no ROS): bus, master,
+    # the per-SYNC control loop, the drive node's parameters and the emulated drives.
+    "drive": (
+        "arm2dof_control.drive.bus",
+        "arm2dof_control.drive.master",
+        "arm2dof_control.drive.loop",
+        "arm2dof_control.drive.params",
+        "arm2dof_control.drive.emulator",
     ),
     # The bag format and what reads or writes bags without ROS.
     "bag": (
@@ -72,6 +88,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
     "ros": (
         "arm2dof_control.rosnode",
         "arm2dof_control.start_barrier",
+        "arm2dof_control.step_publisher",
         "arm2dof_control.*_node",
         "arm2dof_sim.*_node",
     ),
@@ -80,6 +97,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_control.cli",
         "arm2dof_control.demo",
         "arm2dof_control.param_cli",
+        "arm2dof_control.lifecycle_cli",
         "arm2dof_control.processes",
         "arm2dof_control.paramfiles",
         "arm2dof_control.analysis.cli",
@@ -97,6 +115,10 @@ ALLOWED_FROM: dict[str, str] = {
     "diagnostic_msgs": "ros",
     "builtin_interfaces": "ros",
     "lifecycle_msgs": "ros",
+    "foxglove": "ros",
+    "can": "drive",
+    "canopen": "drive",
+    "can_remote": "drive",
     "matplotlib": "report",
     "yaml": "app",
 }
@@ -236,6 +258,7 @@ def test_every_module_follows_the_declared_direction() -> None:
         ("arm2dof_sim.sim_node", "arm2dof_control.controller_node", "another node"),
         ("arm2dof_control.schema", "arm2dof_control.laws", "against the direction"),
         ("arm2dof_control.cdr", "arm2dof_control.analysis.plots", "against the direction"),
+        ("arm2dof_control.live", "foxglove", "reaches foxglove"),
     ],
 )
 def test_a_planted_violation_is_found(module: str, dep: str, fragment: str) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from arm2dof_control import bag, cdr
@@ -20,9 +21,11 @@ def _torn_bag(tmp_path: Path) -> tuple[Path, int]:
     with bag.BagWriter(full, chunk_size=8 * 1024) as w:
         for k in range(n):
             t = T0 + k * 1_000_000
+            none = np.zeros(0)
             msg = cdr.JointState(
-                cdr.Header(cdr.Time.from_ns(t)), ("a", "b"), (math.sin(k), 0.0), (), ()
-            )
+                cdr.Header(cdr.time_from_ns(t), ""), ["a", "b"], np.array([math.sin(k), 0.0]),
+                none, none,
+            )  # fmt: skip
             w.write_message("/joint_states", msg, t, t, sequence=k + 1)
     data = full.read_bytes()
     torn = tmp_path / "torn.mcap"
