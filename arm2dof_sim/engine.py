@@ -13,7 +13,8 @@ held. Mid-run law switches are ``(time_s, ControllerConfig)`` events applied thr
 :meth:`Controller.reconfigure` at the first tick with ``t_ns >= round(time_s * 1e9)``.
 
 ``arm2dof simulate`` (or ``python -m arm2dof_sim.engine``) prints the RMSE and max |e| per
-law and joint on the default scenario (docs/scenario.md).
+law and joint on the default scenario (docs/scenario.md), over the whole run and after the
+transient window; :func:`run_metrics` gives every metric of a run (docs/metrics.md).
 """
 
 from __future__ import annotations
@@ -27,7 +28,21 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from arm2dof_control.analysis.metrics import max_abs_error, rmse
+from arm2dof_control.analysis.metrics import (
+    DEFAULT_TRANSIENT_S,
+    ERROR_METRICS,
+    HF_CUTOFF_HZ,
+    TORQUE_METRICS,
+    WINDOWS,
+    MetricError,
+    combined_rmse,
+    error_metrics,
+    max_abs_error,
+    rmse,
+    saturation_flags,
+    torque_metrics,
+    window,
+)
 from arm2dof_control.controller import (
     CONTROL_PERIOD_NS,
     STATE_LABELS,
@@ -245,7 +260,11 @@ def default_scenario(
 
 @dataclass(frozen=True)
 class MetricsRow:
-    """Tracking metrics of one law and joint (rad)."""
+    """Tracking metrics of one law and joint (rad), whole run and after the transient.
+
+    ``*_after`` are over ``t >= transient`` (s after the first sample; NaN when the run is
+    shorter); ``saturation`` is the share of samples whose torque was clipped (whole run).
+    """
 
     law: str
     joint: int
@@ -254,55 +273,180 @@ class MetricsRow:
     rmse_measured: float
     max_measured: float
     wall_time: float
+    rmse_true_after: float = math.nan
+    max_true_after: float = math.nan
+    rmse_measured_after: float = math.nan
+    max_measured_after: float = math.nan
+    saturation: float = math.nan
+    transient: float = DEFAULT_TRANSIENT_S
 
 
-def metrics(result: RunResult) -> list[MetricsRow]:
+def _samples(result: RunResult) -> NDArray[np.intp]:
+    """Row of each distinct sample (a tick that saw no new sample repeats the previous)."""
+    _, first = np.unique(result.stamp, return_index=True)
+    return np.asarray(first, dtype=np.intp)
+
+
+def _after(t: FloatArray, transient: float) -> NDArray[np.bool_] | None:
+    """Mask of the ``after`` window, or None when it holds fewer than 2 samples."""
+    mask = window(t, transient)
+    return mask if int(np.sum(mask)) >= 2 else None
+
+
+def _clipped(result: RunResult) -> FloatArray:
+    """Per-row clip flags of both joints (metrics.saturation_flags on the ~/state columns)."""
+    col = {k: i for i, k in enumerate(result.labels)}
+    st = result.state
+    return np.column_stack(
+        [
+            saturation_flags(
+                st[:, col[f"tau{k}"]], st[:, col[f"tau_raw{k}"]], st[:, col[f"bumpless{k}"]]
+            )
+            for k in (1, 2)
+        ]
+    )
+
+
+def metrics(result: RunResult, transient: float = DEFAULT_TRANSIENT_S) -> list[MetricsRow]:
     """RMSE and max |e| per joint, of the true and of the measured position vs q_d.
 
     The analysis' definitions (:func:`~arm2dof_control.analysis.metrics.rmse`, time-weighted,
     docs/metrics.md) on the samples' stamps, each sample once (a tick that saw no new sample
-    repeats the previous one), so a bag of the run analyses to the same numbers.
+    repeats the previous one), so a bag of the run analyses to the same numbers; over the
+    whole run and over ``t >= transient``.
     """
-    _, first = np.unique(result.stamp, return_index=True)
+    first = _samples(result)
     t = result.stamp[first]
     et = result.error()[first]
     em = result.error(measured=True)[first]
-    return [
-        MetricsRow(
-            result.scenario.name,
-            j + 1,
-            rmse(t, et[:, j]),
-            max_abs_error(t, et[:, j]),
-            rmse(t, em[:, j]),
-            max_abs_error(t, em[:, j]),
-            result.wall_time,
+    same_rows = result.state.shape[0] == result.stamp.shape[0]
+    sat = _clipped(result)[first] if same_rows else None
+    after = _after(t, transient)
+    rows = []
+    for j in range(2):
+        late = (math.nan,) * 4
+        if after is not None:
+            ta = t[after]
+            late = (
+                rmse(ta, et[after, j]),
+                max_abs_error(ta, et[after, j]),
+                rmse(ta, em[after, j]),
+                max_abs_error(ta, em[after, j]),
+            )
+        rows.append(
+            MetricsRow(
+                result.scenario.name,
+                j + 1,
+                rmse(t, et[:, j]),
+                max_abs_error(t, et[:, j]),
+                rmse(t, em[:, j]),
+                max_abs_error(t, em[:, j]),
+                result.wall_time,
+                *late,
+                saturation=math.nan if sat is None else float(np.mean(sat[:, j])),
+                transient=transient,
+            )
         )
-        for j in range(2)
+    return rows
+
+
+#: Error series of :func:`run_metrics`: the true and the measured position against q_d.
+ERROR_SERIES: tuple[str, ...] = ("true", "meas")
+
+
+def metric_names() -> tuple[str, ...]:
+    """Keys of :func:`run_metrics`, in order (docs/metrics.md, "Names in sweeps")."""
+    names = [
+        f"{m}_{s}_j{j}_{w}"
+        for w in WINDOWS
+        for s in ERROR_SERIES
+        for j in (1, 2)
+        for m in ERROR_METRICS
     ]
+    names += [f"rmse_{s}_both_{w}" for w in WINDOWS for s in ERROR_SERIES]
+    names += [f"{m}_j{j}_{w}" for w in WINDOWS for j in (1, 2) for m in TORQUE_METRICS]
+    return tuple(names)
+
+
+def run_metrics(
+    result: RunResult, transient: float = DEFAULT_TRANSIENT_S, cutoff_hz: float = HF_CUTOFF_HZ
+) -> dict[str, float]:
+    """Every metric of a run by :func:`metric_names` (NaN where a window is too short).
+
+    Error metrics of the true (``true``) and measured (``meas``) error on the samples'
+    stamps (as :func:`metrics`), torque metrics of the commanded torque on the same stamps
+    (the analysis' command times) with the ~/state clip flags; each over the whole run
+    (``all``) and over ``t >= transient`` (``after``).
+    """
+    out = dict.fromkeys(metric_names(), math.nan)
+    first = _samples(result)
+    t = result.stamp[first]
+    errors = {"true": result.error()[first], "meas": result.error(measured=True)[first]}
+    tau = result.tau[first]
+    sat = _clipped(result)[first]
+    masks = {"all": np.ones(t.size, dtype=np.bool_), "after": _after(t, transient)}
+    for w, mask in masks.items():
+        if mask is None or int(np.sum(mask)) < 2:
+            continue
+        tw = t[mask]
+        for s, e in errors.items():
+            per_joint = []
+            for j in (1, 2):
+                vals = error_metrics(tw, e[mask, j - 1])
+                per_joint.append(vals["rmse"])
+                for m, v in vals.items():
+                    out[f"{m}_{s}_j{j}_{w}"] = v
+            out[f"rmse_{s}_both_{w}"] = combined_rmse(per_joint)
+        for j in (1, 2):
+            try:
+                tv = torque_metrics(tw, tau[mask, j - 1], cutoff_hz, flags=sat[mask, j - 1])
+            except MetricError:
+                continue
+            for m, tv_m in tv.items():
+                out[f"{m}_j{j}_{w}"] = math.nan if tv_m is None else tv_m
+    return out
 
 
 def compare(
-    laws: Iterable[str], scenario_factory: Callable[[str], Scenario] = default_scenario
+    laws: Iterable[str],
+    scenario_factory: Callable[[str], Scenario] = default_scenario,
+    transient: float = DEFAULT_TRANSIENT_S,
 ) -> list[MetricsRow]:
     """Run ``scenario_factory(law)`` for each law; return the metrics rows."""
     rows: list[MetricsRow] = []
     for law in laws:
-        rows.extend(metrics(run(scenario_factory(law))))
+        rows.extend(metrics(run(scenario_factory(law)), transient))
     return rows
 
 
 def format_table(rows: Sequence[MetricsRow]) -> str:
-    """A plain-text table of the metrics (errors in mrad)."""
-    head = (
-        f"{'law':<12} {'joint':>5} {'RMSE true':>10} {'max true':>10} "
-        f"{'RMSE meas':>10} {'max meas':>10} {'wall s':>7}"
-    )
-    lines = [head, "-" * len(head)]
+    """A plain-text table of the metrics; every column names its unit (errors in mrad).
+
+    Two header lines: the quantity and unit, then the window (whole run, ``>=T s``).
+    """
+    cut = f">={rows[0].transient:g}s" if rows else ">=1s"
+    groups = ("RMSE true (mrad)", "max true (mrad)", "RMSE meas (mrad)", "max meas (mrad)")
+    w = 8
+    gw = 2 * w + 1
+    head1 = f"{'':<12} {'':>5} " + " ".join(f"{g:^{gw}}" for g in groups)
+    head1 += f" {'clipped':>{w}} {'wall':>{w}}"
+    head2 = f"{'law':<12} {'joint':>5} " + " ".join(f"{'all':>{w}} {cut:>{w}}" for _ in groups)
+    head2 += f" {'(%)':>{w}} {'(s)':>{w}}"
+    lines = [head1.rstrip(), head2, "-" * len(head2)]
     for r in rows:
-        lines.append(
-            f"{r.law:<12} {r.joint:>5} {r.rmse_true * 1e3:>10.3f} {r.max_true * 1e3:>10.3f} "
-            f"{r.rmse_measured * 1e3:>10.3f} {r.max_measured * 1e3:>10.3f} {r.wall_time:>7.2f}"
+        vals = (
+            r.rmse_true,
+            r.rmse_true_after,
+            r.max_true,
+            r.max_true_after,
+            r.rmse_measured,
+            r.rmse_measured_after,
+            r.max_measured,
+            r.max_measured_after,
         )
+        cells = [f"{v * 1e3:>{w}.3f}" for v in vals]
+        cells += [f"{r.saturation * 100.0:>{w}.1f}", f"{r.wall_time:>{w}.2f}"]
+        lines.append(f"{r.law:<12} {r.joint:>5} " + " ".join(cells))
     return "\n".join(lines)
 
 
@@ -323,7 +467,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         help=f"NISMC/HNISMC gain reading (docs/errata.md E5; default {DEFAULT_READING})",
     )
     ap.add_argument("--duration", type=float, default=10.0, help="seconds of simulated time")
+    ap.add_argument(
+        "--transient",
+        type=float,
+        default=DEFAULT_TRANSIENT_S,
+        metavar="S",
+        help=f"start of the 'after' window, s (default {DEFAULT_TRANSIENT_S:g})",
+    )
     args = ap.parse_args(argv)
+    if not (math.isfinite(args.transient) and args.transient >= 0.0):
+        ap.error(f"--transient must be >= 0 s, got {args.transient!r}")
     laws = [x.strip() for x in args.laws.split(",") if x.strip()]
     bad = [x for x in laws if x not in law_names()]
     if bad or not laws:
@@ -332,8 +485,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     def factory(law: str) -> Scenario:
         return default_scenario(law, args.reading, duration=args.duration)
 
-    rows = compare(laws, factory)
-    print(f"default scenario, {args.duration:g} s; errors q_d - q in mrad (docs/scenario.md)")
+    rows = compare(laws, factory, args.transient)
+    print(
+        f"default scenario, {args.duration:g} s; errors q_d - q (true and measured position), "
+        f"whole run and t >= {args.transient:g} s (docs/scenario.md, docs/metrics.md)"
+    )
     print(format_table(rows))
     return 0
 

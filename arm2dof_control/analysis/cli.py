@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from arm2dof_control.analysis.extract import JOINTS, ExtractError
-from arm2dof_control.analysis.metrics import HF_CUTOFF_HZ, MetricError
+from arm2dof_control.analysis.metrics import DEFAULT_TRANSIENT_S, HF_CUTOFF_HZ, MetricError
 from arm2dof_control.analysis.report import AnalysisError, analyze
 
 PROG = "arm2dof analyze"
@@ -34,9 +34,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--transient",
         type=float,
-        default=0.0,
+        default=None,
         metavar="S",
-        help="exclude the first S seconds of each run from the metrics (default 0)",
+        help="every metric is reported over the whole run and again after the first S "
+        f"seconds of each run (default {DEFAULT_TRANSIENT_S:g}; runs shorter than the "
+        "default just have no 'after' metrics)",
     )
     p.add_argument(
         "--label",
@@ -64,25 +66,51 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _mrad(x: Any) -> str:
+    return "-" if x is None else f"{x * 1e3:.3f}"
+
+
 def _fmt(x: Any) -> str:
     return "-" if x is None else f"{x:.4g}"
 
 
+def _err(block: dict[str, Any] | None, joint: str, key: str) -> tuple[Any, str]:
+    """``(value, which error)`` of an error metric: the true error where the bag has it."""
+    if block is None:
+        return None, ""
+    v = block["joints"][joint]
+    te = v.get("true_error")
+    if te is not None:
+        return te[key], "true"
+    return v[key], "meas"
+
+
 def summary(report: dict[str, Any]) -> str:
-    """The metrics table printed after a run."""
+    """The metrics table printed after a run: every column names its unit; errors are of
+    the true position where the bag has it (column ``error``), whole run and after the
+    transient window."""
+    cut = f">={report['transient_s']:g}s"
     lines = [
-        f"{'run':<20} {'law':<7} {'seg':>3} {'joint':<8} {'rmse':>10} {'max|e|':>10} "
-        f"{'rms tau':>10} {'tv tau':>10}"
+        f"{'run':<20} {'law':<7} {'seg':>3} {'joint':<8} {'error':<5} "
+        f"{'RMSE (mrad)':>11} {'RMSE ' + cut:>11} {'max|e| (mrad)':>13} {'max ' + cut:>10} "
+        f"{'rms tau (N m)':>13} {'tv tau (N m/s)':>14}",
+        f"{'':<20} {'':<7} {'':>3} {'':<8} {'':<5} {'':>11} {'(mrad)':>11} {'':>13} "
+        f"{'(mrad)':>10}",
     ]
     for r in report["runs"]:
         for s in r["segments"]:
             for joint in JOINTS:
+                rm, which = _err(s, joint, "rmse")
+                mx, _ = _err(s, joint, "max_abs_error")
+                rma, _ = _err(s.get("after"), joint, "rmse")
+                mxa, _ = _err(s.get("after"), joint, "max_abs_error")
                 v = s["joints"][joint]
                 lines.append(
-                    f"{r['name'][:20]:<20} {s['law']:<7} {s['index']:>3} {joint:<8} "
-                    f"{_fmt(v['rmse']):>10} {_fmt(v['max_abs_error']):>10} "
-                    f"{_fmt(v['rms_torque']):>10} {_fmt(v['tv_torque']):>10}"
+                    f"{r['name'][:20]:<20} {s['law']:<7} {s['index']:>3} {joint:<8} {which:<5} "
+                    f"{_mrad(rm):>11} {_mrad(rma):>11} {_mrad(mx):>13} {_mrad(mxa):>10} "
+                    f"{_fmt(v['rms_torque']):>13} {_fmt(v['tv_torque']):>14}"
                 )
+    lines[1] = lines[1].rstrip()
     lines.append(report["ordering"]["sentence"])
     return "\n".join(lines)
 

@@ -44,7 +44,12 @@ import numpy.typing as npt
 
 from arm2dof_control import cdr
 from arm2dof_control import interface as ifc
-from arm2dof_control.analysis.metrics import LoopTiming, MetricError, loop_timing
+from arm2dof_control.analysis.metrics import (
+    LoopTiming,
+    MetricError,
+    loop_timing,
+    saturation_flags,
+)
 from arm2dof_control.interface import STATE_LABELS
 from arm2dof_control.laws import law_id, law_names
 
@@ -833,9 +838,8 @@ def extract_run(
     if st_stamp is not None and all(k in st for k in need):
         flags = np.empty((st_stamp.size, 2), dtype=np.bool_)
         for j in range(2):
-            tau_j = st[f"tau{j + 1}"]
-            raw = st[f"tau_raw{j + 1}"] + st[f"bumpless{j + 1}"]
-            flags[:, j] = np.abs(tau_j - raw) > 1e-9 * (1.0 + np.abs(tau_j))
+            k = j + 1
+            flags[:, j] = saturation_flags(st[f"tau{k}"], st[f"tau_raw{k}"], st[f"bumpless{k}"])
         t_sat, sat = _strictly_increasing((st_stamp - t0).astype(np.float64) * 1e-9, flags)
 
     run_law = segments[0].law

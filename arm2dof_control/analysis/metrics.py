@@ -9,7 +9,9 @@ means and why the averages are over time: docs/metrics.md. Conventions (all func
   RMS torque) are *time* averages, integral / duration.
 - A series is 1-D (one joint). Too short, mismatched or non-finite input raises
   :class:`MetricError` with a one-line reason.
-- :func:`window` selects the samples after a transient to exclude.
+- :func:`window` selects the samples after a transient to exclude. Every metric is reported
+  twice: over the whole run (window ``all``) and over ``t >= t0 + transient`` (window
+  ``after``, default :data:`DEFAULT_TRANSIENT_S`), see docs/metrics.md.
 """
 
 from __future__ import annotations
@@ -26,6 +28,11 @@ ArrayLike = npt.ArrayLike
 
 #: Default cut-off (Hz) of the high-frequency torque power share (chattering index).
 HF_CUTOFF_HZ = 20.0
+#: Default start (s after the first sample) of the ``after`` window: the start transient
+#: (arm at rest, reference moving; docs/scenario.md) is over by then.
+DEFAULT_TRANSIENT_S = 1.0
+#: The two windows every metric is reported over: the whole run, and after the transient.
+WINDOWS: tuple[str, ...] = ("all", "after")
 
 
 class MetricError(ValueError):
@@ -195,6 +202,31 @@ def saturation_fraction(
     if not (math.isfinite(limit) and limit > 0.0):
         raise MetricError(f"limit must be > 0, got {limit!r}")
     return float(np.mean(np.abs(uu) >= limit - eps))
+
+
+def saturation_flags(
+    tau: ArrayLike, tau_raw: ArrayLike, offset: ArrayLike = 0.0
+) -> npt.NDArray[np.bool_]:
+    """Samples whose torque was clipped: ``|tau - (tau_raw + offset)| > 1e-9 (1 + |tau|)``.
+
+    ``tau_raw`` is the law's unclipped torque and ``offset`` the bumpless offset added to it
+    (the ``~/state`` columns ``tau``, ``tau_raw``, ``bumpless``).
+    """
+    uu = np.asarray(tau, dtype=np.float64)
+    raw = np.asarray(tau_raw, dtype=np.float64) + np.asarray(offset, dtype=np.float64)
+    return np.asarray(np.abs(uu - raw) > 1e-9 * (1.0 + np.abs(uu)), dtype=np.bool_)
+
+
+def combined_rmse(per_joint: ArrayLike) -> float:
+    """RMSE over both joints from the per-joint RMSEs: ``sqrt(mean(rmse_j^2))``.
+
+    Over a common time base this is the time RMS of ``|e| / sqrt(n)``, the error vector's
+    norm; one number per run for verdicts (docs/metrics.md).
+    """
+    vv = np.asarray(per_joint, dtype=np.float64)
+    if vv.ndim != 1 or vv.size == 0:
+        raise MetricError("need a non-empty 1-D series of per-joint RMSEs")
+    return math.sqrt(float(np.mean(vv * vv)))
 
 
 @dataclass(frozen=True)

@@ -13,11 +13,18 @@ metrics.json (``schema`` = :data:`SCHEMA`)::
                "segments": [{"index", "law", "switch_count", "t_start", "t_end",
                              "t_from", "t_to", "n_samples", "n_commands",
                              "joints": {joint: {<METRIC_NAMES>: float | null,
-                                                "true_error": {<ERROR_METRICS>} | null}}}]}],
-     "ordering": {"holds": bool | null, "sentence", "rmse_by_law": {joint: {law: rmse}}},
+                                                "true_error": {<ERROR_METRICS>} | null}},
+                             "after": {"t_from", "t_to", "n_samples", "n_commands",
+                                       "joints": {...}} | null}]}],
+     "ordering": {"holds": bool | null, "sentence", "window", "error",
+                  "rmse_by_law": {joint: {law: rmse}}},
      "files": [...]}
 
-The transient window is measured from the start of each run (t = 0, its first sample).
+Every metric is computed twice (docs/metrics.md): over the whole segment (``joints``) and
+over the part of it after the transient window (``after``; null when fewer than 2 samples
+remain). The transient window is measured from the start of each run (t = 0, its first
+sample). The ordering verdict uses the true error (the sim's true state) where the bags
+have it, after the transient where every segment has that window.
 """
 
 from __future__ import annotations
@@ -37,6 +44,7 @@ import numpy as np
 
 from arm2dof_control.analysis.extract import JOINTS, ExtractError, Run, Segment, load_runs
 from arm2dof_control.analysis.metrics import (
+    DEFAULT_TRANSIENT_S,
     ERROR_METRICS,
     HF_CUTOFF_HZ,
     METRIC_NAMES,
@@ -45,7 +53,7 @@ from arm2dof_control.analysis.metrics import (
     torque_metrics,
 )
 
-SCHEMA = "arm2dof.analysis/1"
+SCHEMA = "arm2dof.analysis/2"
 PAPER_LAWS: tuple[str, ...] = ("smc", "nismc", "hnismc")
 UNITS: dict[str, str] = {
     "rmse": "rad",
@@ -80,14 +88,14 @@ def _window(t: np.ndarray, seg: Segment, last: bool, transient: float) -> np.nda
     return np.asarray(seg.mask(t, last) & (t >= transient - 1e-12), dtype=np.bool_)
 
 
-def segment_metrics(
+def _block(
     run: Run,
     seg: Segment,
-    transient: float = 0.0,
-    cutoff_hz: float = HF_CUTOFF_HZ,
-    torque_limit: float | None = None,
+    transient: float,
+    cutoff_hz: float,
+    torque_limit: float | None,
 ) -> dict[str, Any]:
-    """Per-joint metrics of one segment after the transient window (see module docstring)."""
+    """Per-joint metrics of the samples of ``seg`` with ``t >= transient``."""
     last = seg.index == len(run.segments) - 1
     mask = _window(run.t, seg, last, transient)
     t = run.t[mask]
@@ -129,16 +137,33 @@ def segment_metrics(
         vals["true_error"] = true_err
         joints[joint] = vals
     return {
-        "index": seg.index,
-        "law": seg.law,
-        "switch_count": seg.switch_count,
-        "t_start": seg.t_start,
-        "t_end": seg.t_end,
         "t_from": float(t[0]) if t.size else None,
         "t_to": float(t[-1]) if t.size else None,
         "n_samples": int(t.size),
         "n_commands": int(t_cmd.size),
         "joints": joints,
+    }
+
+
+def segment_metrics(
+    run: Run,
+    seg: Segment,
+    transient: float = DEFAULT_TRANSIENT_S,
+    cutoff_hz: float = HF_CUTOFF_HZ,
+    torque_limit: float | None = None,
+) -> dict[str, Any]:
+    """Per-joint metrics of one segment: whole (``joints``) and after the transient
+    (``after``, None with fewer than 2 samples there); see the module docstring."""
+    whole = _block(run, seg, 0.0, cutoff_hz, torque_limit)
+    late = _block(run, seg, transient, cutoff_hz, torque_limit)
+    return {
+        "index": seg.index,
+        "law": seg.law,
+        "switch_count": seg.switch_count,
+        "t_start": seg.t_start,
+        "t_end": seg.t_end,
+        **whole,
+        "after": late if late["n_samples"] >= 2 else None,
     }
 
 
@@ -170,19 +195,41 @@ def _fmt(x: float) -> str:
     return f"{x:.3g}"
 
 
-def paper_ordering(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
+def _ordering_basis(runs: Sequence[dict[str, Any]]) -> tuple[str, str]:
+    """``(window, error)`` the verdict uses: ``after`` where every paper-law segment has
+    that window, else ``all``; ``true`` where every one has the true error, else ``measured``."""
+    segs = [s for r in runs for s in r["segments"] if s["law"] in PAPER_LAWS]
+    window = "after" if segs and all(s.get("after") for s in segs) else "all"
+    blocks = [s["after"] if window == "after" else s for s in segs]
+    true = bool(blocks) and all(
+        (b["joints"][j].get("true_error") or {}).get("rmse") is not None
+        for b in blocks
+        for j in JOINTS
+    )
+    return window, "true" if true else "measured"
+
+
+def paper_ordering(
+    runs: Sequence[dict[str, Any]], transient: float = DEFAULT_TRANSIENT_S
+) -> dict[str, Any]:
     """Does SMC have the largest and HNISMC the smallest RMSE, per joint, on these runs?
 
-    Segments of the same law are pooled by duration: ``sqrt(sum rmse^2 T / sum T)``.
+    The RMSE of the true error where every segment has it (else the measured one), after
+    the transient where every segment has that window (else the whole segment). Segments
+    of the same law are pooled by duration: ``sqrt(sum rmse^2 T / sum T)``. One run per law
+    measures no seed spread: the sentence says so (``arm2dof study`` gives intervals).
     """
+    window, error = _ordering_basis(runs)
     acc: dict[str, dict[str, list[float]]] = {j: {} for j in JOINTS}
     for r in runs:
         for s in r["segments"]:
-            if s["law"] not in PAPER_LAWS or s["t_from"] is None:
+            b = s["after"] if window == "after" else s
+            if s["law"] not in PAPER_LAWS or b is None or b["t_from"] is None:
                 continue
-            dur = float(s["t_to"] - s["t_from"])
+            dur = float(b["t_to"] - b["t_from"])
             for j in JOINTS:
-                v = s["joints"][j]["rmse"]
+                v = b["joints"][j]
+                v = (v.get("true_error") or {}).get("rmse") if error == "true" else v["rmse"]
                 if v is not None and dur > 0.0:
                     a = acc[j].setdefault(s["law"], [0.0, 0.0])
                     a[0] += v * v * dur
@@ -191,15 +238,23 @@ def paper_ordering(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
         j: {law: math.sqrt(a[0] / a[1]) for law, a in sorted(acc[j].items())} for j in JOINTS
     }
     claim = "The paper's ordering (SMC worst, HNISMC best)"
+    basis = f"RMSE of the {error} error" + (
+        f" after t >= {transient:g} s" if window == "after" else " over the whole run"
+    )
+    caveat = (
+        " One run per law: seed noise is not measured here (arm2dof study gives 95% "
+        "intervals over seeds)."
+    )
     missing = [
         law.upper() for law in ("smc", "hnismc") if not all(law in by_law[j] for j in JOINTS)
     ]
+    base = {"window": window, "error": error, "rmse_by_law": by_law}
     if missing:
         return {
             "holds": None,
             "sentence": f"{claim} cannot be judged on these runs: no {' or '.join(missing)} run "
             "with a tracking error.",
-            "rmse_by_law": by_law,
+            **base,
         }
     verdict: dict[str, bool] = {}
     ranks: dict[str, str] = {}
@@ -209,17 +264,17 @@ def paper_ordering(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
         ranks[j] = " < ".join(f"{law.upper()} {_fmt(by_law[j][law])}" for law in order)
     detail = "; ".join(f"{j}: {ranks[j]} rad" for j in JOINTS)
     if all(verdict.values()):
-        text = f"{claim} holds on these runs for both joints by RMSE ({detail})."
+        text = f"{claim} holds on these runs for both joints by {basis} ({detail})."
         holds: bool | None = True
     elif not any(verdict.values()):
-        text = f"{claim} does not hold on these runs for either joint by RMSE ({detail})."
+        text = f"{claim} does not hold on these runs for either joint by {basis} ({detail})."
         holds = False
     else:
         ok = [j for j in JOINTS if verdict[j]]
         bad = [j for j in JOINTS if not verdict[j]]
         text = (
             f"{claim} holds on these runs for the {' and '.join(ok)} but not for the "
-            f"{' and '.join(bad)} by RMSE ({detail})."
+            f"{' and '.join(bad)} by {basis} ({detail})."
         )
         holds = False
     if all("nismc" in by_law[j] for j in JOINTS):
@@ -230,12 +285,12 @@ def paper_ordering(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
         ]
         if gaps and max(gaps) < 0.01:
             text += f" HNISMC and NISMC differ by less than {max(gaps):.2%} in RMSE."
-    return {"holds": holds, "sentence": text, "rmse_by_law": by_law}
+    return {"holds": holds, "sentence": text + caveat, **base}
 
 
 def build_report(
     runs: Sequence[Run],
-    transient: float = 0.0,
+    transient: float = DEFAULT_TRANSIENT_S,
     cutoff_hz: float = HF_CUTOFF_HZ,
     torque_limit: float | None = None,
 ) -> dict[str, Any]:
@@ -248,28 +303,37 @@ def build_report(
         "joints": list(JOINTS),
         "units": UNITS,
         "runs": entries,
-        "ordering": paper_ordering(entries),
+        "ordering": paper_ordering(entries, transient),
     }
 
 
+def _windows(seg: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
+    """``[("all", segment), ("after", its after block)]`` (the second only when present)."""
+    out = [("all", seg)]
+    if seg.get("after"):
+        out.append(("after", seg["after"]))
+    return out
+
+
 def csv_text(report: dict[str, Any]) -> str:
-    """metrics.csv: one row per run, segment and joint."""
+    """metrics.csv: one row per run, segment, window (all, after) and joint."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     true_cols = [f"true_{k}" for k in ERROR_METRICS]
-    head = ["run", "law", "segment", "switch_count", "joint", "t_from", "t_to", "n_samples"]
-    w.writerow([*head, *METRIC_NAMES, *true_cols])
+    head = ["run", "law", "segment", "switch_count", "window", "joint", "t_from", "t_to"]
+    w.writerow([*head, "n_samples", *METRIC_NAMES, *true_cols])
     for r in report["runs"]:
         for s in r["segments"]:
-            for joint in JOINTS:
-                v = s["joints"][joint]
-                te = v["true_error"] or {}
-                row = [r["name"], s["law"], s["index"], s["switch_count"], joint]
-                row += [s["t_from"], s["t_to"], s["n_samples"]]
-                row += [v[k] for k in METRIC_NAMES] + [te.get(k) for k in ERROR_METRICS]
-                w.writerow(
-                    ["" if x is None else repr(x) if isinstance(x, float) else x for x in row]
-                )
+            for win, b in _windows(s):
+                for joint in JOINTS:
+                    v = b["joints"][joint]
+                    te = v["true_error"] or {}
+                    row = [r["name"], s["law"], s["index"], s["switch_count"], win, joint]
+                    row += [b["t_from"], b["t_to"], b["n_samples"]]
+                    row += [v[k] for k in METRIC_NAMES] + [te.get(k) for k in ERROR_METRICS]
+                    w.writerow(
+                        ["" if x is None else repr(x) if isinstance(x, float) else x for x in row]
+                    )
     return buf.getvalue()
 
 
@@ -303,16 +367,22 @@ def html_text(report: dict[str, Any]) -> str:
     rows = []
     for r in report["runs"]:
         for s in r["segments"]:
-            for joint in JOINTS:
-                v = s["joints"][joint]
-                cells = "".join(f"<td>{_cell(v[k])}</td>" for k, _ in _HTML_COLS)
-                cells += f"<td>{_cell((v['true_error'] or {}).get('rmse'))}</td>"
-                span = f"{_cell(s['t_from'])}–{_cell(s['t_to'])}"
-                rows.append(
-                    f"<tr><td>{esc(r['name'])}</td><td>{esc(s['law'].upper())}</td>"
-                    f"<td>{s['index']}</td><td>{span}</td><td>{esc(joint)}</td>{cells}</tr>"
-                )
-    head = "".join(f"<th>{esc(h)}</th>" for _, h in _HTML_COLS) + "<th>true RMSE (rad)</th>"
+            for _, b in _windows(s):
+                for joint in JOINTS:
+                    v = b["joints"][joint]
+                    te = v["true_error"] or {}
+                    cells = "".join(
+                        f"<td>{_cell(te.get(k))}</td>" for k in ("rmse", "max_abs_error")
+                    )
+                    cells += "".join(f"<td>{_cell(v[k])}</td>" for k, _ in _HTML_COLS)
+                    span = f"{_cell(b['t_from'])}–{_cell(b['t_to'])}"
+                    rows.append(
+                        f"<tr><td>{esc(r['name'])}</td><td>{esc(s['law'].upper())}</td>"
+                        f"<td>{s['index']}</td><td>{span}</td><td>{esc(joint)}</td>{cells}</tr>"
+                    )
+    head = "<th>true RMSE (rad)</th><th>true max |e| (rad)</th>" + "".join(
+        f"<th>{esc(h)}</th>" for _, h in _HTML_COLS
+    )
     timing_rows = []
     keys = ("period_p50", "period_p99", "latency_p50", "latency_p99", "late_fraction")
     for r in report["runs"]:
@@ -336,7 +406,11 @@ def html_text(report: dict[str, Any]) -> str:
             f"<li><b>{esc(r['name'])}</b> ({esc(r['path'])}): " + esc("; ".join(items)) + "</li>"
         )
     transient = report["transient_s"]
-    window = f"first {transient:g} s of each run excluded" if transient else "whole runs"
+    window = (
+        f"each segment whole, and again after t ≥ {transient:g} s (rows starting later)"
+        if transient
+        else "whole runs"
+    )
     figs = "".join(
         f'<figure><img src="{name}" alt="{name}"></figure>'
         for name in ("position.png", "error.png", "input.png")
@@ -354,10 +428,11 @@ img {{ max-width: 100%; }}
 </style></head><body>
 <h1>arm2dof: SMC, NISMC and HNISMC compared</h1>
 <p class="verdict">{esc(report["ordering"]["sentence"])}</p>
-<p>Metrics over {esc(window)}; error e = q<sub>d</sub> − q; torque power share above
+<p>Metrics over {esc(window)}; error e = q<sub>d</sub> − q (true: the sim's true state;
+the other error columns: the measured position); torque power share above
 {report["hf_cutoff_hz"]:g} Hz; <a href="metrics.json">metrics.json</a>,
 <a href="metrics.csv">metrics.csv</a>.</p>
-<h2>Metrics per run, segment and joint</h2>
+<h2>Metrics per run, segment, window and joint</h2>
 <table><tr><th>run</th><th>law</th><th>seg</th><th>t (s)</th><th>joint</th>{head}</tr>
 {"".join(rows)}
 </table>
@@ -380,7 +455,10 @@ def _json_safe(obj: Any) -> Any:
 
 
 def write_report(
-    runs: Sequence[Run], report: dict[str, Any], out_dir: Path, transient: float = 0.0
+    runs: Sequence[Run],
+    report: dict[str, Any],
+    out_dir: Path,
+    transient: float = DEFAULT_TRANSIENT_S,
 ) -> list[Path]:
     """Write every output file into a temporary folder, then move them into ``out_dir``."""
     from arm2dof_control.analysis.plots import write_figures
@@ -411,18 +489,23 @@ def write_report(
 def analyze(
     paths: Sequence[str | Path],
     out_dir: str | Path,
-    transient: float = 0.0,
+    transient: float | None = None,
     labels: Sequence[str] | None = None,
     cutoff_hz: float = HF_CUTOFF_HZ,
     torque_limit: float | None = None,
 ) -> dict[str, Any]:
     """Analyse bags into ``out_dir`` (see the module docstring); returns the report.
 
-    Raises :class:`~arm2dof_control.analysis.extract.ExtractError` for an unusable bag and
+    ``transient`` (s) starts the ``after`` window; None = :data:`DEFAULT_TRANSIENT_S`, and
+    then a run shorter than it just has no ``after`` metrics, whereas a value given that
+    leaves no samples of some run is an error. Raises
+    :class:`~arm2dof_control.analysis.extract.ExtractError` for an unusable bag and
     :class:`AnalysisError` for bad options; in both cases nothing is written.
     """
     if not paths:
         raise AnalysisError("no bag given")
+    explicit = transient is not None
+    transient = DEFAULT_TRANSIENT_S if transient is None else transient
     if not (math.isfinite(transient) and transient >= 0.0):
         raise AnalysisError(f"--transient must be >= 0 s, got {transient!r}")
     if not (math.isfinite(cutoff_hz) and cutoff_hz > 0.0):
@@ -434,7 +517,7 @@ def analyze(
         raise AnalysisError(f"{out}: exists and is not a directory")
     runs = load_runs(paths, labels)
     for r in runs:
-        if transient > 0.0 and r.t.size and not np.any(r.t >= transient):
+        if explicit and transient > 0.0 and r.t.size and not np.any(r.t >= transient):
             raise AnalysisError(
                 f"{r.name}: --transient {transient:g} s leaves no samples "
                 f"(run lasts {r.duration:.3g} s)"

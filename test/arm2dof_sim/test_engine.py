@@ -206,14 +206,45 @@ def test_compare_table_and_main(capsys: pytest.CaptureFixture[str]) -> None:
     ]
     assert all(r.rmse_true <= r.max_true and math.isfinite(r.rmse_measured) for r in rows)
     table = format_table(rows)
-    assert table.count("\n") == len(rows) + 1
+    assert table.count("\n") == len(rows) + 2  # two header lines and a rule
+    for col in ("RMSE true (mrad)", "max meas (mrad)", "clipped", "(%)", "(s)", ">=1s"):
+        assert col in table
     assert main(["--duration", "0.05", "--laws", "smc,nismc,hnismc"]) == 0
     out = capsys.readouterr().out
     assert "hnismc (a)" in out and "RMSE true" in out
 
 
+def test_metrics_after_the_transient_window_and_every_metric_by_name() -> None:
+    from arm2dof_control.analysis import metrics as am
+    from arm2dof_sim.engine import metric_names, run_metrics
+
+    res = run(default_scenario("smc", duration=1.5))
+    rows = metrics(res, transient=1.0)
+    first = np.unique(res.stamp, return_index=True)[1]
+    t, e = res.stamp[first], res.error()[first]
+    late = t >= 1.0
+    for j, r in enumerate(rows):
+        assert r.rmse_true_after == am.rmse(t[late], e[late, j])
+        assert r.rmse_true_after < r.rmse_true  # the start transient is excluded
+        assert 0.0 <= r.saturation <= 1.0
+    flat = run_metrics(res, transient=1.0)
+    assert tuple(flat) == metric_names() and len(flat) == 76
+    assert flat["rmse_true_j1_all"] == rows[0].rmse_true
+    assert flat["rmse_true_j2_after"] == rows[1].rmse_true_after
+    assert flat["rmse_meas_j1_after"] == rows[0].rmse_measured_after
+    assert flat["rmse_true_both_after"] == pytest.approx(
+        math.sqrt((rows[0].rmse_true_after ** 2 + rows[1].rmse_true_after ** 2) / 2), rel=1e-15
+    )
+    assert flat["saturation_fraction_j1_all"] == rows[0].saturation
+    assert all(math.isfinite(v) for v in flat.values())
+    # A run shorter than the window: the 'after' metrics are NaN, the whole-run ones are not.
+    short = run_metrics(res, transient=5.0)
+    assert math.isnan(short["rmse_true_j1_after"]) and math.isfinite(short["rmse_true_j1_all"])
+    assert math.isnan(metrics(res, transient=5.0)[0].rmse_true_after)
+
+
 def test_main_rejects_unknown_laws_and_readings(capsys: pytest.CaptureFixture[str]) -> None:
-    for bad in (["--laws", "smc,pid"], ["--laws", ","], ["--reading", "c"]):
+    for bad in (["--laws", "smc,pid"], ["--laws", ","], ["--reading", "c"], ["--transient", "-1"]):
         with pytest.raises(SystemExit) as exc:
             main(bad)
         assert exc.value.code == 2

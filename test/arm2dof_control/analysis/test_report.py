@@ -94,12 +94,44 @@ def test_ordering_sentence_in_json_and_html(analysed: Path) -> None:
     assert page.count("<tr>") >= 1 + 3 * 2  # header + 3 runs x 2 joints
 
 
-def test_csv_has_one_row_per_run_segment_joint(analysed: Path) -> None:
+def test_csv_has_one_row_per_run_segment_window_joint(analysed: Path) -> None:
     with open(analysed / "metrics.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == 6
+    assert len(rows) == 12  # 3 runs x (whole, after 1 s) x 2 joints
+    assert {r["window"] for r in rows} == {"all", "after"}
     smc = [r for r in rows if r["law"] == "smc" and r["joint"] == J1]
-    assert float(smc[0]["rmse"]) == pytest.approx(0.02 / math.sqrt(2), rel=REL)
+    for r in smc:
+        assert float(r["rmse"]) == pytest.approx(0.02 / math.sqrt(2), rel=REL)
+    assert float(next(r for r in smc if r["window"] == "after")["t_from"]) >= 1.0 - 2e-3
+
+
+def test_every_metric_over_the_whole_run_and_after_the_default_transient(analysed: Path) -> None:
+    doc = json.loads((analysed / "metrics.json").read_text())
+    assert doc["transient_s"] == 1.0
+    for r in doc["runs"]:
+        (seg,) = r["segments"]
+        after = seg["after"]
+        assert seg["t_from"] == pytest.approx(0.0, abs=2e-3)
+        assert after["t_from"] == pytest.approx(1.0, abs=2e-3) and after["t_to"] == seg["t_to"]
+        for joint in (J1, J2):
+            assert set(after["joints"][joint]) == set(seg["joints"][joint])
+            assert after["joints"][joint]["true_error"]["rmse"] is not None
+    # The verdict is on the true error after the window (the bags have the true state).
+    assert doc["ordering"]["window"] == "after" and doc["ordering"]["error"] == "true"
+    assert "RMSE of the true error after t >= 1 s" in doc["ordering"]["sentence"]
+    assert "seed noise is not measured" in doc["ordering"]["sentence"]
+
+
+def test_console_summary_has_units_and_uses_the_true_error(analysed: Path) -> None:
+    doc = json.loads((analysed / "metrics.json").read_text())
+    text = cli.summary(doc)
+    head = text.splitlines()[0]
+    for col in ("RMSE (mrad)", "max|e| (mrad)", "rms tau (N m)", "tv tau (N m/s)", "RMSE >=1s"):
+        assert col in head
+    row = next(line for line in text.splitlines() if line.startswith("smc") or " smc " in line)
+    assert " true " in row
+    a = AMPS["smc"][0]
+    assert f"{math.sqrt(a * a / 2 + 0.001**2) * 1e3:.3f}"[:4] in row
 
 
 def test_transient_window_and_switch_segments(synth, tmp_path: Path) -> None:
@@ -107,9 +139,13 @@ def test_transient_window_and_switch_segments(synth, tmp_path: Path) -> None:
     doc = report.analyze([bag], tmp_path / "out", transient=0.5)
     segs = doc["runs"][0]["segments"]
     assert [s["law"] for s in segs] == ["smc", "hnismc"]
-    assert segs[0]["t_from"] == pytest.approx(0.5, abs=2e-3)
+    assert segs[0]["t_from"] == pytest.approx(0.0, abs=2e-3)
+    assert segs[0]["after"]["t_from"] == pytest.approx(0.5, abs=2e-3)
     # 0.5 .. 1.0 s is one whole period of the 2 Hz error: rmse = A / sqrt(2).
-    assert segs[0]["joints"][J1]["rmse"] == pytest.approx(0.02 / math.sqrt(2), rel=5e-3)
+    late = segs[0]["after"]["joints"][J1]["rmse"]
+    assert late == pytest.approx(0.02 / math.sqrt(2), rel=5e-3)
+    # The second segment starts after the window: both blocks are the same.
+    assert segs[1]["after"]["joints"][J1]["rmse"] == segs[1]["joints"][J1]["rmse"]
     assert segs[1]["joints"][J1]["rmse"] == pytest.approx(0.01 / math.sqrt(2), rel=REL)
     # One SMC and one HNISMC segment: ordering judged on them.
     assert doc["ordering"]["holds"] is True
