@@ -9,18 +9,25 @@ The lumped uncertainty ``d(t)`` is unknown to the controller and drops out of ``
 - NISMC:  sigma = e' + int_0^t (alpha e + beta e') dt                  (Eq. 19)
           U = q_d'' + M^-1 (N + G) + alpha e + beta e' + Gamma sw(s)   (Eqs. 23-25)
 - HNISMC: U = U_NISMC - xi1 sw(e) - xi2 sw(e')                         (Eqs. 31-32)
+          (``hnismc.sign: flipped``: ``+ xi1 sw(e) + xi2 sw(e')``, errata E11)
 
 ``s`` is ``e`` with :attr:`Surface.ERROR` (the paper's literal ``sign(e)``, Eqs. 11, 24)
 or ``sigma`` with :attr:`Surface.SIGMA` (the textbook law, for which the Lyapunov argument
 of Eqs. 13-18 holds). ``sw`` is ``sign`` or, with a boundary layer ``phi > 0``, ``sat(x/phi)``
-or ``tanh(x/phi)``; ``phi = 0`` is the pure sign. Laws are small stateful objects:
+or ``tanh(x/phi)``; ``phi = 0`` is the pure sign. ``sw(e')`` of HNISMC has its own layer
+(``switching.derivative_boundary_layer``, rad/s). Laws are small stateful objects:
 ``reset()``, ``initialise(...)`` and ``step(...)``; they never touch ROS.
+
+The arithmetic is in module-level functions of plain floats (:func:`switch_scalar`,
+:func:`smc_continuous`, :func:`nismc_continuous`, :func:`reaching_scalar`,
+:func:`hnismc_hybrid`, :func:`law_torque`) that the classes call and
+:mod:`arm2dof_sim._fast` compiles with numba, so both paths share every formula.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from enum import Enum
 from typing import NamedTuple
@@ -29,7 +36,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from arm2dof_control import schema
-from arm2dof_control.model import ArmParams, coriolis_terms, gravity_terms, mass_matrix_terms
+from arm2dof_control.model import (
+    ArmArgs,
+    ArmParams,
+    coriolis_scalar,
+    gravity_scalar,
+    mass_matrix_scalar,
+    scalar_args,
+)
 
 Pair = tuple[float, float]
 #: A joint vector: any 2-element sequence of floats or a numpy array.
@@ -56,33 +70,165 @@ class SwitchFunction(str, Enum):
     TANH = "tanh"
 
 
-def _sign(x: float, phi: float) -> float:
-    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+class HybridSign(str, Enum):
+    """Sign of HNISMC's added term (Eq. 32; errata E11): ``paper`` = as printed,
+    ``u_H = -xi1 sw(e) - xi2 sw(e')``; ``flipped`` = ``u_H = +xi1 sw(e) + xi2 sw(e')``."""
+
+    PAPER = "paper"
+    FLIPPED = "flipped"
 
 
-def _sat(x: float, phi: float) -> float:
-    if phi <= 0.0:
-        return _sign(x, phi)
-    y = x / phi
-    return 1.0 if y > 1.0 else (-1.0 if y < -1.0 else y)
-
-
-def _tanh(x: float, phi: float) -> float:
-    if phi <= 0.0:
-        return _sign(x, phi)
-    return math.tanh(x / phi)
-
-
-_SWITCH: dict[SwitchFunction, Callable[[float, float], float]] = {
-    SwitchFunction.SIGN: _sign,
-    SwitchFunction.SAT: _sat,
-    SwitchFunction.TANH: _tanh,
+#: Codes of the switching functions in the scalar core (:func:`switch_scalar`).
+SWITCH_CODES: dict[SwitchFunction, int] = {
+    SwitchFunction.SIGN: 0,
+    SwitchFunction.SAT: 1,
+    SwitchFunction.TANH: 2,
 }
+
+
+# --- scalar core: plain floats in, tuples out (also compiled by arm2dof_sim._fast) --------
+
+
+def switch_scalar(code: int, x: float, phi: float) -> float:
+    """``sw(x)``: ``sign`` (code 0, or any code with ``phi <= 0``), ``sat(x/phi)`` (1) or
+    ``tanh(x/phi)`` (2); :data:`SWITCH_CODES`."""
+    if code == 0 or phi <= 0.0:
+        return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+    y = x / phi
+    if code == 1:
+        return 1.0 if y > 1.0 else (-1.0 if y < -1.0 else y)
+    return math.tanh(y)
+
+
+def smc_continuous(
+    lam1: float, lam2: float, e1: float, e2: float, ed1: float, ed2: float
+) -> tuple[float, float, float, float]:
+    """SMC's continuous part ``lambda e'`` and ``sigma = e' + lambda e`` (Eqs. 6, 10)."""
+    return lam1 * ed1, lam2 * ed2, ed1 + lam1 * e1, ed2 + lam2 * e2
+
+
+def nismc_continuous(
+    al1: float,
+    al2: float,
+    be1: float,
+    be2: float,
+    z1: float,
+    z2: float,
+    e1: float,
+    e2: float,
+    ed1: float,
+    ed2: float,
+    dt: float,
+) -> tuple[float, float, float, float, float, float]:
+    """NISMC's ``alpha e + beta e'``, ``sigma = e' + z`` (Eqs. 19, 23) and the new integral
+    ``z += (alpha e + beta e') dt`` (backward rectangle); ``(c1, c2, s1, s2, z1, z2)``."""
+    z1 += (al1 * e1 + be1 * ed1) * dt
+    z2 += (al2 * e2 + be2 * ed2) * dt
+    c1 = al1 * e1 + be1 * ed1
+    c2 = al2 * e2 + be2 * ed2
+    return c1, c2, ed1 + z1, ed2 + z2, z1, z2
+
+
+def reaching_scalar(
+    code: int,
+    on_sigma: bool,
+    g1: float,
+    g2: float,
+    e1: float,
+    e2: float,
+    s1: float,
+    s2: float,
+    phi1: float,
+    phi2: float,
+) -> tuple[float, float]:
+    """The reaching term ``Gamma sw(x)`` with ``x = sigma`` (``on_sigma``) or ``e``."""
+    x1, x2 = (s1, s2) if on_sigma else (e1, e2)
+    return g1 * switch_scalar(code, x1, phi1), g2 * switch_scalar(code, x2, phi2)
+
+
+def hnismc_hybrid(
+    code: int,
+    k: float,
+    xa1: float,
+    xa2: float,
+    xb1: float,
+    xb2: float,
+    e1: float,
+    e2: float,
+    ed1: float,
+    ed2: float,
+    phi1: float,
+    phi2: float,
+    pd1: float,
+    pd2: float,
+) -> tuple[float, float]:
+    """HNISMC's ``u_H = k (xi1 sw(e) + xi2 sw(e'))`` (Eq. 32: ``k = -1``; flipped: ``+1``),
+    ``sw(e)`` with layer ``phi``, ``sw(e')`` with layer ``pd``; ``xa`` = xi1, ``xb`` = xi2."""
+    return (
+        k * xa1 * switch_scalar(code, e1, phi1) + k * xb1 * switch_scalar(code, ed1, pd1),
+        k * xa2 * switch_scalar(code, e2, phi2) + k * xb2 * switch_scalar(code, ed2, pd2),
+    )
+
+
+def law_torque(
+    l1: float,
+    l2: float,
+    m1: float,
+    m2: float,
+    g: float,
+    j1: float,
+    j2: float,
+    paper: bool,
+    q1: float,
+    q2: float,
+    v1: float,
+    v2: float,
+    qdd1: float,
+    qdd2: float,
+    c1: float,
+    c2: float,
+    ur1: float,
+    ur2: float,
+    uh1: float,
+    uh2: float,
+    lim1: float,
+    lim2: float,
+) -> tuple[float, float, float, float, float, float, float, float]:
+    """``(u_eq, U, tau_raw = M U, tau)`` per joint from the law's terms (Eqs. 10-12, 23-25).
+
+    ``U = q_d'' + c + M^-1 (N + G) + u_r + u_h`` with the nominal ``M, N, G`` (arm args of
+    :func:`~arm2dof_control.model.scalar_args`) at the measured state; ``tau = M U`` is
+    formed as ``M (q_d'' + c + u_r + u_h) + N + G`` exactly, then clipped to ``+-lim``.
+    """
+    m11, m12, m22 = mass_matrix_scalar(l1, l2, m1, m2, j1, j2, q2)
+    n1, n2 = coriolis_scalar(l1, l2, m2, paper, q2, v1, v2)
+    g1, g2 = gravity_scalar(l1, l2, m1, m2, g, q1, q2)
+    w1, w2 = n1 + g1, n2 + g2
+    det = m11 * m22 - m12 * m12
+    mw1 = (m22 * w1 - m12 * w2) / det
+    mw2 = (m11 * w2 - m12 * w1) / det
+    a1 = qdd1 + c1
+    a2 = qdd2 + c2
+    # Acceleration demand without the M^-1(N+G) part; tau = M U = M a + N + G exactly.
+    b1 = a1 + ur1 + uh1
+    b2 = a2 + ur2 + uh2
+    t1 = m11 * b1 + m12 * b2 + w1
+    t2 = m12 * b1 + m22 * b2 + w2
+    return (
+        a1 + mw1,
+        a2 + mw2,
+        b1 + mw1,
+        b2 + mw2,
+        t1,
+        t2,
+        min(max(t1, -lim1), lim1),
+        min(max(t2, -lim2), lim2),
+    )
 
 
 def switch(function: SwitchFunction | str, x: float, phi: float = 0.0) -> float:
     """Evaluate the switching function ``sw(x)`` with boundary layer ``phi`` (0 = sign)."""
-    return _SWITCH[SwitchFunction(function)](x, phi)
+    return switch_scalar(SWITCH_CODES[SwitchFunction(function)], x, phi)
 
 
 @dataclass(frozen=True)
@@ -126,6 +272,10 @@ class HnismcGains:
     xi2: Pair = schema.nonnegative(
         (0.05, 0.05), "HNISMC gain xi2 on sw(e') (Eq. 32)", "rad/s^2", high=1e5
     )
+    sign: HybridSign = schema.value(
+        HybridSign.PAPER,
+        "sign of u_H: paper = -xi1 sw(e) - xi2 sw(e') (Eq. 32), flipped = + (errata E11)",
+    )
 
     def __post_init__(self) -> None:
         schema.check(self, LawError)
@@ -143,6 +293,12 @@ class Switching:
     )
     boundary_layer: Pair = schema.nonnegative(
         (0.0, 0.0), "boundary layer phi of sat/tanh (0 = pure sign)", "rad or rad/s", high=100.0
+    )
+    derivative_boundary_layer: Pair = schema.nonnegative(
+        (0.0, 0.0),
+        "boundary layer of HNISMC's sw(e') (0 = pure sign; errata E11)",
+        "rad/s",
+        high=1e3,
     )
 
     def __post_init__(self) -> None:
@@ -282,6 +438,11 @@ class SlidingModeLaw:
 
     def __init__(self, config: LawConfig) -> None:
         self.config = config
+        sw = config.switching
+        self._arm: ArmArgs = scalar_args(config.model)
+        self._code = SWITCH_CODES[sw.function]
+        self._on_sigma = sw.surface is Surface.SIGMA
+        self._phi: Pair = sw.boundary_layer
         self._bind(config.gains)
         self._t_prev: float | None = None
         self._z: list[float] = [0.0, 0.0]
@@ -316,8 +477,6 @@ class SlidingModeLaw:
 
     def step(self, t: float, q: Vec, qd: Vec, ref: RefSample) -> LawOutput:
         """Compute the torque for the state ``(q, qd)`` sampled at ``t`` and reference ``ref``."""
-        cfg = self.config
-        p = cfg.model
         q1, q2 = float(q[0]), float(q[1])
         v1, v2 = float(qd[0]), float(qd[1])
         e1, e2 = ref.q[0] - q1, ref.q[1] - q2
@@ -328,42 +487,38 @@ class SlidingModeLaw:
         self._t_prev = t
         c1, c2, s1, s2 = self._continuous(e1, e2, ed1, ed2, dt)
         self.sigma = (s1, s2)
-        sw = cfg.switching
-        fn = _SWITCH[sw.function]
-        phi1, phi2 = sw.boundary_layer
-        x1, x2 = (e1, e2) if sw.surface is Surface.ERROR else (s1, s2)
+        phi1, phi2 = self._phi
         gamma = self._gamma()
-        ur1 = gamma[0] * fn(x1, phi1)
-        ur2 = gamma[1] * fn(x2, phi2)
-        uh1, uh2 = self._hybrid(fn, e1, e2, ed1, ed2, phi1, phi2)
-        # Nominal model terms: M, N, G at the measured state.
-        m11, m12, m22 = mass_matrix_terms(p, q2)
-        n1, n2 = coriolis_terms(p, q2, v1, v2)
-        g1, g2 = gravity_terms(p, q1, q2)
-        w1, w2 = n1 + g1, n2 + g2
-        det = m11 * m22 - m12 * m12
-        mw1 = (m22 * w1 - m12 * w2) / det
-        mw2 = (m11 * w2 - m12 * w1) / det
-        a1 = ref.qdd[0] + c1
-        a2 = ref.qdd[1] + c2
-        ueq = (a1 + mw1, a2 + mw2)
-        # Acceleration demand without the M^-1(N+G) part; tau = M U = M a + N + G exactly.
-        b1 = a1 + ur1 + uh1
-        b2 = a2 + ur2 + uh2
-        u_total = (b1 + mw1, b2 + mw2)
-        t1 = m11 * b1 + m12 * b2 + w1
-        t2 = m12 * b1 + m22 * b2 + w2
-        lim1, lim2 = cfg.torque_limit
-        tc1 = min(max(t1, -lim1), lim1)
-        tc2 = min(max(t2, -lim2), lim2)
+        ur1, ur2 = reaching_scalar(
+            self._code, self._on_sigma, gamma[0], gamma[1], e1, e2, s1, s2, phi1, phi2
+        )
+        uh1, uh2 = self._hybrid(e1, e2, ed1, ed2)
+        lim1, lim2 = self.config.torque_limit
+        ueq1, ueq2, u1, u2, t1, t2, tc1, tc2 = law_torque(
+            *self._arm,
+            q1,
+            q2,
+            v1,
+            v2,
+            ref.qdd[0],
+            ref.qdd[1],
+            c1,
+            c2,
+            ur1,
+            ur2,
+            uh1,
+            uh2,
+            lim1,
+            lim2,
+        )
         return LawOutput(
             (e1, e2),
             (ed1, ed2),
             (s1, s2),
-            ueq,
+            (ueq1, ueq2),
             (ur1, ur2),
             (uh1, uh2),
-            u_total,
+            (u1, u2),
             (t1, t2),
             (tc1, tc2),
             (tc1 != t1, tc2 != t2),
@@ -372,16 +527,7 @@ class SlidingModeLaw:
     def _gamma(self) -> Pair:
         raise NotImplementedError
 
-    def _hybrid(
-        self,
-        fn: Callable[[float, float], float],
-        e1: float,
-        e2: float,
-        ed1: float,
-        ed2: float,
-        phi1: float,
-        phi2: float,
-    ) -> Pair:
+    def _hybrid(self, e1: float, e2: float, ed1: float, ed2: float) -> Pair:
         return 0.0, 0.0
 
 
@@ -397,7 +543,7 @@ class Smc(SlidingModeLaw):
         self, e1: float, e2: float, ed1: float, ed2: float, dt: float
     ) -> tuple[float, float, float, float]:
         lam = self._g.lam
-        return lam[0] * ed1, lam[1] * ed2, ed1 + lam[0] * e1, ed2 + lam[1] * e2
+        return smc_continuous(lam[0], lam[1], e1, e2, ed1, ed2)
 
     def _gamma(self) -> Pair:
         return self._g.gamma
@@ -426,39 +572,42 @@ class Nismc(SlidingModeLaw):
     ) -> tuple[float, float, float, float]:
         g = self._g
         z = self._z
-        z[0] += (g.alpha[0] * e1 + g.beta[0] * ed1) * dt
-        z[1] += (g.alpha[1] * e2 + g.beta[1] * ed2) * dt
-        c1 = g.alpha[0] * e1 + g.beta[0] * ed1
-        c2 = g.alpha[1] * e2 + g.beta[1] * ed2
-        return c1, c2, ed1 + z[0], ed2 + z[1]
+        c1, c2, s1, s2, z[0], z[1] = nismc_continuous(
+            g.alpha[0], g.alpha[1], g.beta[0], g.beta[1], z[0], z[1], e1, e2, ed1, ed2, dt
+        )
+        return c1, c2, s1, s2
 
     def _gamma(self) -> Pair:
         return self._g.gamma
 
 
 class Hnismc(Nismc):
-    """HNISMC, Eqs. 31-32: NISMC plus ``u_H = -xi1 sw(e) - xi2 sw(e')``."""
+    """HNISMC, Eqs. 31-32: NISMC plus ``u_H = -xi1 sw(e) - xi2 sw(e')`` (``hnismc.sign``
+    flips it; ``sw(e')`` uses ``switching.derivative_boundary_layer``)."""
 
     name = "hnismc"
 
     def _bind(self, gains: schema.Table) -> None:
         super()._bind(gains)
         self._h: HnismcGains = gains["hnismc"]
+        self._k = -1.0 if self._h.sign is HybridSign.PAPER else 1.0
+        self._phid: Pair = self.config.switching.derivative_boundary_layer
 
-    def _hybrid(
-        self,
-        fn: Callable[[float, float], float],
-        e1: float,
-        e2: float,
-        ed1: float,
-        ed2: float,
-        phi1: float,
-        phi2: float,
-    ) -> Pair:
+    def _hybrid(self, e1: float, e2: float, ed1: float, ed2: float) -> Pair:
         h = self._h
-        return (
-            -h.xi1[0] * fn(e1, phi1) - h.xi2[0] * fn(ed1, phi1),
-            -h.xi1[1] * fn(e2, phi2) - h.xi2[1] * fn(ed2, phi2),
+        return hnismc_hybrid(
+            self._code,
+            self._k,
+            h.xi1[0],
+            h.xi1[1],
+            h.xi2[0],
+            h.xi2[1],
+            e1,
+            e2,
+            ed1,
+            ed2,
+            *self._phi,
+            *self._phid,
         )
 
 

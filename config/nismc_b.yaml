@@ -11,6 +11,8 @@ arm2dof_controller:
     nismc.gamma: [10.0, 10.0]
     hnismc.xi1: [0.05, 0.05]
     hnismc.xi2: [0.05, 0.05]
+    hnismc.sign: "paper"
     switching.surface: "error"
     switching.function: "sign"
     switching.boundary_layer: [0.0, 0.0]
+    switching.derivative_boundary_layer: [0.0, 0.0]

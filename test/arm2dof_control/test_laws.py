@@ -12,6 +12,7 @@ from arm2dof_control import model
 from arm2dof_control.laws import (
     NISMC_B,
     HnismcGains,
+    HybridSign,
     LawConfig,
     LawError,
     NismcGains,
@@ -123,6 +124,45 @@ def test_switching_functions(fn: SwitchFunction) -> None:
         assert switch(fn, 0.05, 0.1) == pytest.approx(math.tanh(0.5))
 
 
+def _hnismc(**kw: object) -> LawConfig:
+    sw = kw.pop("switching", Switching())
+    return law_config(
+        "hnismc", switching=sw, hnismc=HnismcGains(xi1=(0.3, 0.4), xi2=(0.5, 0.6), **kw)
+    )
+
+
+def test_hnismc_sign_option_flips_u_h_only() -> None:
+    ref = RefSample((0.02, -0.01), (0.3, 0.4), (0.1, 0.0))
+    state = ((0.0, 0.0), (0.5, -0.2))  # e = (0.02, -0.01), e' = (-0.2, 0.6)
+    paper = make_law(_hnismc()).step(0.0, *state, ref)
+    flipped = make_law(_hnismc(sign=HybridSign.FLIPPED)).step(0.0, *state, ref)
+    # Eq. 32 as printed: u_H = -xi1 sign(e) - xi2 sign(e').
+    assert paper.u_h == (-0.3 * 1.0 - 0.5 * -1.0, -0.4 * -1.0 - 0.6 * 1.0)
+    assert flipped.u_h == (-paper.u_h[0], -paper.u_h[1])
+    assert flipped.u_eq == paper.u_eq and flipped.u_r == paper.u_r
+    assert HnismcGains().sign is HybridSign.PAPER  # the paper's literal form is the default
+    with pytest.raises(LawError, match=r"HnismcGains\.sign"):
+        HnismcGains(sign="upside-down")  # type: ignore[arg-type]
+
+
+def test_hnismc_sw_of_e_dot_has_its_own_boundary_layer() -> None:
+    ref = RefSample((0.002, 0.002), (0.05, 0.05), (0.0, 0.0))
+    state = ((0.0, 0.0), (0.0, 0.0))  # e = 0.002 rad, e' = 0.05 rad/s
+    layers = {"function": SwitchFunction.SAT, "boundary_layer": (0.004, 0.004)}
+    # Position layer only: sw(e) = 0.5, sw(e') = sign(e') = 1 (the position layer in rad is
+    # not reused for a velocity).
+    out = make_law(_hnismc(switching=Switching(**layers))).step(0.0, *state, ref)
+    assert out.u_h[0] == pytest.approx(-(0.3 * 0.5 + 0.5 * 1.0), rel=1e-15)
+    # With a derivative layer of 0.1 rad/s: sw(e') = 0.5.
+    sw = Switching(**layers, derivative_boundary_layer=(0.1, 0.1))
+    out = make_law(_hnismc(switching=sw)).step(0.0, *state, ref)
+    assert out.u_h[0] == pytest.approx(-(0.3 * 0.5 + 0.5 * 0.5), rel=1e-15)
+    # The reaching term Gamma sw(e) is unaffected by the derivative layer.
+    assert out.u_r[0] == pytest.approx(10.0 * 0.5, rel=1e-15)
+    with pytest.raises(LawError, match="derivative_boundary_layer"):
+        Switching(derivative_boundary_layer=(-1.0, 0.0))
+
+
 def test_torque_limit_clips_and_reports_saturation() -> None:
     cfg = LawConfig(law="smc", torque_limit=(1.0, 100.0))
     out = make_law(cfg).step(0.0, (0.0, 0.0), (0.0, 0.0), RefSample((1, 1), (5, 5), (0, 0)))
@@ -210,7 +250,12 @@ def closed_loop(
 
 @pytest.mark.parametrize("preset", sorted(PRESETS))
 def test_each_law_converges_on_the_nominal_plant(preset: str) -> None:
-    bl = Switching(function=SwitchFunction.SAT, boundary_layer=(0.01, 0.01))
+    # HNISMC's sw(e') has its own layer (errata E11); both smooth here.
+    bl = Switching(
+        function=SwitchFunction.SAT,
+        boundary_layer=(0.01, 0.01),
+        derivative_boundary_layer=(0.01, 0.01),
+    )
     base = PRESETS[preset]
     cfg = replace(base, switching=bl)
     e, _ = closed_loop(cfg, t_end=4.0)
