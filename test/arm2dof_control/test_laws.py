@@ -148,13 +148,14 @@ def test_hnismc_sign_option_flips_u_h_only() -> None:
 def test_hnismc_sw_of_e_dot_has_its_own_boundary_layer() -> None:
     ref = RefSample((0.002, 0.002), (0.05, 0.05), (0.0, 0.0))
     state = ((0.0, 0.0), (0.0, 0.0))  # e = 0.002 rad, e' = 0.05 rad/s
-    layers = {"function": SwitchFunction.SAT, "boundary_layer": (0.004, 0.004)}
+    sat, layer = SwitchFunction.SAT, (0.004, 0.004)
     # Position layer only: sw(e) = 0.5, sw(e') = sign(e') = 1 (the position layer in rad is
     # not reused for a velocity).
-    out = make_law(_hnismc(switching=Switching(**layers))).step(0.0, *state, ref)
+    sw = Switching(function=sat, boundary_layer=layer)
+    out = make_law(_hnismc(switching=sw)).step(0.0, *state, ref)
     assert out.u_h[0] == pytest.approx(-(0.3 * 0.5 + 0.5 * 1.0), rel=1e-15)
     # With a derivative layer of 0.1 rad/s: sw(e') = 0.5.
-    sw = Switching(**layers, derivative_boundary_layer=(0.1, 0.1))
+    sw = Switching(function=sat, boundary_layer=layer, derivative_boundary_layer=(0.1, 0.1))
     out = make_law(_hnismc(switching=sw)).step(0.0, *state, ref)
     assert out.u_h[0] == pytest.approx(-(0.3 * 0.5 + 0.5 * 0.5), rel=1e-15)
     # The reaching term Gamma sw(e) is unaffected by the derivative layer.
