@@ -124,11 +124,9 @@ def test_switching_functions(fn: SwitchFunction) -> None:
         assert switch(fn, 0.05, 0.1) == pytest.approx(math.tanh(0.5))
 
 
-def _hnismc(**kw: object) -> LawConfig:
-    sw = kw.pop("switching", Switching())
-    return law_config(
-        "hnismc", switching=sw, hnismc=HnismcGains(xi1=(0.3, 0.4), xi2=(0.5, 0.6), **kw)
-    )
+def _hnismc(switching: Switching | None = None, sign: HybridSign = HybridSign.PAPER) -> LawConfig:
+    gains = HnismcGains(xi1=(0.3, 0.4), xi2=(0.5, 0.6), sign=sign)
+    return law_config("hnismc", switching=switching or Switching(), hnismc=gains)
 
 
 def test_hnismc_sign_option_flips_u_h_only() -> None:
