@@ -13,6 +13,13 @@ from dataclasses import dataclass
 from arm2dof_control import schema
 
 
+def current_for_scalar(tau: float, torque_per_amp: float, limit: float) -> float:
+    """Motor current (A) for joint torque ``tau`` (N m), clipped to ``+-limit`` (plain floats;
+    also compiled by :mod:`arm2dof_sim._fast_engine`)."""
+    i = tau / torque_per_amp
+    return limit if i > limit else (-limit if i < -limit else i)
+
+
 class ActuationError(ValueError):
     """Drive constants are invalid."""
 
@@ -51,9 +58,7 @@ class DriveConstants:
 
     def current_for(self, tau: float) -> float:
         """Motor current (A) for joint torque ``tau`` (N m), clipped to the current limit."""
-        i = tau / self.torque_per_amp
-        lim = self.current_limit
-        return lim if i > lim else (-lim if i < -lim else i)
+        return current_for_scalar(tau, self.torque_per_amp, self.current_limit)
 
     def torque_for(self, current: float) -> float:
         """Joint torque (N m) produced by motor current ``current`` (A)."""

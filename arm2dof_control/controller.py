@@ -9,6 +9,13 @@ step both the old and the new law are evaluated on the same sample; the differen
 offset added to the new law's torque and decays as ``exp(-(t - t_s)/bumpless_tau)``.
 Hence at the switch step ``tau_new - tau_old = M(q) (u_r,new + u_h,new - u_r,old - u_h,old)``
 exactly (before limits): the torque moves by no more than the laws' own switching terms.
+
+The step's arithmetic (input checks, bumpless offset, limits, current, output guard, the
+switching torque, the safe torque) is in plain-float functions (:func:`input_status`,
+:func:`bumpless_offset`, :func:`command_scalar`, :func:`guard_ok`,
+:func:`switching_torque_scalar`, :func:`switch_offset_scalar`,
+:func:`safe_torque_scalar`) that :class:`Controller` calls and
+:mod:`arm2dof_sim._fast_engine` compiles with numba for the offline engine.
 """
 
 from __future__ import annotations
@@ -19,7 +26,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from arm2dof_control import schema
-from arm2dof_control.actuation import DriveConstants
+from arm2dof_control.actuation import DriveConstants, current_for_scalar
 from arm2dof_control.laws import (
     LawConfig,
     LawOutput,
@@ -30,7 +37,7 @@ from arm2dof_control.laws import (
     law_id,
     make_law,
 )
-from arm2dof_control.model import gravity_terms, mass_matrix_terms
+from arm2dof_control.model import gravity_scalar, mass_matrix_scalar, scalar_args
 from arm2dof_control.reference import REFERENCE_TYPES, Reference, Sine
 
 #: The control period: 800 Hz, the paper's control rate (Sec. "Experimental results").
@@ -153,6 +160,151 @@ class ControlStep(NamedTuple):
         ]
 
 
+# --- scalar core of the step (plain floats; also compiled by arm2dof_sim._fast_engine) -----
+
+#: Codes of :func:`input_status`: why a sample is rejected (``INPUT_OK`` = accepted).
+INPUT_OK, BAD_POSITION, BAD_VELOCITY, BAD_TIME, OLD_TIME, POSITION_LIMIT, VELOCITY_LIMIT = range(7)
+
+
+def input_status(
+    t: float,
+    has_last: bool,
+    t_last: float,
+    q1: float,
+    q2: float,
+    v1: float,
+    v2: float,
+    qmax: float,
+    vmax: float,
+) -> int:
+    """The first check a sample fails (non-finite q, qd or t; t not after ``t_last``; q or
+    qd beyond its limit), or ``INPUT_OK``."""
+    if not (math.isfinite(q1) and math.isfinite(q2)):
+        return BAD_POSITION
+    if not (math.isfinite(v1) and math.isfinite(v2)):
+        return BAD_VELOCITY
+    if not math.isfinite(t):
+        return BAD_TIME
+    if has_last and t <= t_last:
+        return OLD_TIME
+    if not (-qmax <= q1 <= qmax and -qmax <= q2 <= qmax):
+        return POSITION_LIMIT
+    if not (-vmax <= v1 <= vmax and -vmax <= v2 <= vmax):
+        return VELOCITY_LIMIT
+    return INPUT_OK
+
+
+def bumpless_offset(
+    o1: float, o2: float, t: float, t_switch: float, tau_b: float
+) -> tuple[float, float]:
+    """The switching offset at ``t``: ``o exp(-(t - t_switch) / tau_b)`` (0 when off)."""
+    if tau_b <= 0.0 or (o1 == 0.0 and o2 == 0.0):
+        return 0.0, 0.0
+    k = math.exp(-(t - t_switch) / tau_b)
+    return o1 * k, o2 * k
+
+
+def command_scalar(
+    traw1: float,
+    traw2: float,
+    off1: float,
+    off2: float,
+    lim1: float,
+    lim2: float,
+    tpa1: float,
+    tpa2: float,
+    ilim1: float,
+    ilim2: float,
+) -> tuple[float, float, float, float, float, float]:
+    """``(raw, tau, current)`` per joint: ``raw = tau_raw + offset``, ``tau`` = raw clipped to
+    ``+-lim``, ``current`` = tau / torque per amp clipped to ``+-ilim``."""
+    raw1 = traw1 + off1
+    raw2 = traw2 + off2
+    val1 = min(max(raw1, -lim1), lim1)
+    val2 = min(max(raw2, -lim2), lim2)
+    return (
+        raw1,
+        raw2,
+        val1,
+        val2,
+        current_for_scalar(val1, tpa1, ilim1),
+        current_for_scalar(val2, tpa2, ilim2),
+    )
+
+
+def guard_ok(
+    tau1: float,
+    tau2: float,
+    cur1: float,
+    cur2: float,
+    l1: float,
+    l2: float,
+    i1: float,
+    i2: float,
+) -> bool:
+    """True if all four commands are within their limits (NaN fails every comparison, so
+    this also proves finiteness)."""
+    return -l1 <= tau1 <= l1 and -l2 <= tau2 <= l2 and -i1 <= cur1 <= i1 and -i2 <= cur2 <= i2
+
+
+def switching_torque_scalar(
+    l1: float,
+    l2: float,
+    m1: float,
+    m2: float,
+    j1: float,
+    j2: float,
+    q2: float,
+    ur1: float,
+    ur2: float,
+    uh1: float,
+    uh2: float,
+) -> tuple[float, float]:
+    """``M(q) (u_r + u_h)``: the torque of a law's switching terms (nominal model)."""
+    m11, m12, m22 = mass_matrix_scalar(l1, l2, m1, m2, j1, j2, q2)
+    a1 = ur1 + uh1
+    a2 = ur2 + uh2
+    return m11 * a1 + m12 * a2, m12 * a1 + m22 * a2
+
+
+def switch_offset_scalar(
+    old1: float,
+    old2: float,
+    swo1: float,
+    swo2: float,
+    off1: float,
+    off2: float,
+    new1: float,
+    new2: float,
+    swn1: float,
+    swn2: float,
+) -> tuple[float, float]:
+    """Bumpless offset at a switch: old continuous torque (+ its offset) minus the new one."""
+    return (old1 - swo1 + off1) - (new1 - swn1), (old2 - swo2 + off2) - (new2 - swn2)
+
+
+def safe_torque_scalar(
+    hold: bool,
+    l1: float,
+    l2: float,
+    m1: float,
+    m2: float,
+    g: float,
+    q1: float,
+    q2: float,
+    lim1: float,
+    lim2: float,
+) -> tuple[float, float]:
+    """The safe command: zero, or (``hold``) the nominal ``G(q)`` clipped to ``+-lim``
+    (0 where it is not finite)."""
+    if not hold:
+        return 0.0, 0.0
+    g1, g2 = gravity_scalar(l1, l2, m1, m2, g, q1, q2)
+    t1 = min(max(g1, -lim1), lim1) if math.isfinite(g1) else 0.0
+    t2 = min(max(g2, -lim2), lim2) if math.isfinite(g2) else 0.0
+    return t1, t2
+
+
 def _finite_pair(name: str, x: Vec) -> Pair:
     if len(x) != 2:
         raise InputRejected(f"{name} has {len(x)} values, expected 2")
@@ -196,6 +348,7 @@ class Controller:
             min(cfg.law.torque_limit[1], cfg.drives[1].max_torque),
         )
         self._ilimits = (cfg.drives[0].current_limit, cfg.drives[1].current_limit)
+        self._tpa = (cfg.drives[0].torque_per_amp, cfg.drives[1].torque_per_amp)
         self._qmax = cfg.position_limit
         self._vmax = cfg.velocity_limit
         self._law_id = law_id(cfg.law.law)
@@ -230,30 +383,30 @@ class Controller:
         self._pending = config
 
     def _offset(self, t: float) -> Pair:
-        tau_b = self.config.bumpless_tau
-        if tau_b <= 0.0 or self._offset0 == (0.0, 0.0):
-            return 0.0, 0.0
-        k = math.exp(-(t - self._t_switch) / tau_b)
-        return self._offset0[0] * k, self._offset0[1] * k
+        o1, o2 = self._offset0
+        return bumpless_offset(o1, o2, t, self._t_switch, self.config.bumpless_tau)
 
     def _switching_torque(self, cfg: LawConfig, q2: float, out: LawOutput) -> Pair:
-        m11, m12, m22 = mass_matrix_terms(cfg.model, q2)
-        a1 = out.u_r[0] + out.u_h[0]
-        a2 = out.u_r[1] + out.u_h[1]
-        return m11 * a1 + m12 * a2, m12 * a1 + m22 * a2
+        l1, l2, m1, m2, _, j1, j2, _ = scalar_args(cfg.model)
+        (ur1, ur2), (uh1, uh2) = out.u_r, out.u_h
+        return switching_torque_scalar(l1, l2, m1, m2, j1, j2, q2, ur1, ur2, uh1, uh2)
 
     def check_input(self, t: float, q: Vec, qd: Vec) -> tuple[Pair, Pair]:
         """The sample as float pairs, or :class:`InputRejected` (changes nothing)."""
         qq = _finite_pair("position", q)
         vv = _finite_pair("velocity", qd)
-        if not math.isfinite(t):
-            raise InputRejected(f"time is not finite: {t!r}")
-        if self._t_last is not None and t <= self._t_last:
-            raise InputRejected(f"sample time {t} is not after the previous one {self._t_last}")
         qmax, vmax = self._qmax, self._vmax
-        if not (-qmax <= qq[0] <= qmax and -qmax <= qq[1] <= qmax):
+        last = self._t_last
+        code = input_status(
+            t, last is not None, 0.0 if last is None else last, *qq, *vv, qmax, vmax
+        )
+        if code == BAD_TIME:
+            raise InputRejected(f"time is not finite: {t!r}")
+        if code == OLD_TIME:
+            raise InputRejected(f"sample time {t} is not after the previous one {last}")
+        if code == POSITION_LIMIT:
             raise InputRejected(f"position {list(qq)} beyond position_limit {qmax} rad")
-        if not (-vmax <= vv[0] <= vmax and -vmax <= vv[1] <= vmax):
+        if code == VELOCITY_LIMIT:
             raise InputRejected(f"velocity {list(vv)} beyond velocity_limit {vmax} rad/s")
         return qq, vv
 
@@ -282,12 +435,11 @@ class Controller:
             self._t_last = t
             return self._trip(t, qq, vv, f"{type(exc).__name__}: {exc}")
         lim1, lim2 = self._limits
-        raw1 = out.tau_raw[0] + off[0]
-        raw2 = out.tau_raw[1] + off[1]
-        val1 = min(max(raw1, -lim1), lim1)
-        val2 = min(max(raw2, -lim2), lim2)
-        d1, d2 = self._drives
-        cur = (d1.current_for(val1), d2.current_for(val2))
+        (tpa1, tpa2), (il1, il2) = self._tpa, self._ilimits
+        raw1, raw2, val1, val2, cur1, cur2 = command_scalar(
+            *out.tau_raw, *off, lim1, lim2, tpa1, tpa2, il1, il2
+        )
+        cur = (cur1, cur2)
         why = self._guard(val1, val2, cur)
         if why:
             return self._trip(t, qq, vv, why)
@@ -308,8 +460,8 @@ class Controller:
     def _guard(self, tau1: float, tau2: float, cur: Pair) -> str:
         """Why the commands may not leave the controller ('' = they may)."""
         (l1, l2), (i1, i2) = self._limits, self._ilimits
-        if -l1 <= tau1 <= l1 and -l2 <= tau2 <= l2 and -i1 <= cur[0] <= i1 and -i2 <= cur[1] <= i2:
-            return ""  # NaN fails every comparison, so this also proves finiteness
+        if guard_ok(tau1, tau2, cur[0], cur[1], l1, l2, i1, i2):
+            return ""
         return f"command out of limits or not finite: tau {[tau1, tau2]}, current {list(cur)}"
 
     def _trip(self, t: float, q: Pair, qd: Pair, why: str) -> ControlStep:
@@ -370,9 +522,8 @@ class Controller:
         self._law = law
         sw_new = self._switching_torque(new_cfg.law, q[1], new)
         if new_cfg.bumpless_tau > 0.0:
-            self._offset0 = (
-                (old.tau_raw[0] - sw_old[0] + old_off[0]) - (new.tau_raw[0] - sw_new[0]),
-                (old.tau_raw[1] - sw_old[1] + old_off[1]) - (new.tau_raw[1] - sw_new[1]),
+            self._offset0 = switch_offset_scalar(
+                *old.tau_raw, *sw_old, *old_off, *new.tau_raw, *sw_new
             )
         else:
             self._offset0 = (0.0, 0.0)
@@ -390,9 +541,8 @@ class Controller:
             return 0.0, 0.0
         if mode not in SAFE_MODES:
             raise ValueError(f"unknown timeout mode {mode!r}")
-        g1, g2 = gravity_terms(self.config.law.model, float(q_last[0]), float(q_last[1]))
-        out: list[float] = []
-        for j, g in enumerate((g1, g2)):
-            lim = min(self.config.law.torque_limit[j], self.config.drives[j].max_torque)
-            out.append(min(max(g, -lim), lim) if math.isfinite(g) else 0.0)
-        return out[0], out[1]
+        cfg = self.config
+        lim1, lim2 = (min(cfg.law.torque_limit[j], cfg.drives[j].max_torque) for j in range(2))
+        l1, l2, m1, m2, g, _, _, _ = scalar_args(cfg.law.model)
+        q1, q2 = float(q_last[0]), float(q_last[1])
+        return safe_torque_scalar(True, l1, l2, m1, m2, g, q1, q2, lim1, lim2)

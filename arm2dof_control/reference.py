@@ -2,7 +2,9 @@
 
 The paper does not give its trajectory; these are ours (documented in docs/scenario.md).
 All are pure functions of time, so the same reference gives the same numbers in the
-offline engine, the sim and the controller node.
+offline engine, the sim and the controller node. The arithmetic is in plain-float functions
+(:func:`sine_scalar`, :func:`min_jerk_scalar`) that the classes call and
+:mod:`arm2dof_sim._fast_engine` compiles with numba.
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ from typing import Protocol
 from arm2dof_control import schema
 from arm2dof_control.laws import Pair, RefSample
 
+#: Position, velocity and acceleration of one joint.
+Pair3 = tuple[float, float, float]
 #: Accepted ranges: angles (rad) and times (s) of a reference; generous physical bounds.
 ANGLE_MAX = 100.0
 TIME_MAX = 1e6
@@ -61,31 +65,71 @@ class Sine:
 
     def sample(self, t: float) -> RefSample:
         """Analytic position, velocity and acceleration of the sine."""
-        q: list[float] = []
-        v: list[float] = []
-        a: list[float] = []
-        for i in range(2):
-            w = 2.0 * math.pi * self.frequency[i]
-            arg = w * t + self.phase[i]
-            amp = self.amplitude[i]
-            s, c = math.sin(arg), math.cos(arg)
-            q.append(self.offset[i] + amp * s)
-            v.append(amp * w * c)
-            a.append(-amp * w * w * s)
-        return RefSample((q[0], q[1]), (v[0], v[1]), (a[0], a[1]))
+        a1, a2 = self.amplitude
+        f1, f2 = self.frequency
+        o1, o2 = self.offset
+        p1, p2 = self.phase
+        q1, q2, v1, v2, x1, x2 = sine_scalar(a1, a2, f1, f2, o1, o2, p1, p2, t)
+        return RefSample((q1, q2), (v1, v2), (x1, x2))
 
 
-def _quintic(s: float) -> tuple[float, float, float]:
-    """Minimum-jerk blend ``10 s^3 - 15 s^4 + 6 s^5`` and its first two derivatives in s."""
+def _sine_joint(amp: float, f: float, offset: float, phase: float, t: float) -> Pair3:
+    w = 2.0 * math.pi * f
+    arg = w * t + phase
+    s, c = math.sin(arg), math.cos(arg)
+    return offset + amp * s, amp * w * c, -amp * w * w * s
+
+
+def sine_scalar(
+    a1: float,
+    a2: float,
+    f1: float,
+    f2: float,
+    o1: float,
+    o2: float,
+    p1: float,
+    p2: float,
+    t: float,
+) -> tuple[float, float, float, float, float, float]:
+    """``(q1, q2, qd1, qd2, qdd1, qdd2)`` of :class:`Sine` at ``t`` from plain floats."""
+    q1, v1, x1 = _sine_joint(a1, f1, o1, p1, t)
+    q2, v2, x2 = _sine_joint(a2, f2, o2, p2, t)
+    return q1, q2, v1, v2, x1, x2
+
+
+def _quintic(s: float) -> Pair3:
+    """Minimum-jerk blend ``10 s^3 - 15 s^4 + 6 s^5`` and its first two derivatives in s.
+
+    ``(1 - s)^2`` is the product ``u * u`` (correctly rounded, and what numba computes for it
+    too; libm's ``pow(u, 2)`` differs from it in the last bit about once in a thousand).
+    """
     if s <= 0.0:
         return 0.0, 0.0, 0.0
     if s >= 1.0:
         return 1.0, 0.0, 0.0
     s2 = s * s
+    u = 1.0 - s
     return (
         s2 * s * (10.0 - 15.0 * s + 6.0 * s2),
-        30.0 * s2 * (1.0 - s) ** 2,
+        30.0 * s2 * (u * u),
         60.0 * s * (1.0 - s) * (1.0 - 2.0 * s),
+    )
+
+
+def min_jerk_scalar(
+    s1: float, s2: float, g1: float, g2: float, t0: float, duration: float, t: float
+) -> tuple[float, float, float, float, float, float]:
+    """``(q1, q2, qd1, qd2, qdd1, qdd2)`` of :class:`MinimumJerk` at ``t`` from plain floats."""
+    T = duration
+    b, bd, bdd = _quintic((t - t0) / T)
+    d1, d2 = g1 - s1, g2 - s2
+    return (
+        s1 + d1 * b,
+        s2 + d2 * b,
+        d1 * bd / T,
+        d2 * bd / T,
+        d1 * bdd / (T * T),
+        d2 * bdd / (T * T),
     )
 
 
@@ -105,12 +149,10 @@ class MinimumJerk:
 
     def sample(self, t: float) -> RefSample:
         """Quintic blend; at rest before ``t0`` and after ``t0 + duration``."""
-        T = self.duration
-        b, bd, bdd = _quintic((t - self.t0) / T)
-        q = tuple(a + (g - a) * b for a, g in zip(self.start, self.goal, strict=True))
-        v = tuple((g - a) * bd / T for a, g in zip(self.start, self.goal, strict=True))
-        acc = tuple((g - a) * bdd / (T * T) for a, g in zip(self.start, self.goal, strict=True))
-        return RefSample((q[0], q[1]), (v[0], v[1]), (acc[0], acc[1]))
+        s1, s2 = self.start
+        g1, g2 = self.goal
+        q1, q2, v1, v2, x1, x2 = min_jerk_scalar(s1, s2, g1, g2, self.t0, self.duration, t)
+        return RefSample((q1, q2), (v1, v2), (x1, x2))
 
 
 @dataclass(frozen=True)
@@ -136,7 +178,10 @@ class SmoothStep:
 
     def sample(self, t: float) -> RefSample:
         """Position, velocity and acceleration of the smoothed step."""
-        return self._mj().sample(t)
+        s1, s2 = self.start
+        g1, g2 = self.goal
+        q1, q2, v1, v2, x1, x2 = min_jerk_scalar(s1, s2, g1, g2, self.t0, self.rise, t)
+        return RefSample((q1, q2), (v1, v2), (x1, x2))
 
 
 REFERENCE_TYPES: dict[str, type] = {

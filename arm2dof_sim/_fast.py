@@ -4,7 +4,9 @@ Importing this module imports numba (an ``ImportError`` tells the caller to use 
 path). Each scalar function of :mod:`arm2dof_control.model`, :mod:`arm2dof_sim.plant`,
 :mod:`arm2dof_sim.actuator` and :mod:`arm2dof_sim.sensors` that the sub-step loop needs is
 compiled from its own code object by :func:`jit`, with its calls to the other kernel
-functions bound to their compiled versions; no formula exists here a second time.
+functions bound to their compiled versions; no formula exists here a second time
+(:mod:`arm2dof_sim._fast_engine` compiles the controller side the same way and runs the
+whole offline tick).
 :func:`advance_substeps` is the body of ``Simulator.advance_to``'s sub-step loop (drive
 controllers every current-loop period, exact electrical step, RK4 with friction and
 disturbance) for ``n`` sub-steps in one call; the watchdog, the seeded noise cells and the
@@ -16,7 +18,8 @@ venv, a colcon install), or ``NUMBA_CACHE_DIR`` when set. numba checks only a fu
 own source file ("cache invalidation fails to recognize changes in symbols defined in a
 different file", numba's caching notes), while every kernel function is linked with its
 callees from other files. One piece is therefore ours: :func:`warm_up` keeps a stamp, the
-SHA-256 of all kernel sources (:data:`DIGEST`), next to the cached kernel, and when it
+SHA-256 of all kernel sources (:data:`DIGEST`, the compiled tick's sources included),
+next to the cached kernel, and when it
 differs removes the kernel's cache files (numba's documented way to clear a cache) before
 compiling, so editing e.g. ``model.py`` recompiles ``advance_substeps`` too
 (docs/architecture.md, "Fast kernel and its cache").
@@ -37,14 +40,33 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+import arm2dof_control.actuation as _actuation
+import arm2dof_control.controller as _controller
+import arm2dof_control.laws as _laws
 import arm2dof_control.model as _model
+import arm2dof_control.reference as _reference
 from arm2dof_sim import actuator as _actuator
 from arm2dof_sim import plant as _plant
 from arm2dof_sim import sensors as _sensors
 
-_SOURCES = tuple(
-    os.path.realpath(m.__file__ or "")
-    for m in (_model, _plant, _actuator, _sensors, sys.modules[__name__])
+#: Every source a compiled function comes from: this kernel's and the whole tick's
+#: (:mod:`arm2dof_sim._fast_engine`, which compiles the control side with :func:`jit`).
+_SOURCES = (
+    *(
+        os.path.realpath(m.__file__ or "")
+        for m in (
+            _model,
+            _plant,
+            _actuator,
+            _sensors,
+            _laws,
+            _controller,
+            _reference,
+            _actuation,
+            sys.modules[__name__],
+        )
+    ),
+    os.path.join(os.path.dirname(os.path.realpath(__file__)), "_fast_engine.py"),
 )
 
 
@@ -89,6 +111,7 @@ mass_matrix_scalar = jit(_model.mass_matrix_scalar)
 coriolis_scalar = jit(_model.coriolis_scalar)
 gravity_scalar = jit(_model.gravity_scalar)
 forward_dynamics_scalar = jit(_model.forward_dynamics_scalar)
+smooth_sign = jit(_plant.smooth_sign)
 friction_torque = jit(_plant.friction_torque)
 held_torque = jit(_plant.held_torque)
 sine_torque = jit(_plant.sine_torque)

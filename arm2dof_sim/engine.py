@@ -21,9 +21,11 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+from types import ModuleType
 
 import numpy as np
 from numpy.typing import NDArray
@@ -61,7 +63,7 @@ from arm2dof_control.laws import (
 from arm2dof_control.model import ArmParams
 from arm2dof_control.reference import Sine
 from arm2dof_sim.plant import DisturbanceParams, FrictionParams, PlantParams, default_arm
-from arm2dof_sim.simulator import SimConfig, Simulator
+from arm2dof_sim.simulator import SimConfig, Simulator, fast_kernel
 
 FloatArray = NDArray[np.float64]
 
@@ -135,8 +137,71 @@ class RunResult:
         return self.q_d - (self.q if measured else self.q_true)
 
 
-def run(scenario: Scenario) -> RunResult:
-    """Run the closed loop of ``scenario``; deterministic (same scenario, same arrays)."""
+#: Environment variable: ``0`` runs every engine tick on the Python path (as ``compiled=False``).
+COMPILED_ENV = "ARM2DOF_ENGINE_COMPILED"
+
+
+def compiled_available(scenario: Scenario) -> bool:
+    """True if ``run(scenario)`` takes the compiled tick by default: numba imports, the
+    simulator is on its fast kernel (``SimConfig.fast``, ``ARM2DOF_SIM_FAST`` not ``0``),
+    ``ARM2DOF_ENGINE_COMPILED`` is not ``0`` and every controller configuration has a
+    compiled form (the three paper laws, the four built-in references)."""
+    if not scenario.sim.fast or os.environ.get("ARM2DOF_SIM_FAST", "1") == "0":
+        return False
+    if os.environ.get(COMPILED_ENV, "1") == "0":
+        return False
+    fe = _fast_engine()
+    return fe is not None and fe.packable(scenario)
+
+
+def _fast_engine() -> ModuleType | None:
+    """:mod:`arm2dof_sim._fast_engine` (compiled once per process), or None without numba."""
+    if fast_kernel() is None:
+        return None
+    from arm2dof_sim import _fast_engine as fe
+
+    fe.warm_up()
+    return fe
+
+
+def run(scenario: Scenario, compiled: bool | None = None) -> RunResult:
+    """Run the closed loop of ``scenario``; deterministic (same scenario, same arrays).
+
+    ``compiled``: None (default) runs the whole tick compiled with numba when
+    :func:`compiled_available`, else on the Python path; False forces the Python path
+    (``Controller`` + ``Simulator``, the ROS nodes' code); True requires the compiled tick.
+    Both give bit-identical arrays (test_fast_engine.py).
+    """
+    if compiled is None:
+        compiled = compiled_available(scenario)
+    if compiled:
+        return _run_compiled(scenario)
+    return _run_python(scenario)
+
+
+def _run_compiled(scenario: Scenario) -> RunResult:
+    """:func:`run` by :mod:`arm2dof_sim._fast_engine` (ValueError if it cannot)."""
+    wall0 = time.perf_counter()
+    fe = _fast_engine()
+    if fe is None or not fe.packable(scenario):
+        raise ValueError(
+            "this scenario has no compiled form (numba missing, or a law or "
+            "reference without one); run it with compiled=False"
+        )
+    loop = fe.Loop(scenario)
+    loop.run()
+    a = loop.arrays()
+    state = a["state"]
+    return RunResult(
+        scenario=scenario,
+        **a,
+        law_id=state[:, STATE_LABELS.index("law_id")].astype(np.int64),
+        wall_time=time.perf_counter() - wall0,
+    )
+
+
+def _run_python(scenario: Scenario) -> RunResult:
+    """:func:`run` on the Python path (``Controller.step`` and ``Simulator``)."""
     wall0 = time.perf_counter()
     sim = Simulator(scenario.sim)
     ctrl = Controller(scenario.controller)

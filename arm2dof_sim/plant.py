@@ -62,6 +62,20 @@ DisturbanceArgs = tuple[
 ]
 
 
+#: Above this |x|, ``tanh(x)`` is 1 in double precision (``1 - tanh(22) = 1.6e-19``, below
+#: half an ulp of 1, 1.1e-16; libm returns exactly +-1 from |x| = 19.06 on).
+TANH_ONE = 22.0
+
+
+def smooth_sign(x: float) -> float:
+    """``tanh(x)``, without the libm call where its value is exactly +-1 (``|x| >= 22``)."""
+    if x >= TANH_ONE:
+        return 1.0
+    if x <= -TANH_ONE:
+        return -1.0
+    return math.tanh(x)
+
+
 def friction_torque(
     coulomb: float,
     viscous: float,
@@ -75,7 +89,7 @@ def friction_torque(
     if stribeck > 0.0:
         x = v / stribeck_velocity
         fc += stribeck * math.exp(-x * x)
-    return fc * math.tanh(v / smoothing_velocity) + viscous * v
+    return fc * smooth_sign(v / smoothing_velocity) + viscous * v
 
 
 def held_torque(t: float, step_time: float, step: float, noise_std: float, noise: float) -> float:

@@ -148,6 +148,11 @@ def quantise(angle: float, step: float) -> float:
     return step * round(angle / step)
 
 
+def velocity_estimate(q: float, q_old: float, window_time: float) -> float:
+    """Backward-difference velocity ``(q[k] - q[k-n]) / (n T)`` (``window_time = n T``)."""
+    return (q - q_old) / window_time
+
+
 #: The paper's sensor low-pass (zeta 0.9, omega0 30 rad/s).
 PAPER_FILTER_OMEGA0 = 30.0
 PAPER_FILTER_ZETA = 0.9
@@ -199,6 +204,26 @@ class JointSensor:
         self.q = 0.0
         self.qd = 0.0
 
+    @property
+    def window_time(self) -> float:
+        """``velocity_window * period`` (s): the span of the velocity difference."""
+        return self._window_time
+
+    @property
+    def velocity_filter(self) -> SecondOrderLowPass:
+        """The velocity low-pass (its state is part of the sensor's state)."""
+        return self._vel_filter
+
+    @property
+    def position_filter(self) -> SecondOrderLowPass:
+        """The angle low-pass (its state is part of the sensor's state)."""
+        return self._pos_filter
+
+    @property
+    def history(self) -> tuple[float, ...]:
+        """The measured angles of the last ``velocity_window`` samples, oldest first."""
+        return tuple(self._history)
+
     def _measure(self, q_true: float) -> float:
         return quantise(q_true, self.step) if self._quantise else q_true
 
@@ -220,7 +245,7 @@ class JointSensor:
         hist = self._history
         oldest = hist.popleft()  # the angle n samples ago
         hist.append(qm)
-        v = (qm - oldest) / self._window_time
+        v = velocity_estimate(qm, oldest, self._window_time)
         vel, pos = self._vel_update, self._pos_update
         qd = v if vel is None else vel(v)
         q = qm if pos is None else pos(qm)

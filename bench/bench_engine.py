@@ -1,7 +1,10 @@
 """Offline engine real-time factor on the default scenario, against a solve_ivp loop.
 
-Fast path: ``arm2dof_sim.engine.run(default_scenario(law))`` (fixed 50 us sub-steps: RK4 for
-the arm, exact electrical update for each drive). Baseline: the same closed loop with the
+Fast path: ``arm2dof_sim.engine.run(default_scenario(law))``, the whole tick compiled with
+numba (fixed 50 us sub-steps: RK4 for the arm, exact electrical update for each drive),
+one process pinned to one core; its first baseline is the Python path of the same run
+(``compiled=False``: ``Controller.step`` in Python, the simulator's numba sub-step kernel),
+goal >= 300x real time. Second baseline: the same closed loop with the
 continuous plant integrated by ``scipy.integrate.solve_ivp`` (RK45) over each 50 us
 current-loop period, the discrete parts being the very same objects (Controller, the drives'
 PI current controller, Hall sensors + filters, ZOH of the torque per 1.25 ms control period).
@@ -12,6 +15,7 @@ the command watchdog (it never fires here, a command arrives every 1.25 ms).
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from dataclasses import dataclass, replace
@@ -158,17 +162,31 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rtol", type=float, default=1e-6, help="solve_ivp rtol of the baseline")
     ap.add_argument("--atol", type=float, default=1e-9, help="solve_ivp atol of the baseline")
     args = ap.parse_args(argv)
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[-1]})  # one core
     duration = 0.5 if args.quick else 10.0
     scenario = engine.default_scenario(args.law, duration=duration)
-    runs = 1 if args.quick else 3
+    runs = 2 if args.quick else 7
     engine.run(engine.default_scenario(args.law, duration=0.05))  # warm-up (imports, caches)
+    engine.run(engine.default_scenario(args.law, duration=0.05), compiled=False)
     walls: list[float] = []
+    cpus: list[float] = []
     result = None
     for _ in range(runs):
+        c0 = time.process_time()
         result = engine.run(scenario)
+        cpus.append(time.process_time() - c0)
         walls.append(result.wall_time)
     assert result is not None
     wall = min(walls)
+    py_walls = []
+    for _ in range(1 if args.quick else 2):
+        py = engine.run(scenario, compiled=False)
+        py_walls.append(py.wall_time)
+    for name, a in result.arrays().items():
+        if not np.array_equal(a, py.arrays()[name]):
+            raise AssertionError(f"compiled and Python paths differ in {name}")
+    py_wall = min(py_walls)
     base = scipy_run(scenario, args.rtol, args.atol)
     if base.t.shape != result.t.shape or not np.array_equal(base.t, result.t):
         raise AssertionError("baseline and engine ticks differ")
@@ -187,11 +205,20 @@ def main(argv: list[str] | None = None) -> int:
     n_sub = round(duration * 1e9) // scenario.sim.substep_ns
     figures = [
         common.Figure(
-            f"engine real-time factor ({args.law}, {duration:g} s)",
+            f"compiled engine real-time factor ({args.law}, {duration:g} s, one core)",
+            rtf,
+            "x real time",
+            duration / py_wall,
+            common.goal("value >= 300"),
+            note="baseline: the Python path (compiled=False) of the same run, bit-identical; "
+            f"best of {runs} wall times; CPU-time factor {duration / min(cpus):.0f}x",
+        ),
+        common.Figure(
+            f"engine real-time factor vs scipy ({args.law}, {duration:g} s)",
             rtf,
             "x real time",
             rtf_base,
-            common.goal("value >= 100", "ratio >= 10"),
+            common.goal("ratio >= 10"),
             note=f"baseline: solve_ivp RK45 rtol {args.rtol:g} atol {args.atol:g}",
         ),
         common.Figure("engine wall time", wall, "s", base.wall_time),
@@ -222,6 +249,8 @@ def main(argv: list[str] | None = None) -> int:
         "law": args.law,
         "duration_s": duration,
         "engine_wall_s": walls,
+        "engine_cpu_s": cpus,
+        "python_path_wall_s": py_walls,
         "scipy_wall_s": base.wall_time,
         "scipy_rhs_calls": base.rhs_calls,
         "scipy_segments": base.segments,

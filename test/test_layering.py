@@ -49,6 +49,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
     # The plant side: plant, drives, sensors, simulator, offline engine, sim params.
     "plant": (
         "arm2dof_sim._fast",
+        "arm2dof_sim._fast_engine",
         "arm2dof_sim.plant",
         "arm2dof_sim.actuator",
         "arm2dof_sim.sensors",

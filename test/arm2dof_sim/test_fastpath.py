@@ -53,6 +53,7 @@ PAIRS: list[tuple[str, str]] = [
     ("model", "coriolis_scalar"),
     ("model", "gravity_scalar"),
     ("model", "forward_dynamics_scalar"),
+    ("plant", "smooth_sign"),
     ("plant", "friction_torque"),
     ("plant", "held_torque"),
     ("plant", "sine_torque"),
@@ -291,7 +292,18 @@ def test_the_sources_digest_changes_with_any_one_source(
     kernel: ModuleType, tmp_path: Path
 ) -> None:
     names = {Path(p).name for p in kernel._SOURCES}
-    assert names == {"model.py", "plant.py", "actuator.py", "sensors.py", "_fast.py"}
+    assert names == {
+        "model.py",
+        "plant.py",
+        "actuator.py",
+        "sensors.py",
+        "_fast.py",
+        "laws.py",
+        "controller.py",
+        "reference.py",
+        "actuation.py",
+        "_fast_engine.py",
+    }
     assert kernel.sources_digest() == kernel.DIGEST
     paths = []
     for i in range(3):
