@@ -6,7 +6,10 @@ The one list of Python dependencies (pins: constraints.txt; ``make`` installs th
 - ``pip install '.[ros]'``: adds ROS 2 Jazzy from PyPI wheels, for a plain venv. On a ROS 2
   install rclpy and the messages come from the system (package.xml, rosdep) and ``[ros]``
   is not used; colcon ignores install_requires, so no second ROS is pulled in.
-- ``pip install '.[ros,dev]'``: adds the test, lint and build tools (``make test``).
+- ``pip install '.[study]'``: adds what ``arm2dof sweep`` and ``arm2dof study`` need (YAML
+  specs, Parquet results, a progress bar, Dask for ``--scheduler``).
+- ``pip install '.[ros,dev]'``: adds the test, lint and build tools (``make test``); ``dev``
+  includes ``study``.
 """
 
 from glob import glob
@@ -18,6 +21,8 @@ PACKAGE = "arm2dof"
 #: Imported by the package at run time, with or without ROS (bags are read and written by
 #: arm2dof_control.bag itself; the mcap library is only the tests' independent reader).
 RUNTIME = ["numpy", "numba", "zstandard", "lz4", "matplotlib"]
+#: Sweeps and the study: spec files, Parquet rows, progress bar, a Dask cluster (--scheduler).
+STUDY = ["PyYAML", "dask[distributed]", "pyarrow", "tqdm"]
 #: ROS 2 Jazzy for a plain venv (the nodes, ``arm2dof demo`` in a ROS mode, record, param).
 ROS = ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"]
 #: Tests, linters, type checker and the colcon build test.
@@ -47,10 +52,14 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml"))),
+        *(
+            (f"share/{PACKAGE}/{d}", sorted(glob(f"{d}/*.yaml")))
+            for d in sorted(glob("config/scenarios/*"))
+        ),
         (f"share/{PACKAGE}/launch", sorted(glob("launch/*.py"))),
     ],
     install_requires=RUNTIME,
-    extras_require={"ros": ROS, "dev": DEV},
+    extras_require={"ros": ROS, "study": STUDY, "dev": STUDY + DEV},
     zip_safe=True,
     python_requires=">=3.10",
     maintainer="arm2dof developers",

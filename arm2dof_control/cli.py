@@ -32,6 +32,21 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "main",
         "run the offline engine (no ROS) and print the comparison table",
     ),
+    "sweep": (
+        "arm2dof_control.sweep",
+        "sweep_main",
+        "offline runs over scenario and law parameters x laws x seeds, to Parquet",
+    ),
+    "study": (
+        "arm2dof_control.study",
+        "study_main",
+        "run the scenario sets and write the report with a verdict per claim of the paper",
+    ),
+    "stability": (
+        "arm2dof_sim.stability",
+        "main",
+        "spectral radius of the linearised sampled loop per law and gains, and its map",
+    ),
     "param": (
         "arm2dof_control.param_cli",
         "param_main",

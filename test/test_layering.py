@@ -45,6 +45,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_control.safety",
         "arm2dof_control.analysis",
         "arm2dof_control.analysis.metrics",
+        "arm2dof_control.analysis.stats",
     ),
     # The plant side: plant, drives, sensors, simulator, offline engine, sim params.
     "plant": (
@@ -56,6 +57,8 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_sim.simulator",
         "arm2dof_sim.engine",
         "arm2dof_sim.params",
+        "arm2dof_sim.scenarios",
+        "arm2dof_sim.stability",
     ),
     # The bag format and what reads or writes bags without ROS.
     "bag": (
@@ -78,6 +81,8 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_control.processes",
         "arm2dof_control.paramfiles",
         "arm2dof_control.analysis.cli",
+        "arm2dof_control.sweep",
+        "arm2dof_control.study",
     ),
 }
 ORDER = list(LAYERS)

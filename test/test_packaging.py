@@ -131,6 +131,8 @@ def test_install_requires_covers_every_import_and_keeps_ros_in_the_extra() -> No
     # pip, make and colcon all read setup.py; no requirements file may drift from it.
     assert not list(ROOT.glob("requirements*.txt"))
     runtime = {r.lower() for r in setup_list("RUNTIME")}
+    # The study extra's imports (sweeps, the study) count as declared too.
+    study = {r.split("[")[0].lower() for r in setup_list("STUDY")}
     ros = setup_list("ROS")
     assert not [r for r in runtime if r.startswith(("ros-", "rclpy"))]
     assert {r.split("[")[0] for r in ros} == {"ros-jazzy-rclpy", "ros-jazzy-common-interfaces"}
@@ -138,11 +140,12 @@ def test_install_requires_covers_every_import_and_keeps_ros_in_the_extra() -> No
     missing = {
         mod: dists.get(mod)
         for mod in third_party_imports()
-        if not runtime & {d.lower() for d in dists.get(mod, [])}
+        if not (runtime | study) & {d.lower() for d in dists.get(mod, [])}
     }
     assert not missing, f"imported but not in setup.py RUNTIME (module: distributions): {missing}"
     imported = {d.lower() for mod in third_party_imports() for d in dists.get(mod, [])}
     assert runtime <= imported, f"in RUNTIME but never imported: {runtime - imported}"
+    assert study <= imported, f"in STUDY but never imported: {study - imported}"
 
 
 @pytest.mark.slow
