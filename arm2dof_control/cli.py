@@ -43,8 +43,8 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "run the scenario sets and write the report with a verdict per claim of the paper",
     ),
     "stability": (
-        "arm2dof_sim.stability",
-        "main",
+        "arm2dof_control.stability_cli",
+        "stability_main",
         "spectral radius of the linearised sampled loop per law and gains, and its map",
     ),
     "param": (

@@ -80,6 +80,7 @@ class RunSpec:
     def run_id(self) -> str:
         """SHA-256 (16 hex digits) of what determines the run's row."""
         key = {
+            "scenario": self.scenario,
             "sections": self.sections,
             "law": self.law,
             "seed": self.seed,
@@ -282,7 +283,7 @@ def execute(run: RunSpec) -> dict[str, Any]:
         "seed": run.seed,
     }
     sc = build(run.law, run.sections, run.overrides)
-    config = values_of(run.law, run.sections, run.overrides)
+    config = values_of(sc)
     metrics = dict.fromkeys(engine.metric_names(), math.nan)
     try:
         result = engine.run(sc)
@@ -341,7 +342,9 @@ def write_part(out: Path, rows: Sequence[dict[str, Any]]) -> Path:
         n += 1
     path = out / f"part-{n:05d}.parquet"
     tmp = out / f".part-{n:05d}.{os.getpid()}.tmp"
-    pq.write_table(pa.Table.from_pylist(list(rows)), tmp)
+    keys = list(dict.fromkeys(k for r in rows for k in r))  # every row's columns, in order
+    columns = {k: [r.get(k) for r in rows] for k in keys}
+    pq.write_table(pa.table(columns), tmp)
     os.replace(tmp, path)
     return path
 

@@ -112,6 +112,13 @@ def check_scenario_sections(sections: Sections, where: str = "scenario") -> None
         )
 
 
+@cache
+def _base(preset: str) -> Scenario:
+    """The default scenario of a preset (frozen; cached)."""
+    law, reading = parse_preset(preset)
+    return default_scenario(law, reading)
+
+
 def build(
     preset: str = "smc",
     sections: Sections | None = None,
@@ -121,8 +128,7 @@ def build(
 ) -> Scenario:
     """The default scenario for ``preset``, then ``sections``, then ``overrides`` (module
     docstring). Raises :class:`ParamError` naming the parameter."""
-    law, reading = parse_preset(preset)
-    base = default_scenario(law, reading)
+    base = _base(preset)
     sim_vals: dict[str, object] = {}
     ctrl_vals: dict[str, object] = {}
     for node, vals in (sections or {}).items():
@@ -151,14 +157,11 @@ def build(
     )
 
 
-def values_of(
-    preset: str, sections: Sections | None, overrides: Mapping[str, object] | None
-) -> dict[str, dict[str, Value]]:
-    """The full flat parameter sets of both nodes for a run (what a row records)."""
+def values_of(sc: Scenario) -> dict[str, dict[str, Value]]:
+    """The full flat parameter sets of both nodes for a scenario (what a sweep row records)."""
     from arm2dof_control.params import controller_values
     from arm2dof_sim.params import sim_values
 
-    sc = build(preset, sections, overrides)
     sim = sim_values(
         SimNodeConfig(sim=sc.sim, control_period_ns=sc.control_period_ns, duration=sc.duration)
     )

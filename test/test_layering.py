@@ -70,7 +70,11 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_sim.recording",
     ),
     # Figures and the report (matplotlib).
-    "report": ("arm2dof_control.analysis.plots", "arm2dof_control.analysis.report"),
+    "report": (
+        "arm2dof_control.analysis.plots",
+        "arm2dof_control.analysis.report",
+        "arm2dof_control.analysis.study_plots",
+    ),
     # Thin rclpy shells: the shared node plumbing and the nodes.
     "ros": ("arm2dof_control.rosnode", "arm2dof_control.*_node", "arm2dof_sim.*_node"),
     # Applications: command lines, the demo, process management.
@@ -83,6 +87,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_control.analysis.cli",
         "arm2dof_control.sweep",
         "arm2dof_control.study",
+        "arm2dof_control.stability_cli",
     ),
 }
 ORDER = list(LAYERS)

@@ -190,6 +190,26 @@ def _figure(title: str) -> tuple[Figure, list[Axes]]:
     return fig, list(axes)
 
 
+#: Vector formats a figure can be written in besides PNG (``save_figure``'s ``formats``).
+VECTOR_FORMATS: tuple[str, ...] = ("svg", "pdf")
+
+
+def save_figure(
+    fig: Figure, path: Path, formats: Sequence[str] = ("png",), dpi: int = 110
+) -> Path:
+    """Save ``fig`` as ``path`` (PNG) and as ``path`` with each other suffix of ``formats``
+    (``svg``, ``pdf``); close it; return ``path``."""
+    path = Path(path)
+    fig.savefig(path, dpi=dpi)
+    for fmt in formats:
+        if fmt != "png":
+            if fmt not in VECTOR_FORMATS:
+                raise ValueError(f"unknown figure format {fmt!r}")
+            fig.savefig(path.with_suffix(f".{fmt}"))
+    plt.close(fig)
+    return path
+
+
 def _finish(fig: Figure, axes: list[Axes], ylabel: str, path: Path, empty: str | None) -> Path:
     handles: dict[str, Any] = {}
     for j, ax in enumerate(axes):

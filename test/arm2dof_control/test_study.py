@@ -1,0 +1,102 @@
+"""``arm2dof study`` in its CI-sized form: plan, verdicts, report files, resume."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from arm2dof_control import study
+from arm2dof_control.analysis.stats import WITHIN_NOISE
+
+
+def _rows(law_values: dict[str, list[float]]) -> list[dict]:
+    return [
+        {"law": law, "seed": k + 1, study.METRIC: v, "status": "ok"}
+        for law, vals in law_values.items()
+        for k, v in enumerate(vals)
+    ]
+
+
+def test_verdict_rules_on_known_numbers() -> None:
+    base = [1.0, 1.1, 0.9, 1.05, 0.95]
+    rows = _rows(
+        {
+            "smc": [3.0 * x for x in base],
+            "nismc_b": [1.0 * x for x in base],
+            "hnismc_b": [0.5 * x for x in base],
+        }
+    )
+    v = study.judge(rows, "b")
+    assert (v["C1"]["verdict"], v["C2"]["verdict"], v["C3"]["verdict"]) == (
+        study.HOLDS,
+        study.HOLDS,
+        study.HOLDS,
+    )
+    assert v["C2"]["ratio"]["mean"] == pytest.approx(1.0 / 3.0)
+    rows = _rows({"smc": base, "nismc_b": [0.8 * x for x in base], "hnismc_b": base})
+    v = study.judge(rows, "b")
+    assert v["C2"]["verdict"] == "better, not much"  # lower, but not by half
+    assert v["C1"]["verdict"] == WITHIN_NOISE  # SMC = HNISMC exactly: not worse than both
+    assert v["C3"]["verdict"] == study.CONTRADICTED  # HNISMC above NISMC
+    rows = _rows(
+        {"smc": base, "nismc_b": [2 * x for x in base], "hnismc_b": [2 * x for x in base]}
+    )
+    assert study.judge(rows, "b")["C1"]["verdict"] == study.CONTRADICTED
+
+
+def test_plan_covers_every_set_scenario_law_and_seed() -> None:
+    cfg = study.StudyConfig.small()
+    runs = study.plan(cfg)
+    verdict = [r for r in runs if not r.swept]
+    scenarios = {r.scenario for r in verdict}
+    assert {s.split("/")[0] for s in scenarios} == set(cfg.sets)
+    assert len(verdict) == len(scenarios) * len(study.LAWS) * cfg.seeds
+    assert all(r.overrides["duration"] == cfg.duration for r in runs)
+    assert len({r.run_id for r in runs}) == len(runs)
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, study.Outcome]:
+    out = tmp_path_factory.mktemp("study") / "report"
+    cfg = replace(study.StudyConfig.small(), duration=1.5)
+    return out, study.run_study(cfg, out, workers=2, progress=False, formats=("png", "svg"))
+
+
+def test_the_small_study_writes_the_report_with_a_verdict_per_claim(small) -> None:
+    out, res = small
+    for name in ("index.html", "summary.json", "cells.csv", "heat_smc.png", "heat_xi.png"):
+        assert (out / name).is_file(), name
+    assert (out / "box_main_rig.svg").is_file()
+    doc = json.loads((out / "summary.json").read_text())
+    assert set(doc["scenarios"]) >= {"main/rig", "robustness/disturbance", "sensors/ideal"}
+    for sc in doc["scenarios"].values():
+        for reading in ("a", "b"):
+            v = sc["verdicts"][reading]
+            for claim in study.CLAIMS:
+                assert v[claim]["verdict"] in (
+                    study.HOLDS,
+                    study.CONTRADICTED,
+                    WITHIN_NOISE,
+                    "better, not much",
+                    "undecided",
+                )
+            assert v["rmse"]["smc"]["n"] == 3 and v["rmse"]["smc"]["low"] is not None
+    page = (out / "index.html").read_text()
+    assert page.count("<tr>") > 2 * len(doc["scenarios"])
+    for claim in study.CLAIMS.values():
+        assert claim in page
+    stab = doc["heatmaps"]["stability"]["nismc_a"]
+    assert len(stab["rho"]) == 3 and math.isfinite(stab["rho"][0][0])
+
+
+def test_a_second_start_runs_nothing_again(small) -> None:
+    out, res = small
+    again = study.run_study(
+        replace(study.StudyConfig.small(), duration=1.5), out, workers=1, progress=False
+    )
+    assert again.runs == 0 and again.skipped == res.runs
+    assert again.summary["scenarios"].keys() == res.summary["scenarios"].keys()
