@@ -67,7 +67,7 @@ def small(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, study.Outcome
 
 
 def test_the_small_study_writes_the_report_with_a_verdict_per_claim(small) -> None:
-    out, res = small
+    out, _ = small
     for name in ("index.html", "summary.json", "cells.csv", "heat_smc.png", "heat_xi.png"):
         assert (out / name).is_file(), name
     assert (out / "box_main_rig.svg").is_file()
