@@ -290,8 +290,11 @@ def run_demo(args: argparse.Namespace) -> Path:
             bags.append(bag)
     from arm2dof_control.analysis.cli import summary
     from arm2dof_control.analysis.report import analyze
+    from arm2dof_control.laws import reading_matters
 
-    report = analyze(bags, run_dir / "report")
+    labels = [f"{law} ({args.reading})" if reading_matters(law) else law for law in laws]
+    scenario = f"default scenario (docs/scenario.md), {args.duration:g} s, {args.mode}"
+    report = analyze(bags, run_dir / "report", labels=labels, scenario=scenario)
     print()
     print(summary(report))
     print(f"\nbags:   {bags_dir}\nreport: {run_dir / 'report' / 'index.html'}")

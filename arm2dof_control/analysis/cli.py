@@ -57,6 +57,18 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"cut-off of the high-frequency torque power share (default {HF_CUTOFF_HZ:g})",
     )
     p.add_argument(
+        "--scenario",
+        default="",
+        metavar="TEXT",
+        help="name of the runs' scenario, shown in the figures' titles",
+    )
+    p.add_argument(
+        "--formats",
+        default="png",
+        metavar="LIST",
+        help="figure formats: png plus any of svg, pdf (comma-separated; default png)",
+    )
+    p.add_argument(
         "--torque-limit",
         type=float,
         default=None,
@@ -126,6 +138,8 @@ def analyze_main(argv: Sequence[str] | None = None) -> int:
             labels=args.label,
             cutoff_hz=args.cutoff,
             torque_limit=args.torque_limit,
+            scenario=args.scenario,
+            formats=[f.strip() for f in args.formats.split(",") if f.strip()],
         )
     except (ExtractError, AnalysisError, MetricError) as exc:
         print(f"{PROG}: error: {' '.join(str(exc).split())}", file=sys.stderr)

@@ -454,11 +454,31 @@ def _json_safe(obj: Any) -> Any:
     return obj
 
 
+#: Figure formats besides PNG that ``formats`` may ask for.
+FIGURE_FORMATS: tuple[str, ...] = ("png", "svg", "pdf")
+
+
+def output_files(formats: Sequence[str] = ("png",)) -> list[str]:
+    """The files a report writes: :data:`OUTPUT_FILES` and each figure in the other formats."""
+    extra = [
+        f"{Path(n).stem}.{fmt}"
+        for fmt in formats
+        if fmt != "png"
+        for n in OUTPUT_FILES
+        if n.endswith(".png")
+    ]
+    return [*OUTPUT_FILES, *extra]
+
+
 def write_report(
     runs: Sequence[Run],
     report: dict[str, Any],
     out_dir: Path,
     transient: float = DEFAULT_TRANSIENT_S,
+    *,
+    scenario: str = "",
+    formats: Sequence[str] = ("png",),
+    torque_limit: float | None = None,
 ) -> list[Path]:
     """Write every output file into a temporary folder, then move them into ``out_dir``."""
     from arm2dof_control.analysis.plots import write_figures
@@ -468,8 +488,11 @@ def write_report(
         raise AnalysisError(f"{out_dir}: exists and is not a directory")
     tmp = Path(tempfile.mkdtemp(prefix="arm2dof-analyze-"))
     try:
-        report = dict(report, files=list(OUTPUT_FILES))
-        write_figures(runs, tmp, transient)
+        names = output_files(formats)
+        report = dict(report, files=names)
+        write_figures(
+            runs, tmp, transient, scenario=scenario, formats=formats, torque_limit=torque_limit
+        )
         (tmp / "metrics.json").write_text(
             json.dumps(_json_safe(report), indent=2, allow_nan=False) + "\n"
         )
@@ -477,7 +500,7 @@ def write_report(
         (tmp / "index.html").write_text(html_text(report))
         out_dir.mkdir(parents=True, exist_ok=True)
         out = []
-        for name in OUTPUT_FILES:
+        for name in names:
             dst = out_dir / name
             shutil.move(str(tmp / name), str(dst))
             out.append(dst)
@@ -493,8 +516,14 @@ def analyze(
     labels: Sequence[str] | None = None,
     cutoff_hz: float = HF_CUTOFF_HZ,
     torque_limit: float | None = None,
+    *,
+    scenario: str = "",
+    formats: Sequence[str] = ("png",),
 ) -> dict[str, Any]:
     """Analyse bags into ``out_dir`` (see the module docstring); returns the report.
+
+    ``scenario`` names the runs' scenario in the figures' titles; ``formats`` adds SVG
+    and/or PDF copies of the figures.
 
     ``transient`` (s) starts the ``after`` window; None = :data:`DEFAULT_TRANSIENT_S`, and
     then a run shorter than it just has no ``after`` metrics, whereas a value given that
@@ -512,6 +541,9 @@ def analyze(
         raise AnalysisError(f"--cutoff must be > 0 Hz, got {cutoff_hz!r}")
     if torque_limit is not None and not (math.isfinite(torque_limit) and torque_limit > 0.0):
         raise AnalysisError(f"--torque-limit must be > 0 N m, got {torque_limit!r}")
+    bad = [f for f in formats if f not in FIGURE_FORMATS]
+    if bad or "png" not in formats:
+        raise AnalysisError(f"--formats: png plus any of svg, pdf; got {','.join(formats)}")
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise AnalysisError(f"{out}: exists and is not a directory")
@@ -523,11 +555,20 @@ def analyze(
                 f"(run lasts {r.duration:.3g} s)"
             )
     report = build_report(runs, transient, cutoff_hz, torque_limit)
-    files = write_report(runs, report, out, transient)
+    files = write_report(
+        runs,
+        report,
+        out,
+        transient,
+        scenario=scenario,
+        formats=formats,
+        torque_limit=torque_limit,
+    )
     return dict(report, files=[str(f) for f in files])
 
 
 __all__ = [
+    "FIGURE_FORMATS",
     "OUTPUT_FILES",
     "SCHEMA",
     "AnalysisError",
