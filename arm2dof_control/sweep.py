@@ -410,27 +410,52 @@ class Progress:
 # --- executors -----------------------------------------------------------------------------------
 
 
-def _local(runs: Sequence[RunSpec], workers: int) -> Iterator[dict[str, Any]]:
-    if workers <= 1:
+def _local(runs: Sequence[RunSpec], workers: int, pool: bool) -> Iterator[dict[str, Any]]:
+    if workers <= 1 and not pool:
         for r in runs:
             yield execute(r)
         return
     methods = multiprocessing.get_all_start_methods()
     ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=warm) as pool:
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=warm) as ex:
         chunk = max(1, min(16, len(runs) // (8 * workers) or 1))
-        yield from pool.map(execute, runs, chunksize=chunk)
+        yield from ex.map(execute, runs, chunksize=chunk)
+
+
+def execute_many(runs: Sequence[RunSpec]) -> list[dict[str, Any]]:
+    """:func:`execute` of each run, in order (one Dask task per chunk of runs)."""
+    return [execute(r) for r in runs]
+
+
+def dask_rows(
+    runs: Sequence[RunSpec], client: Any, chunk: int | None = None
+) -> Iterator[dict[str, Any]]:
+    """Rows of ``runs`` computed on the Dask ``client``'s workers, as chunks finish.
+
+    Runs go out in chunks (default: about 4 chunks per worker thread, at most 16 runs), so
+    the scheduler's per-task cost is shared by the runs of a chunk.
+    """
+    from dask.distributed import as_completed
+
+    if chunk is None:
+        threads = max(1, sum(client.nthreads().values()))
+        chunk = max(1, min(16, len(runs) // (4 * threads) or 1))
+    parts = [list(runs[i : i + chunk]) for i in range(0, len(runs), chunk)]
+    futures = [
+        client.submit(execute_many, part, key=f"arm2dof-{part[0].run_id}-{len(part)}", pure=False)
+        for part in parts
+    ]
+    for fut in as_completed(futures):
+        yield from fut.result()
+        fut.release()
 
 
 def _dask(runs: Sequence[RunSpec], scheduler: str) -> Iterator[dict[str, Any]]:
-    from dask.distributed import Client, as_completed
+    from dask.distributed import Client
 
     with Client(scheduler, timeout=30) as client:
         client.run(warm)
-        futures = [client.submit(execute, r, key=f"arm2dof-{r.run_id}", pure=False) for r in runs]
-        for fut in as_completed(futures):
-            yield fut.result()
-            fut.release()
+        yield from dask_rows(runs, client)
 
 
 def run_all(
@@ -443,11 +468,13 @@ def run_all(
     batch: int = 100,
     desc: str = "sweep",
     on_row: Callable[[dict[str, Any]], None] | None = None,
+    pool: bool = False,
 ) -> tuple[int, int]:
     """Run the ``runs`` not yet in ``out``; write them in parts of ``batch`` rows.
 
-    Local process pool of ``workers`` (default: every core) or the Dask scheduler at
-    ``scheduler``. Return ``(run now, skipped as finished)``.
+    Local process pool of ``workers`` (default: every core; one worker runs in this process
+    unless ``pool``) or the Dask scheduler at ``scheduler``. Return ``(run now, skipped as
+    finished)``.
     """
     out = Path(out)
     done = finished_ids(out)
@@ -462,7 +489,7 @@ def run_all(
     if scheduler:
         source = _dask(todo, scheduler)
     else:
-        source = _local(todo, workers if workers is not None else (os.cpu_count() or 1))
+        source = _local(todo, workers if workers is not None else (os.cpu_count() or 1), pool)
     try:
         for row in source:
             pending.append(row)

@@ -40,7 +40,6 @@ CONTROLLER_NODE = interface.CONTROLLER_NODE
 Sections = Mapping[str, Mapping[str, object]]
 
 
-@cache
 def presets() -> dict[str, tuple[str, str]]:
     """Law preset name -> ``(law, reading)`` (``nismc_b`` -> ``("nismc", "b")``)."""
     out: dict[str, tuple[str, str]] = {}
@@ -61,7 +60,13 @@ def parse_preset(preset: str) -> tuple[str, str]:
 
 
 def node_specs() -> dict[str, dict[str, ParamType]]:
-    """Each node's parameter names and types."""
+    """Each node's parameter names and types (cached per set of registered laws)."""
+    return _node_specs(law_names())
+
+
+@cache
+def _node_specs(laws: tuple[str, ...]) -> dict[str, dict[str, ParamType]]:
+    del laws  # the cache key: a newly registered law adds parameters
     return {
         SIM_NODE: {s.name: s.type for s in sim_params()},
         CONTROLLER_NODE: {s.name: s.type for s in controller_params()},
@@ -112,9 +117,14 @@ def check_scenario_sections(sections: Sections, where: str = "scenario") -> None
         )
 
 
-@cache
 def _base(preset: str) -> Scenario:
-    """The default scenario of a preset (frozen; cached)."""
+    """The default scenario of a preset (frozen; cached per set of registered laws)."""
+    return _base_cached(preset, law_names())
+
+
+@cache
+def _base_cached(preset: str, laws: tuple[str, ...]) -> Scenario:
+    del laws
     law, reading = parse_preset(preset)
     return default_scenario(law, reading)
 

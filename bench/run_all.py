@@ -22,6 +22,7 @@ import common
 BENCHES: tuple[tuple[str, str, float], ...] = (
     ("law_step", "bench_law_step.py", 300.0),
     ("engine", "bench_engine.py", 600.0),
+    ("sweep", "bench_sweep.py", 1200.0),
     ("lockstep", "bench_lockstep.py", 900.0),
     ("realtime", "bench_realtime.py", 900.0),
     ("recorder", "bench_recorder.py", 900.0),

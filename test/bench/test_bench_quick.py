@@ -25,6 +25,7 @@ import common  # noqa: E402
 SCRIPTS = {
     "law_step": ("bench_law_step.py", False),
     "engine": ("bench_engine.py", False),
+    "sweep": ("bench_sweep.py", False),
     "analysis": ("bench_analysis.py", False),
     "lockstep": ("bench_lockstep.py", True),
     "realtime": ("bench_realtime.py", True),

@@ -1,0 +1,118 @@
+"""Sweeps: scaling from 1 to 2 local workers, and the per-run overhead of a Dask cluster.
+
+1. A sweep of N default-scenario 10 s runs (SMC, seeds 1..N; N = 1000, ``--quick``: 40 runs of
+   2 s) through :func:`arm2dof_control.sweep.run_all` with a pool of 1 and of 2 local
+   worker processes (Parquet rows written as usual): runs per second with 2 workers against 1,
+   goal >= 1.8x. The machine has 2 cores shared with other work: the figure is noisy.
+2. The same runs (a tenth of them) on a ``dask.distributed.LocalCluster`` (one worker
+   process, one thread, bound to 127.0.0.1) against the same runs in-process: the extra
+   wall time per run over the time of a run, goal <= 10%. The cluster is started and the
+   worker's engine compiled before the clock starts.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import common
+
+from arm2dof_control import sweep
+
+BENCH = "sweep"
+
+
+def _runs(n: int, duration: float) -> list[sweep.RunSpec]:
+    spec = {"laws": ["smc"], "seeds": list(range(1, n + 1)), "set": {"duration": duration}}
+    return sweep.plan(spec)
+
+
+def _timed(runs: list[sweep.RunSpec], out: Path, workers: int) -> float:
+    t0 = time.perf_counter()
+    n, _ = sweep.run_all(runs, out, workers=workers, progress=False, pool=True)
+    assert n == len(runs)
+    return time.perf_counter() - t0
+
+
+def dask_overhead(runs: list[sweep.RunSpec]) -> tuple[float, float]:
+    """(wall s in-process, wall s on a one-worker LocalCluster, the sweep's own chunked
+    submission) for ``runs``."""
+    from dask.distributed import Client, LocalCluster
+
+    sweep.warm()
+    t0 = time.perf_counter()
+    for r in runs:
+        sweep.execute(r)
+    local = time.perf_counter() - t0
+    with (
+        LocalCluster(
+            n_workers=1,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        client.run(sweep.warm)
+        list(sweep.dask_rows(runs[:1], client))  # the worker's first task: imports
+        t0 = time.perf_counter()
+        rows = list(sweep.dask_rows(runs, client))
+        remote = time.perf_counter() - t0
+    assert len(rows) == len(runs)
+    return local, remote
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark; write bench/results/sweep.json."""
+    ap = common.parser(__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=None, help="runs of the scaling sweep")
+    args = ap.parse_args(argv)
+    n = args.runs or (40 if args.quick else 1000)
+    duration = 2.0 if args.quick else 10.0
+    runs = _runs(n, duration)
+    sweep.warm()
+    with tempfile.TemporaryDirectory(prefix="arm2dof-bench-sweep-") as tmp:
+        t1 = _timed(runs, Path(tmp) / "one", 1)
+        t2 = _timed(runs, Path(tmp) / "two", 2)
+    dn = max(4, n // 10)
+    local, remote = dask_overhead(runs[:dn])
+    per_run = local / dn
+    overhead = (remote - local) / dn
+    figures = [
+        common.Figure(
+            f"sweep throughput, 2 local workers ({n} runs of {duration:g} s)",
+            n / t2,
+            "runs/s",
+            n / t1,
+            common.goal("ratio >= 1.8"),
+            note="baseline: the same sweep with 1 worker; 2 shared cores, other work running",
+        ),
+        common.Figure(
+            f"Dask LocalCluster overhead per run ({dn} runs)",
+            overhead,
+            "s",
+            per_run,
+            common.goal("ratio <= 0.1"),
+            note="baseline: one run in-process; ratio = overhead / run time",
+        ),
+        common.Figure("sweep wall time, 1 worker", t1, "s", None),
+        common.Figure("sweep wall time, 2 workers", t2, "s", None),
+    ]
+    extra = {
+        "runs": n,
+        "duration_s": duration,
+        "wall_1_worker_s": t1,
+        "wall_2_workers_s": t2,
+        "dask_runs": dn,
+        "dask_local_s": local,
+        "dask_cluster_s": remote,
+    }
+    common.write_results(BENCH, figures, args.out, quick=args.quick, extra=extra)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
