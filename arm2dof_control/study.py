@@ -525,8 +525,9 @@ def write_report(
     figures = write_study_figures(summary, out, formats)
     (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=1) + "\n")
     (out / "cells.csv").write_text(cells_csv(summary))
+    (out / "summary.md").write_text(markdown(summary))
     (out / "index.html").write_text(html_text(summary, figures))
-    return [out / "index.html", out / "summary.json", out / "cells.csv"]
+    return [out / "index.html", out / "summary.json", out / "cells.csv", out / "summary.md"]
 
 
 def _json_safe(obj: Any) -> Any:

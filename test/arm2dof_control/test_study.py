@@ -100,3 +100,14 @@ def test_a_second_start_runs_nothing_again(small) -> None:
     )
     assert again.runs == 0 and again.skipped == res.runs
     assert again.summary["scenarios"].keys() == res.summary["scenarios"].keys()
+
+
+def test_the_committed_report_and_its_table_in_docs_agree() -> None:
+    root = Path(__file__).resolve().parents[2]
+    summary = json.loads((root / "docs" / "study" / "summary.json").read_text())
+    table = study.markdown(summary)
+    assert (root / "docs" / "study" / "summary.md").read_text() == table
+    assert table in (root / "docs" / "study.md").read_text()
+    assert summary["config"]["seeds"] == 8 and summary["config"]["duration_s"] == 10.0
+    assert set(summary["config"]["sets"]) == {"main", "robustness", "sensors", "paper"}
+    assert (root / "docs" / "study" / "index.html").is_file()
