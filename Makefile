@@ -32,10 +32,10 @@ $(BIN)/.dev: $(BIN)/python constraints.txt $(SRC)
 	$(PIP) '.[ros,dev]'
 	touch $@ $(BIN)/.run
 
-# Compile the installed copy's numba simulator kernel once per venv, one line saying so (the
+# Compile the installed copy's numba kernel and offline tick once per venv, one line saying so (the
 # console scripts run that copy; later starts load it from numba's cache in under a second).
 $(BIN)/.kernel: $(BIN)/.run
-	@cd / && $(abspath $(BIN))/python -c "from arm2dof_sim import _fast; print(_fast.warm_up_report())"
+	@cd / && $(abspath $(BIN))/python -c "from arm2dof_sim import _fast_engine; print(_fast_engine.warm_up_report())"
 	@touch $@
 
 run-env: $(BIN)/.run $(BIN)/.kernel

@@ -740,6 +740,16 @@ def packable(scenario: Any) -> bool:
 _warm = False
 
 
+def warm_up_report() -> str:
+    """Compile or load the kernel and the whole tick; one line saying which and how long."""
+    import time
+
+    line = _fast.warm_up_report()
+    t0 = time.perf_counter()
+    warm_up()
+    return f"{line}; compiled tick ready in {time.perf_counter() - t0:.1f} s"
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) the kernel and the tick loop, once per process."""
     global _warm
