@@ -20,7 +20,7 @@ def test_unknown_command_is_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
 
 def test_simulate_gets_its_arguments(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["simulate", "--duration", "0.05", "--laws", "nismc", "--reading", "b"]) == 0
-    rows = [ln[:12].strip() for ln in capsys.readouterr().out.splitlines()[3:]]
+    rows = [ln[:12].strip() for ln in capsys.readouterr().out.splitlines()[4:]]
     assert rows == ["nismc (b)", "nismc (b)"]  # joints 1 and 2
 
 
@@ -31,3 +31,12 @@ def test_demo_help_names_the_reading_option(capsys: pytest.CaptureFixture[str]) 
     out = capsys.readouterr().out
     assert out.startswith("usage: arm2dof demo") and "--reading {a,b}" in out
     assert "--variant" not in out
+
+
+def test_the_study_commands_are_listed_with_their_help(capsys: pytest.CaptureFixture[str]) -> None:
+    for name in ("sweep", "study", "stability"):
+        assert name in COMMANDS
+        with pytest.raises(SystemExit) as exc:
+            main([name, "--help"])
+        assert exc.value.code == 0
+        assert capsys.readouterr().out.startswith(f"usage: arm2dof {name}")
