@@ -123,6 +123,7 @@ def _state_index(loop: Any, sc: Scenario) -> list[tuple[str, Any, int]]:
             (_fast.X_INT, "integral"),
             (_fast.X_F0, "feedback_filter0"),
             (_fast.X_F1, "feedback_filter1"),
+            (_fast.X_FB, "feedback"),  # held between samples when feedback_decimation > 1
             (_fast.X_SP, "setpoint"),
         ):
             out.append((f"drive{d + 1}.{name}", loop.x, base + off))
@@ -155,7 +156,8 @@ def linearise(
         raise RuntimeError("the linearisation runs the compiled loop: numba is needed")
     lin = linear_scenario(sc, q_star)
     period = lin.control_period_ns
-    hyper = math.lcm(period, lin.sim.sensor_period_ns, lin.sim.drives[0].loop.period_ns)
+    loops = [d.loop.period_ns * d.loop.feedback_decimation for d in lin.sim.drives]
+    hyper = math.lcm(period, lin.sim.sensor_period_ns, *loops)
     ticks = hyper // period
     loop = fe.Loop(replace(lin, duration=(3 * ticks + 1) * period * 1e-9))
     loop.run(ticks + 1)  # ticks 0 .. ticks: the state after the command of tick `ticks`
