@@ -12,6 +12,8 @@ The one list of Python dependencies (pins: constraints.txt; ``make`` installs th
   ``[live]`` with the WebSocket client and protobuf decoder its test uses.
 - ``pip install '.[ros,hardware]'``: adds CANopen (python-canopen, python-can and the
   loopback hub python-can-remote) for the real arm's drive node and the emulated drives.
+- ``pip install '.[study]'``: adds what ``arm2dof sweep`` and ``arm2dof study`` need (YAML
+  specs, Parquet results, a progress bar, Dask for ``--scheduler``).
 """
 
 from glob import glob
@@ -24,6 +26,8 @@ PACKAGE = "arm2dof"
 #: arm2dof_control.bag itself, message types come from a rosbags typestore; the mcap
 #: library is only the tests' independent reader).
 RUNTIME = ["numpy", "numba", "zstandard", "lz4", "matplotlib", "rosbags"]
+#: Sweeps and the study: spec files, Parquet rows, progress bar, a Dask cluster (--scheduler).
+STUDY = ["PyYAML", "dask[distributed]", "pyarrow", "tqdm"]
 #: ROS 2 Jazzy for a plain venv (the nodes, ``arm2dof demo`` in a ROS mode, record, param).
 ROS = ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"]
 #: The live Foxglove view (``arm2dof live``, ``live_node``).
@@ -59,6 +63,10 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml") + glob("config/*.eds"))),
         (f"share/{PACKAGE}/config/foxglove", sorted(glob("config/foxglove/*.json"))),
+        *(
+            (f"share/{PACKAGE}/{d}", sorted(glob(f"{d}/*.yaml")))
+            for d in sorted(glob("config/scenarios/*"))
+        ),
         (f"share/{PACKAGE}/launch", sorted(glob("launch/*.py"))),
     ],
     install_requires=RUNTIME,
@@ -66,7 +74,8 @@ setup(
         "ros": ROS,
         "live": LIVE,
         "hardware": HARDWARE,
-        "dev": LIVE + HARDWARE + DEV,
+        "study": STUDY,
+        "dev": LIVE + HARDWARE + STUDY + DEV,
     },
     zip_safe=True,
     python_requires=">=3.10",

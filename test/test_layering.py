@@ -52,16 +52,20 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_control.drive.profile",
         "arm2dof_control.drive.pdo",
         "arm2dof_control.drive.eds",
+        "arm2dof_control.analysis.stats",
     ),
     # The plant side: plant, drives, sensors, simulator, offline engine, sim params.
     "plant": (
         "arm2dof_sim._fast",
+        "arm2dof_sim._fast_engine",
         "arm2dof_sim.plant",
         "arm2dof_sim.actuator",
         "arm2dof_sim.sensors",
         "arm2dof_sim.simulator",
         "arm2dof_sim.engine",
         "arm2dof_sim.params",
+        "arm2dof_sim.scenarios",
+        "arm2dof_sim.stability",
     ),
     # The CANopen side of the real arm (python-can, python-canopen; no ROS): bus, master,
     # the per-SYNC control loop, the drive node's parameters and the emulated drives.
@@ -83,7 +87,11 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_sim.recording",
     ),
     # Figures and the report (matplotlib).
-    "report": ("arm2dof_control.analysis.plots", "arm2dof_control.analysis.report"),
+    "report": (
+        "arm2dof_control.analysis.plots",
+        "arm2dof_control.analysis.report",
+        "arm2dof_control.analysis.study_plots",
+    ),
     # Thin rclpy shells: the shared node plumbing and the nodes.
     "ros": (
         "arm2dof_control.rosnode",
@@ -102,6 +110,9 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_control.paramfiles",
         "arm2dof_control.analysis.cli",
         "arm2dof_control.bag_cli",
+        "arm2dof_control.sweep",
+        "arm2dof_control.study",
+        "arm2dof_control.stability_cli",
     ),
 }
 ORDER = list(LAYERS)

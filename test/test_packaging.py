@@ -151,6 +151,8 @@ def test_install_requires_covers_every_import_and_keeps_ros_in_the_extra() -> No
     runtime = {r.lower() for r in setup_list("RUNTIME")}
     optional = {r.lower() for r in setup_list("LIVE")}
     hardware = {r.lower() for r in setup_list("HARDWARE")}
+    # The study extra's imports (sweeps, the study) count as declared too.
+    study = {r.split("[")[0].lower() for r in setup_list("STUDY")}
     ros = setup_list("ROS")
     assert not [r for r in runtime if r.startswith(("ros-", "rclpy"))]
     assert {r.split("[")[0] for r in ros} == {"ros-jazzy-rclpy", "ros-jazzy-common-interfaces"}
@@ -158,7 +160,7 @@ def test_install_requires_covers_every_import_and_keeps_ros_in_the_extra() -> No
     missing = {
         mod: dists.get(mod)
         for mod in third_party_imports()
-        if not (runtime | optional | hardware) & {d.lower() for d in dists.get(mod, [])}
+        if not (runtime | optional | hardware | study) & {d.lower() for d in dists.get(mod, [])}
     }
     assert not missing, f"imported but not in setup.py RUNTIME (module: distributions): {missing}"
     # The live extra is imported only by the live view's node (rosenv checks it first).
@@ -179,6 +181,7 @@ def test_install_requires_covers_every_import_and_keeps_ros_in_the_extra() -> No
     }
     imported = {d.lower() for mod in third_party_imports() for d in dists.get(mod, [])}
     assert runtime <= imported, f"in RUNTIME but never imported: {runtime - imported}"
+    assert study <= imported, f"in STUDY but never imported: {study - imported}"
 
 
 ROSDISTRO_KEYS = ROOT / "test" / "rosdistro_keys.txt"

@@ -40,7 +40,7 @@ def test_unknown_command_is_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
 
 def test_simulate_gets_its_arguments(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["simulate", "--duration", "0.05", "--laws", "nismc", "--reading", "b"]) == 0
-    rows = [ln[:12].strip() for ln in capsys.readouterr().out.splitlines()[3:]]
+    rows = [ln[:12].strip() for ln in capsys.readouterr().out.splitlines()[4:]]
     assert rows == ["nismc (b)", "nismc (b)"]  # joints 1 and 2
 
 
@@ -62,3 +62,12 @@ def test_live_help_names_its_options_and_the_layout(capsys: pytest.CaptureFixtur
     out = " ".join(capsys.readouterr().out.split())
     assert out.startswith("usage: arm2dof live") and "--host HOST" in out and "--rate" in out
     assert "foxglove/arm2dof.json" in out and "default 127.0.0.1" in out
+
+
+def test_the_study_commands_are_listed_with_their_help(capsys: pytest.CaptureFixture[str]) -> None:
+    for name in ("sweep", "study", "stability"):
+        assert name in COMMANDS
+        with pytest.raises(SystemExit) as exc:
+            main([name, "--help"])
+        assert exc.value.code == 0
+        assert capsys.readouterr().out.startswith(f"usage: arm2dof {name}")
