@@ -25,14 +25,14 @@ class DriveConstants:
     per joint turn, ``efficiency`` in (0, 1], ``current_limit`` in A (the drive's limit).
     """
 
-    torque_constant: float = schema.positive(
-        0.0369, "motor torque constant (EC45 flat 70 W datasheet)", "N m/A", high=10.0
+    torque_constant: float = schema.value(
+        0.0369, "motor torque constant (EC45 flat 70 W datasheet)", "N m/A", low=1e-4, high=10.0
     )
-    gear_ratio: float = schema.positive(
-        100.0, "harmonic drive ratio, motor turns per joint turn (assumption)", high=1e4
+    gear_ratio: float = schema.value(
+        100.0, "harmonic drive ratio, motor turns per joint turn (assumption)", low=0.1, high=1e4
     )
-    efficiency: float = schema.positive(
-        0.75, "gear efficiency, constant factor (assumption)", high=1.0
+    efficiency: float = schema.value(
+        0.75, "gear efficiency, constant factor (assumption)", low=0.01, high=1.0
     )
     current_limit: float = schema.positive(5.0, "motor current limit (assumption)", "A", high=1e3)
 

@@ -97,7 +97,7 @@ def test_values_round_trip(law: str) -> None:
         ({"smc.lamda": [1.0, 1.0]}, "unknown parameter(s): smc.lamda"),
         ({"model.m1": "heavy"}, "model.m1: expected a number"),
         ({"model.m1": True}, "model.m1: expected a number"),
-        ({"drive.efficiency": [0.5, 1.5]}, "drive.efficiency: must be (0, 1]"),
+        ({"drive.efficiency": [0.5, 1.5]}, "drive.efficiency: must be [0.01, 1]"),
         ({"joints": ["a", "a"]}, "joints: names must be distinct"),
         ({"joints": ["a"]}, "joints: expected 2 elements"),
         ({"rate_hz": -1.0}, "rate_hz: must be >= 0"),
