@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 from arm2dof_control import schema
@@ -151,6 +151,12 @@ class ControlStep(NamedTuple):
             float(self.switch_count),
             self.t,
         ]
+
+
+def is_law_switch(old: ControllerConfig, new: ControllerConfig) -> bool:
+    """Whether going from ``old`` to ``new`` switches the law (its name, gains, switching
+    options or nominal model); a change of limits or other settings alone does not."""
+    return replace(old.law, torque_limit=new.law.torque_limit) != new.law
 
 
 def _finite_pair(name: str, x: Vec) -> Pair:
@@ -377,7 +383,8 @@ class Controller:
         else:
             self._offset0 = (0.0, 0.0)
         self._t_switch = t
-        self.switch_count += 1
+        if is_law_switch(old_cfg, new_cfg):
+            self.switch_count += 1
         return new
 
     def safe_torque(self, mode: str, q_last: Sequence[float] | None) -> Pair:
