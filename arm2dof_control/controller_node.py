@@ -1,14 +1,25 @@
 """ROS 2 node ``arm2dof_controller``: a thin rclpy shell around :class:`Controller`.
 
 Subscribes ``/joint_states``; publishes ``/effort_controller/commands``, ``~/command``,
-``~/current_commands``, ``~/reference``, ``~/state`` and ``/diagnostics`` (names and types:
-:mod:`arm2dof_control.interface`; topic and parameter tables: docs/ros_interface.md).
-Parameters are declared from :func:`arm2dof_control.params.controller_params` by
-:class:`arm2dof_control.rosnode.ParamBinding`: the on-set callback validates the whole new
-set, the post-set callback reconfigures the core (bumplessly, at the next step).
+``~/current_commands``, ``~/reference``, ``~/state`` and ``/diagnostics``; serves
+``~/clear_fault`` (names and types: :mod:`arm2dof_control.interface`; topic and parameter
+tables: docs/ros_interface.md). Parameters are declared from
+:func:`arm2dof_control.params.controller_params` by :class:`arm2dof_control.rosnode.ParamBinding`:
+the on-set callback validates the whole new set, the post-set callback reconfigures the
+core (bumplessly, at the next step).
 
 Law time is ``t = (stamp_ns - origin_ns) * 1e-9`` with ``origin_ns`` the stamp of the first
 accepted sample, exactly as in the offline engine (docs/architecture.md, "Time base").
+
+Input, bounded work per control period: ``/joint_states`` is taken raw (CDR bytes, no
+rclpy message objects) from a keep-last-10 history. With the timer (``rate_hz > 0``) the
+subscription callback only queues the bytes (the newest :data:`INBOX` samples) and each
+tick parses what came since the previous one, oldest first, so a flood costs a queue append
+per message and at most :data:`INBOX` parses per tick. With ``rate_hz = 0`` each sample is
+parsed and stepped on arrival. The timer's rate is watched (:class:`RateMonitor`): below
+``loop_rate_min_fraction`` of ``rate_hz`` for ``loop_rate_timeout`` -> safe torque and ERROR
+until it is back; a tick overdue by ``loop_rate_timeout`` is noticed by the input callback
+too, so a starved timer cannot hide the fault.
 """
 
 from __future__ import annotations
@@ -16,22 +27,42 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
 
+from arm2dof_control import cdr, params, rosnode
 from arm2dof_control import interface as ifc
-from arm2dof_control import params, rosnode
-from arm2dof_control.controller import Controller, ControlStep, InputRejected
-from arm2dof_control.rosnode import PUB_QOS, SUB_QOS
+from arm2dof_control.controller import Controller, ControlStep, InputRejected, is_law_switch
+from arm2dof_control.rosnode import INPUT_QOS, PUB_QOS
 
 #: Reasons a joint-state sample is rejected (diagnostics keys ``rejected_<reason>``).
-REJECT_REASONS: tuple[str, ...] = ("names", "size", "nonfinite", "stamp")
+REJECT_REASONS: tuple[str, ...] = (
+    "decode",
+    "names",
+    "size",
+    "nonfinite",
+    "bounds",
+    "future",
+    "stamp",
+)
+#: Timer mode: samples queued between two ticks; the newest are kept, older ones are
+#: counted as ``dropped_samples`` unparsed (the normal input, 1 kHz at 800 Hz, queues 1-2).
+INBOX = 8
+#: The input timeout's upper bound (s), from its parameter spec: with ``use_sim_time`` the
+#: input also goes stale after this much steady (wall) time, so a frozen /clock cannot hold
+#: the last torque forever.
+STEADY_BACKSTOP_S = float(
+    params.spec_map(params.controller_params())["input_timeout"].high or 10.0
+)
 
 
 @dataclass(slots=True)
@@ -41,7 +72,39 @@ class Sample:
     stamp_ns: int
     q: tuple[float, float]
     qd: tuple[float, float]
-    rx_ns: int
+    rx_ns: int  # node clock when the node parsed it
+    rx_steady_ns: int  # steady clock, same moment
+
+
+class RateMonitor:
+    """Whether a loop keeps at least ``fraction`` of ``rate_hz`` over ``window_s``.
+
+    The rate is too low exactly when fewer than ``need = ceil(fraction * rate_hz *
+    window_s)`` (at least 1) ticks fell within the last ``window_s``: the ``need``-th most
+    recent tick is older than the window. Not judged before the first full window.
+    """
+
+    def __init__(self, rate_hz: float, fraction: float, window_s: float) -> None:
+        self.need = max(1, math.ceil(fraction * rate_hz * window_s))
+        self.window_ns = round(window_s * 1e9)
+        self.ticks: deque[int] = deque(maxlen=self.need)
+        self.start_ns: int | None = None
+
+    def tick(self, now_ns: int) -> None:
+        """Count one tick at ``now_ns`` (steady clock)."""
+        if self.start_ns is None:
+            self.start_ns = now_ns
+        self.ticks.append(now_ns)
+
+    def low(self, now_ns: int) -> bool:
+        """True if the loop ran below the rate over the window that ends at ``now_ns``."""
+        if self.start_ns is None or now_ns - self.start_ns < self.window_ns:
+            return False
+        return len(self.ticks) < self.need or now_ns - self.ticks[0] > self.window_ns
+
+    def last_ns(self) -> int | None:
+        """Steady time of the latest tick (None before the first)."""
+        return self.ticks[-1] if self.ticks else None
 
 
 class ControllerNode(Node):
@@ -54,22 +117,30 @@ class ControllerNode(Node):
         )
         cfg: params.ControllerNodeConfig = self._binding.config
         self.cfg = cfg
+        rosnode.apply_realtime(self, cfg.realtime)
         self.controller = Controller(cfg.core)
         self.joints = cfg.joints
         self.rejected = dict.fromkeys(REJECT_REASONS, 0)
         self.steps = 0
         self.skipped = 0
+        self.dropped = 0
         self.overruns = 0
         self.stale_events = 0
+        self.loop_faults = 0
         self.saturation = [0, 0]
         self.stale = False
+        self.loop_fault = False
+        self._faults_seen = 0
         self._origin_ns: int | None = None
         self._last_stamp_ns: int | None = None
+        self._stamp_before_gap: int | None = None
         self._latest: Sample | None = None
         self._fresh = False
         self._steps_window = 0
         self._window_start = time.monotonic()
         self._switches_seen = 0
+        self._inbox: deque[bytes] = deque(maxlen=INBOX)
+        self._use_sim_time = bool(self.get_parameter("use_sim_time").value)
 
         pub = self.create_publisher
         self.pub_effort = pub(Float64MultiArray, ifc.EFFORT_COMMANDS.name, PUB_QOS)
@@ -77,9 +148,7 @@ class ControllerNode(Node):
         self.pub_current = pub(Float64MultiArray, ifc.CURRENT_COMMANDS.private, PUB_QOS)
         self.pub_reference = pub(JointState, ifc.REFERENCE.private, PUB_QOS)
         self.pub_state = pub(Float64MultiArray, ifc.STATE.private, PUB_QOS)
-        self.sub = self.create_subscription(
-            JointState, ifc.JOINT_STATES.name, self._on_joint_state, SUB_QOS
-        )
+        self.srv_clear = self.create_service(Trigger, ifc.CLEAR_FAULT.private, self._on_clear)
 
         # Per-step work, preallocated once: the node clock, the joint names, and one message
         # per output whose double arrays are overwritten in place before each publish
@@ -94,31 +163,59 @@ class ControllerNode(Node):
         )
         self._msg_state = rosnode.labelled_array(ifc.STATE_LABELS)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.monitor: RateMonitor | None = None
+        self._starved_pub_ns = 0
         if cfg.rate_hz > 0.0:
             self._period = 1.0 / cfg.rate_hz
+            self.monitor = self._make_monitor(cfg)
+            on_input = self._on_queued
             self.timer = self.create_timer(self._period, self._on_timer, clock=steady)
         else:
             self._period = 0.0
+            on_input = self._on_raw
             watch = min(0.01, cfg.input_timeout / 4.0)
             self.timer = self.create_timer(watch, self._check_stale)
+        self.sub = self.create_subscription(
+            JointState, ifc.JOINT_STATES.name, on_input, INPUT_QOS, raw=True
+        )
         self.diagnostics = rosnode.Diagnostics(self, "control loop", "arm2dof", self._diagnose)
         mode = f"{cfg.rate_hz:g} Hz timer" if cfg.rate_hz > 0 else "every new sample"
         self.get_logger().info(
             f"law {self.controller.law_name}, stepping on {mode}, joints {list(self.joints)}"
         )
 
+    @staticmethod
+    def _make_monitor(cfg: params.ControllerNodeConfig) -> RateMonitor:
+        return RateMonitor(cfg.rate_hz, cfg.loop_rate_min_fraction, cfg.loop_rate_timeout)
+
     # ---------------------------------------------------------------- parameters
     def _reconfigure(self, cfg: params.ControllerNodeConfig, names: list[str]) -> None:
         old = self.cfg
         self.cfg = cfg
-        if cfg.core != old.core:
-            self.controller.reconfigure(cfg.core)
+        if self.monitor is not None and (
+            cfg.loop_rate_min_fraction != old.loop_rate_min_fraction
+            or cfg.loop_rate_timeout != old.loop_rate_timeout
+        ):
+            monitor = self._make_monitor(cfg)
+            for t in self.monitor.ticks:
+                monitor.tick(t)
+            monitor.start_ns = self.monitor.start_ns
+            self.monitor = monitor
+        if cfg.core == old.core:
+            return
+        self.controller.reconfigure(cfg.core)
+        if is_law_switch(old.core, cfg.core):
             law = old.core.law.law
             if cfg.core.law.law != law:
                 law = f"{law} -> {cfg.core.law.law}"
             self.get_logger().info(
                 f"reconfigure requested ({', '.join(names)}), law {law}: applied bumplessly "
                 "at the next step"
+            )
+        else:
+            self.get_logger().info(
+                f"limits or settings changed ({', '.join(names)}): applied at the next step "
+                f"(law {cfg.core.law.law} unchanged)"
             )
 
     # ---------------------------------------------------------------- input
@@ -128,90 +225,204 @@ class ControllerNode(Node):
     def _reject(self, reason: str, detail: str) -> None:
         self.rejected[reason] += 1
         self.get_logger().warning(
-            f"rejected joint state ({reason}): {detail}", throttle_duration_sec=1.0
+            f"rejected joint state ({reason}): {rosnode.short_reason(detail)}",
+            throttle_duration_sec=1.0,
         )
 
-    def _parse(self, msg: JointState) -> Sample | None:
-        pos, vel = msg.position, msg.velocity
-        if msg.name != self._names or len(pos) != 2 or len(vel) != 2:
-            return self._parse_slow(msg)  # another name order, or a sample to reject
-        # The usual case: exactly our joints, in our order.
-        q = (float(pos[0]), float(pos[1]))
-        qd = (float(vel[0]), float(vel[1]))
+    def _decode(self, data: bytes) -> Any | None:
+        """The message in ``data`` (fields ``header.stamp``, ``name``, ``position``,
+        ``velocity``), or None (counted as ``decode``)."""
+        try:
+            return cdr.deserialize_prefix(ifc.JOINT_STATE_TYPE, data)[0]
+        except cdr.CdrError:
+            pass
+        try:  # e.g. a big-endian writer: rclpy's own deserialiser reads every encoding
+            return deserialize_message(data, JointState)
+        except Exception as exc:
+            self._reject("decode", f"{len(data)} bytes: {exc}")
+            return None
+
+    def _parse(self, data: bytes, now_ns: int, now_steady_ns: int) -> Sample | None:
+        """Check one raw sample; the accepted one becomes the latest (and the baseline)."""
+        msg = self._decode(data)
+        if msg is None:
+            return None
+        names, pos, vel = list(msg.name), msg.position, msg.velocity
+        if names == self._names and len(pos) == 2 and len(vel) == 2:
+            i0, i1 = 0, 1  # the usual case: exactly our joints, in our order
+        else:
+            n = len(names)
+            if len(set(names)) != n or any(j not in names for j in self.joints):
+                self._reject("names", f"expected joints {list(self.joints)}, got {names}")
+                return None
+            if len(pos) != n or len(vel) != n:
+                self._reject("size", f"{n} names but {len(pos)} positions, {len(vel)} velocities")
+                return None
+            i0, i1 = names.index(self.joints[0]), names.index(self.joints[1])
+        q = (float(pos[i0]), float(pos[i1]))
+        qd = (float(vel[i0]), float(vel[i1]))
         isfinite = math.isfinite
         if not (isfinite(q[0]) and isfinite(q[1]) and isfinite(qd[0]) and isfinite(qd[1])):
             self._reject("nonfinite", f"position {list(q)}, velocity {list(qd)}")
             return None
         stamp = msg.header.stamp
         st = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+        ahead = st - now_ns
+        if ahead > self.cfg.max_stamp_ahead * 1e9:
+            self._reject(
+                "future",
+                f"stamp {st} ns is {ahead * 1e-9:.3g} s ahead of the node's clock "
+                f"(max_stamp_ahead {self.cfg.max_stamp_ahead:g} s)",
+            )
+            return None
         last = self._last_stamp_ns
         if last is not None and st <= last:
             self._reject("stamp", f"stamp {st} ns is not after {last} ns")
             return None
-        return Sample(st, q, qd, int(self._node_clock.now().nanoseconds))
-
-    def _parse_slow(self, msg: JointState) -> Sample | None:
-        """:meth:`_parse` for any name order (and every rejection of names or sizes)."""
-        names = list(msg.name)
-        n = len(names)
-        if len(set(names)) != n or any(j not in names for j in self.joints):
-            self._reject("names", f"expected joints {list(self.joints)}, got {names}")
+        origin = self._origin_ns
+        restart = origin is None or (
+            self._stamp_before_gap is not None and st <= self._stamp_before_gap
+        )
+        t = 0.0 if restart else (st - origin) * 1e-9  # type: ignore[operator]
+        try:  # the core's own input check: the position and velocity bounds
+            self.controller.check_input(t, q, qd)
+        except InputRejected as exc:
+            self._reject("bounds", str(exc))
             return None
-        if len(msg.position) != n or len(msg.velocity) != n:
-            self._reject(
-                "size",
-                f"{n} names but {len(msg.position)} positions, {len(msg.velocity)} velocities",
+        if restart and origin is not None:
+            self.get_logger().info(
+                f"stamps restarted ({st} ns after {self._stamp_before_gap} ns before the "
+                "gap): new law time origin"
             )
-            return None
-        i0, i1 = names.index(self.joints[0]), names.index(self.joints[1])
-        q = (float(msg.position[i0]), float(msg.position[i1]))
-        qd = (float(msg.velocity[i0]), float(msg.velocity[i1]))
-        if not all(math.isfinite(x) for x in (*q, *qd)):
-            self._reject("nonfinite", f"position {list(q)}, velocity {list(qd)}")
-            return None
-        st = rosnode.stamp_ns(msg)
-        if self._last_stamp_ns is not None and st <= self._last_stamp_ns:
-            self._reject("stamp", f"stamp {st} ns is not after {self._last_stamp_ns} ns")
-            return None
-        return Sample(st, q, qd, self._now_ns())
-
-    def _on_joint_state(self, msg: JointState) -> None:
-        sample = self._parse(msg)
-        if sample is None:
-            return
-        self._last_stamp_ns = sample.stamp_ns
+        if restart:
+            self._origin_ns = st
+        self._stamp_before_gap = None
+        self._last_stamp_ns = st
+        sample = Sample(st, q, qd, now_ns, now_steady_ns)
         if self._fresh:
             self.skipped += 1
         self._latest = sample
         self._fresh = True
-        if self._period == 0.0:
+        return sample
+
+    def _on_raw(self, data: bytes) -> None:
+        """Sample mode: parse and step on arrival."""
+        if self._parse(data, self._now_ns(), time.monotonic_ns()) is not None:
             self._run()
+
+    def _on_queued(self, data: bytes) -> None:
+        """Timer mode: queue the bytes; notice a starved timer."""
+        inbox = self._inbox
+        if len(inbox) == INBOX:
+            self.dropped += 1
+        inbox.append(data)
+        monitor = self.monitor
+        assert monitor is not None
+        last = monitor.last_ns()
+        now = time.monotonic_ns()
+        if last is not None and now - last > monitor.window_ns:
+            self._starved(now)
+
+    def _drain(self) -> None:
+        """Parse every queued sample, oldest first."""
+        inbox = self._inbox
+        if not inbox:
+            return
+        now_ns, now_steady = self._now_ns(), time.monotonic_ns()
+        while inbox:
+            self._parse(inbox.popleft(), now_ns, now_steady)
 
     # ---------------------------------------------------------------- control
     def _on_timer(self) -> None:
         t0 = time.perf_counter()
-        if not self._check_stale() and self._fresh:
+        monitor = self.monitor
+        assert monitor is not None
+        now = time.monotonic_ns()
+        monitor.tick(now)
+        self._drain()
+        if self._check_loop_rate(now):
+            self._publish_safe_now()
+        elif not self._check_stale() and self._fresh:
             self._run()
         if time.perf_counter() - t0 > self._period:
             self.overruns += 1
 
+    def _check_loop_rate(self, now_ns: int) -> bool:
+        """Enter or leave the loop-rate fault; True while it holds."""
+        monitor = self.monitor
+        assert monitor is not None
+        low = monitor.low(now_ns)
+        if low and not self.loop_fault:
+            self._enter_loop_fault()
+        elif not low and self.loop_fault:
+            self.loop_fault = False
+            self._restart_law()
+            self.get_logger().info("loop rate is back: control resumed")
+        return self.loop_fault
+
+    def _enter_loop_fault(self) -> None:
+        self.loop_fault = True
+        self.loop_faults += 1
+        cfg = self.cfg
+        self.get_logger().error(
+            f"control loop below {cfg.loop_rate_min_fraction * cfg.rate_hz:g} Hz "
+            f"(loop_rate_min_fraction {cfg.loop_rate_min_fraction:g} of {cfg.rate_hz:g} Hz) "
+            f"for {cfg.loop_rate_timeout:g} s: sending {cfg.on_timeout} torque"
+        )
+
+    def _starved(self, now_ns: int) -> None:
+        """The timer is overdue by the loop-rate window (input callback's view): go safe
+        from here, at most once per control period, and report it."""
+        if not self.loop_fault:
+            self._enter_loop_fault()
+            self.diagnostics.publish()
+        if now_ns - self._starved_pub_ns >= self._period * 1e9:
+            self._starved_pub_ns = now_ns
+            self._publish_safe_now()
+
+    def _restart_law(self) -> None:
+        """Restart the law (integral, time, offset) after a gap; a latched output fault
+        stays latched."""
+        fault = self.controller.fault
+        self.controller.reset()
+        self.controller.fault = fault
+
     def _check_stale(self) -> bool:
-        """Publish the safe torque if the input is stale; return True while stale."""
+        """Publish the safe torque if the input is stale; return True while stale.
+
+        Stale: no accepted sample for ``input_timeout`` of steady time, or with
+        ``use_sim_time`` of sim time (then also after :data:`STEADY_BACKSTOP_S` of steady
+        time: a frozen /clock cannot hold the last torque)."""
         last = self._latest
         if last is None:
             return False  # nothing to answer yet: publish nothing until the first sample
-        age = (self._now_ns() - last.rx_ns) * 1e-9
-        if age <= self.cfg.input_timeout:
+        timeout = self.cfg.input_timeout
+        age_steady = (time.monotonic_ns() - last.rx_steady_ns) * 1e-9
+        if self._use_sim_time:
+            age = (self._now_ns() - last.rx_ns) * 1e-9
+            is_stale = age > timeout or age_steady > max(timeout, STEADY_BACKSTOP_S)
+        else:
+            age = age_steady
+            is_stale = age > timeout
+        if not is_stale:
             return False
         if not self.stale:
             self.stale = True
             self.stale_events += 1
+            # The baseline resets: a restarted source (stamps from 0 again) is accepted.
+            self._stamp_before_gap = self._last_stamp_ns
+            self._last_stamp_ns = None
+            self._restart_law()  # the law's integral must not integrate over the gap
             self.get_logger().warning(
                 f"no valid joint state for {age:.3f} s > input_timeout "
-                f"{self.cfg.input_timeout:g} s: sending {self.cfg.on_timeout} torque"
+                f"{timeout:g} s: sending {self.cfg.on_timeout} torque"
             )
         self._publish_safe(last)
         return True
+
+    def _publish_safe_now(self) -> None:
+        if self._latest is not None:
+            self._publish_safe(self._latest)
 
     def _publish_safe(self, last: Sample) -> None:
         tau = self.controller.safe_torque(self.cfg.on_timeout, last.q)
@@ -235,19 +446,16 @@ class ControllerNode(Node):
 
     def _run(self) -> None:
         sample = self._latest
-        assert sample is not None
+        assert sample is not None and self._origin_ns is not None
         self._fresh = False
         if self.stale:
             self.stale = False
-            self.controller.reset()  # the law's integral must not integrate over the gap
             self.get_logger().info("joint states are back: control resumed")
-        if self._origin_ns is None:
-            self._origin_ns = sample.stamp_ns
         t = (sample.stamp_ns - self._origin_ns) * 1e-9
         try:
             step = self.controller.step(t, sample.q, sample.qd)
-        except InputRejected as exc:
-            self._reject("stamp", str(exc))
+        except InputRejected as exc:  # a bound lowered between parse and step
+            self._reject("bounds", str(exc))
             return
         self._publish_step(sample, step)
 
@@ -272,12 +480,30 @@ class ControllerNode(Node):
         state = self._msg_state
         state.data = step.state_vector()
         self.pub_state.publish(state)
+        if self.controller.fault_count != self._faults_seen:
+            self._faults_seen = self.controller.fault_count
+            self.get_logger().error(
+                f"output fault: {rosnode.short_reason(self.controller.fault or '')}; sending "
+                f"{self.cfg.core.on_fault} torque until {ifc.CLEAR_FAULT.path} is called"
+            )
         if step.switch_count != self._switches_seen:
             self._switches_seen = step.switch_count
             self.get_logger().info(
                 f"switched to law {self.cfg.core.law.law} (id {step.law_id}) at t = {step.t:.6f} s"
                 f" (switch {step.switch_count})"
             )
+
+    # ---------------------------------------------------------------- fault latch
+    def _on_clear(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        """``~/clear_fault``: unlatch the core's output fault (the law restarts from zero)."""
+        why = self.controller.fault
+        response.success = True
+        if self.controller.clear_fault():
+            response.message = f"output fault cleared: {rosnode.short_reason(why or '')}"
+            self.get_logger().warning(response.message)
+        else:
+            response.message = "no output fault latched"
+        return response
 
     # ---------------------------------------------------------------- diagnostics
     def diagnostic_values(self) -> dict[str, str]:
@@ -286,6 +512,7 @@ class ControllerNode(Node):
         dt = max(now - self._window_start, 1e-9)
         rate = self._steps_window / dt
         self._window_start, self._steps_window = now, 0
+        fault = self.controller.fault
         vals = {
             "law": self.controller.law_name,
             "law_requested": self.cfg.core.law.law,
@@ -294,10 +521,15 @@ class ControllerNode(Node):
             "steps": str(self.steps),
             "overruns": str(self.overruns),
             "skipped_samples": str(self.skipped),
+            "dropped_samples": str(self.dropped),
             "rejected": str(sum(self.rejected.values())),
             **{f"rejected_{k}": str(v) for k, v in self.rejected.items()},
             "stale": str(self.stale).lower(),
             "stale_events": str(self.stale_events),
+            "loop_fault": str(self.loop_fault).lower(),
+            "loop_faults": str(self.loop_faults),
+            "output_fault": rosnode.short_reason(fault) if fault else "",
+            "output_faults": str(self.controller.fault_count),
             "saturation_joint1": str(self.saturation[0]),
             "saturation_joint2": str(self.saturation[1]),
             "switch_count": str(self.controller.switch_count),
@@ -307,10 +539,19 @@ class ControllerNode(Node):
     def _diagnose(self) -> tuple[bytes, str, Mapping[str, str]]:
         """Level, message and values of the /diagnostics status."""
         vals = self.diagnostic_values()
+        if self.controller.fault is not None:
+            return (
+                rosnode.ERROR,
+                f"output fault latched ({vals['output_fault']}): {self.cfg.core.on_fault} "
+                f"torque until {ifc.CLEAR_FAULT.path}",
+                vals,
+            )
+        if self.loop_fault:
+            return rosnode.ERROR, "control loop below its minimum rate: safe torque", vals
         if self.stale:
             return rosnode.ERROR, "input stale: safe torque", vals
-        if sum(self.rejected.values()) or self.overruns:
-            return rosnode.WARN, "running; inputs rejected or overruns", vals
+        if sum(self.rejected.values()) or self.overruns or self.dropped:
+            return rosnode.WARN, "running; inputs rejected or dropped, or overruns", vals
         if self._latest is None:
             return rosnode.WARN, f"waiting for {ifc.JOINT_STATES.path}", vals
         return rosnode.OK, "running", vals

@@ -30,6 +30,7 @@ JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
 FLOAT64_MULTI_ARRAY_TYPE = "std_msgs/msg/Float64MultiArray"
 DIAGNOSTIC_ARRAY_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+TRIGGER_TYPE = "std_srvs/srv/Trigger"
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,6 +69,8 @@ DIAGNOSTICS = Topic("/diagnostics", DIAGNOSTIC_ARRAY_TYPE)
 TRUE_JOINT_STATES = _private(SIM_NODE, "true_joint_states", JOINT_STATE_TYPE)
 DRIVE_STATE = _private(SIM_NODE, "drive_state", FLOAT64_MULTI_ARRAY_TYPE)
 CLOCK = Topic("/clock", CLOCK_TYPE)
+#: A service, not a topic (same naming rules): unlatch the controller's output fault.
+CLEAR_FAULT = _private(CONTROLLER_NODE, "clear_fault", TRIGGER_TYPE)
 
 #: Every topic the nodes publish, in the order of docs/ros_interface.md's table.
 ALL_TOPICS: tuple[Topic, ...] = (

@@ -35,6 +35,7 @@ __all__ = [
     "ParamError",
     "ParamSpec",
     "ParamType",
+    "RealTime",
     "Value",
     "changed",
     "check_values",
@@ -60,12 +61,65 @@ def executor_param(default: str = "events") -> str:
     )
 
 
+def cpu_list(text: str) -> tuple[int, ...]:
+    """The CPUs of a ``taskset -c`` list (``"1"``, ``"0,2-3"``; ``""`` = none), sorted.
+
+    Raises :class:`ParamError` (naming ``cpu_affinity``) for anything else.
+    """
+    cpus: set[int] = set()
+    for part in text.replace(" ", "").split(","):
+        if not part and text.strip() == "":
+            continue
+        lo, sep, hi = part.partition("-")
+        if not (lo.isdigit() and (not sep or hi.isdigit())):
+            raise ParamError(
+                f"cpu_affinity: {text!r} is not a CPU list like 1 or 0,2-3 (taskset -c syntax)"
+            )
+        a, b = int(lo), int(hi) if sep else int(lo)
+        if b < a:
+            raise ParamError(f"cpu_affinity: range {part!r} ends before it starts")
+        cpus.update(range(a, b + 1))
+    return tuple(sorted(cpus))
+
+
+@dataclass(frozen=True)
+class RealTime:
+    """Real-time help for a node process on hardware, applied once at startup to every
+    thread the process has then (what ``chrt -f -a -p`` and ``taskset -a -p -c`` do)."""
+
+    rt_priority: int = schema.nonnegative(
+        0,
+        "SCHED_FIFO priority (1-99) of the process' threads at startup; 0 = leave the "
+        "scheduler; not permitted (no CAP_SYS_NICE or rtprio limit) -> one warning",
+        high=99,
+        read_only=True,
+    )
+    cpu_affinity: str = schema.value(
+        "",
+        "CPUs the process' threads may run on, as taskset -c takes them (1, 0,2-3); "
+        "empty = leave it; unavailable CPUs -> one warning",
+        read_only=True,
+    )
+
+    def __post_init__(self) -> None:
+        schema.check(self)
+        cpu_list(self.cpu_affinity)
+
+    @property
+    def cpus(self) -> tuple[int, ...]:
+        """The CPUs of ``cpu_affinity`` (empty: leave the affinity)."""
+        return cpu_list(self.cpu_affinity)
+
+
 @dataclass(frozen=True)
 class ControllerNodeConfig:
     """The controller core's configuration plus the node's own settings.
 
     ``rate_hz``: control timer rate (0 = step on every new sample); ``input_timeout`` (s):
-    no valid sample for this long -> safe torque per ``on_timeout`` (``zero`` | ``hold``).
+    no valid sample for this long -> safe torque per ``on_timeout`` (``zero`` | ``hold``);
+    ``max_stamp_ahead`` (s): samples stamped further ahead of the node's clock are rejected;
+    ``loop_rate_min_fraction`` / ``loop_rate_timeout``: the timer running below that
+    fraction of ``rate_hz`` for that long -> safe torque and ERROR until the rate is back.
     """
 
     joints: tuple[str, str] = schema.value(
@@ -86,10 +140,30 @@ class ControllerNodeConfig:
     )
     on_timeout: str = schema.value(
         "zero",
-        "safe torque on stale input: zero, or hold = nominal G(q_last)",
+        "safe torque on stale input or a too slow loop: zero, or hold = nominal G(q_last)",
         choices=TIMEOUT_MODES,
     )
+    max_stamp_ahead: float = schema.positive(
+        1.0,
+        "reject samples stamped more than this ahead of the node's clock (they never "
+        "become the stamp baseline)",
+        "s",
+        high=3600.0,
+    )
+    loop_rate_min_fraction: float = schema.positive(
+        0.5,
+        "timer mode: the loop must keep this fraction of rate_hz (over loop_rate_timeout),"
+        " else safe torque (on_timeout) and ERROR",
+        high=1.0,
+    )
+    loop_rate_timeout: float = schema.positive(
+        0.5,
+        "timer mode: how long the loop may run below loop_rate_min_fraction of rate_hz",
+        "s",
+        high=10.0,
+    )
     executor: str = executor_param()
+    realtime: RealTime = schema.group(RealTime, name="")
 
     def __post_init__(self) -> None:
         schema.check(self)

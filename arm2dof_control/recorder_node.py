@@ -298,9 +298,7 @@ def main(args: Sequence[str] | None = None) -> int:
 
     SIGINT/SIGTERM only ask the loop to stop (rclpy's own handlers would interrupt a write).
     """
-    return rosnode.run_node(
-        ifc.RECORDER_NODE, args, Recorder, _record, finish=_finish, own_signals=True
-    )
+    return rosnode.run_node(ifc.RECORDER_NODE, args, Recorder, _record, finish=_finish)
 
 
 def record_main(argv: Sequence[str]) -> int:

@@ -20,6 +20,7 @@ ROS_MODULES = (
     "sensor_msgs.msg",
     "std_msgs.msg",
     "diagnostic_msgs.msg",
+    "std_srvs.srv",
 )
 #: Exit code of a command that needs ROS where ROS does not import.
 EXIT_NO_ROS = 2

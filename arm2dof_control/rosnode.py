@@ -2,10 +2,13 @@
 
 - :func:`run_node`: the whole life of a node process (``rclpy.init``, build, run, clean
   shutdown on SIGINT/SIGTERM, exit code), :func:`spin` / :func:`spin_once` /
-  :func:`attached`: executor choice (``single`` | ``events``) and shutdown-safe spinning.
+  :func:`attached`: executor choice (``single`` | ``events``) and shutdown-safe spinning;
+  :func:`running`: neither shut down nor asked to stop.
 - :class:`ParamBinding`: declares a node's parameters from its specs; the on-set callback
   only validates the whole resulting set, rclpy's post-set callback applies it.
-- :data:`PUB_QOS`, :data:`SUB_QOS`; :class:`Diagnostics`; message helpers.
+- :func:`apply_realtime`: the optional SCHED_FIFO priority and CPU affinity of a node.
+- :data:`PUB_QOS`, :data:`SUB_QOS`, :data:`INPUT_QOS`; :class:`Diagnostics`; message
+  helpers; :func:`short_reason`.
 
 Parameter specs and the function that turns values into a configuration are arguments
 (they live in :mod:`arm2dof_control.params`; this module does not import it). Importing this
@@ -59,6 +62,11 @@ from arm2dof_control import interface
 PUB_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 #: QoS of every subscription of the control loop: reliable, keep last 100.
 SUB_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+#: QoS of the controller's input (``/joint_states``): reliable, keep last 10. A reader that
+#: falls behind (an input flood) keeps only the newest samples: the SingleThreadedExecutor
+#: takes one message per ready subscription and wait, so a deep history would hand it
+#: ever older samples.
+INPUT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 N = TypeVar("N", bound=Node)
@@ -145,6 +153,63 @@ def one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split())
 
 
+#: A reject reason shows a run of non-blank characters (a value) of at most this many
+#: characters whole, and is at most :data:`REASON_MAX` characters long.
+REASON_TOKEN_MAX = 80
+REASON_MAX = 400
+
+
+def short_reason(text: str) -> str:
+    """``text`` on one line with every run of non-blank characters longer than
+    :data:`REASON_TOKEN_MAX` cut to its first 60 plus ``...(<n> chars)``, and the whole
+    cut at :data:`REASON_MAX` characters (a 1e6-character value gives a short reason)."""
+    words = [
+        w if len(w) <= REASON_TOKEN_MAX else f"{w[:60]}...({len(w)} chars)" for w in text.split()
+    ]
+    out = " ".join(words)
+    if len(out) > REASON_MAX:
+        out = f"{out[: REASON_MAX - 30]}... ({len(out)} chars in all)"
+    return out
+
+
+def float_word(text: str) -> float | None:
+    """The number ``text`` spells (``1.5``, ``inf``, ``-.inf``, ``nan``: YAML's and Python's
+    spellings), else None."""
+    t = text.strip().lower()
+    sign = t[:1] if t[:1] in "+-" else ""
+    body = t[len(sign) :]
+    if body in (".inf", ".nan"):
+        body = body[1:]
+    try:
+        return float(sign + body)
+    except ValueError:
+        return None
+
+
+def _doubles_from(value: Any) -> list[float] | None:
+    """A double array from strings: ``["inf", "-.inf"]`` or ``"[inf, 5.0]"`` (what rclpy
+    gives for a dumped ``[inf, 5.0]``), else None."""
+    items: list[Any]
+    if isinstance(value, str):
+        t = value.strip()
+        if not (t.startswith("[") and t.endswith("]")):
+            return None
+        items = [x for x in t[1:-1].split(",") if x.strip()]
+    elif isinstance(value, list | tuple):
+        items = list(value)
+    else:
+        return None
+    out: list[float] = []
+    for x in items:
+        f = float_word(x) if isinstance(x, str) else None
+        if f is None:
+            if not isinstance(x, float):
+                return None
+            f = x
+        out.append(f)
+    return out
+
+
 def unknown_overrides(node: Node, specs: Sequence[Spec]) -> list[str]:
     """Names given on the command line / params files that are not declared parameters
     (neither in ``specs`` nor declared by rclpy itself, e.g. ``use_sim_time``)."""
@@ -180,6 +245,7 @@ class ParamBinding:
         self._apply = apply
         self._declaring = True
         self.last_reason = ""
+        node.add_pre_set_parameters_callback(self._coerce)
         node.add_on_set_parameters_callback(self._validate)
         try:
             node.declare_parameters("", [(s.name, s.default, descriptor(s)) for s in specs])
@@ -209,10 +275,51 @@ class ParamBinding:
         ours = [p for p in changes if p.name in self._specs]
         return [p.name for p in ours], {**self.values, **{p.name: plain(p.value) for p in ours}}
 
+    def _coerce(self, changes: list[Parameter]) -> list[Parameter]:
+        """Pre-set callback: strings that spell numbers, given for a double (array)
+        parameter, become doubles.
+
+        ``ros2 param load`` turns each value of a file back into text and re-parses it, so
+        a dumped ``torque_limit: [.inf, .inf]`` arrives as the strings ``['inf', 'inf']``
+        (and ``[inf, 5.0]`` as the string ``"[inf, 5.0]"``); everything else passes as is.
+        """
+        out: list[Parameter] = []
+        for p in changes:
+            spec = self._specs.get(p.name)
+            kind = _type_name(spec) if spec is not None else ""
+            new = p
+            if kind == "double" and isinstance(p.value, str):
+                f = float_word(p.value)
+                if f is not None:
+                    new = Parameter(p.name, Parameter.Type.DOUBLE, f)
+            elif kind == "double_array" and p.type_ in (
+                Parameter.Type.STRING,
+                Parameter.Type.STRING_ARRAY,
+            ):
+                arr = _doubles_from(plain(p.value))
+                if arr is not None:
+                    new = Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, arr)
+            out.append(new)
+        return out
+
     def _validate(self, changes: list[Parameter]) -> SetParametersResult:
-        """On-set callback: accept or reject ``changes`` as a whole; applies nothing."""
+        """On-set callback: accept or reject ``changes`` as a whole; applies nothing.
+
+        After startup ``use_sim_time`` is fixed (a live switch of the clock would move or
+        freeze the input timeout) and a name that is not declared (rclpy lets the empty
+        name through) is rejected; a reason quoting a long value is shortened
+        (:func:`short_reason`).
+        """
         try:
             for p in changes:
+                if not self._declaring:
+                    if p.name == "use_sim_time":
+                        raise ValueError(
+                            "use_sim_time: fixed at startup (give it as --ros-args -p "
+                            "use_sim_time:=true); a live change would move the input timeout"
+                        )
+                    if not self._node.has_parameter(p.name):
+                        raise ValueError(f"no parameter named {p.name!r}")
                 if p.name not in self._specs:
                     continue
                 if p.type_ == Parameter.Type.NOT_SET:
@@ -223,7 +330,7 @@ class ParamBinding:
                 if names:
                     self._build(values)
         except ValueError as exc:
-            self.last_reason = one_line(exc)
+            self.last_reason = short_reason(one_line(exc))
             return SetParametersResult(successful=False, reason=self.last_reason)
         return SetParametersResult(successful=True)
 
@@ -237,6 +344,65 @@ class ParamBinding:
         self.config = self._build(values)
         if self._apply is not None:
             self._apply(self.config, names)
+
+
+# ------------------------------------------------------------------------------ real time
+class RealTimeSettings(Protocol):
+    """What :func:`apply_realtime` reads (:class:`arm2dof_control.params.RealTime`)."""
+
+    @property
+    def rt_priority(self) -> int: ...
+    @property
+    def cpus(self) -> tuple[int, ...]: ...
+
+
+def process_threads() -> list[int]:
+    """Thread ids of this process (``/proc/self/task``; just the process elsewhere)."""
+    try:
+        return sorted(int(t) for t in os.listdir("/proc/self/task"))
+    except OSError:
+        return [0]
+
+
+def apply_realtime(node: Node, rt: RealTimeSettings) -> list[str]:
+    """Give every thread of this process SCHED_FIFO ``rt.rt_priority`` (0: leave the
+    scheduler) and the CPU set ``rt.cpus`` (empty: leave it), as ``chrt -f -a -p PRIO PID``
+    and ``taskset -a -p -c CPUS PID`` would; return the one-line warnings logged where that
+    is not permitted or not possible (the node runs on either way)."""
+    warnings: list[str] = []
+    threads = process_threads()
+    if rt.rt_priority > 0:
+        try:
+            param = os.sched_param(rt.rt_priority)
+            for tid in threads:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, param)
+        except (OSError, AttributeError) as exc:
+            why = (
+                "not permitted (needs CAP_SYS_NICE or an rtprio limit)"
+                if isinstance(exc, PermissionError)
+                else one_line(exc)
+            )
+            warnings.append(
+                f"rt_priority {rt.rt_priority}: SCHED_FIFO {why}; running with the default "
+                "scheduler"
+            )
+        else:
+            node.get_logger().info(
+                f"SCHED_FIFO priority {rt.rt_priority} for {len(threads)} thread(s)"
+            )
+    if rt.cpus:
+        try:
+            for tid in threads:
+                os.sched_setaffinity(tid, rt.cpus)
+        except (OSError, AttributeError) as exc:
+            warnings.append(
+                f"cpu_affinity {','.join(map(str, rt.cpus))}: not applied ({one_line(exc)})"
+            )
+        else:
+            node.get_logger().info(f"CPU affinity {sorted(rt.cpus)} for {len(threads)} thread(s)")
+    for w in warnings:
+        node.get_logger().warning(w)
+    return warnings
 
 
 # ------------------------------------------------------------------------------ executors
@@ -262,10 +428,10 @@ def attached(node: Node, executor_name: str) -> Iterator[Any]:
 
 
 def spin_once(executor: Any, timeout: float) -> bool:
-    """One spin bounded by ``timeout`` s; False once the context is shut down.
+    """One spin bounded by ``timeout`` s; False once the node should stop (:func:`running`).
 
-    A SIGINT/SIGTERM shuts the context down asynchronously, so a callback running at that
-    moment may fail to publish; that error is the shutdown, not a fault.
+    A context shut down under a callback (by whoever shuts it down) may make a publish
+    fail; that error is the shutdown, not a fault.
     """
     try:
         executor.spin_once(timeout_sec=timeout)
@@ -275,12 +441,13 @@ def spin_once(executor: Any, timeout: float) -> bool:
         if rclpy.ok():
             raise
         return False
-    return rclpy.ok()
+    return running()
 
 
 def spin(node: Node, executor_name: str, until: Callable[[], bool] | None = None) -> None:
-    """Spin ``node`` until shutdown (or ``until()``); every spin has a finite timeout (the
-    EventsExecutor hangs otherwise)."""
+    """Spin ``node`` until it should stop (:func:`running`) or ``until()``; every spin has a
+    finite timeout (the EventsExecutor hangs otherwise, and a stop request is seen within
+    it)."""
     with attached(node, executor_name) as ex:
         while not (until is not None and until()) and spin_once(ex, 0.1):
             pass
@@ -311,7 +478,7 @@ def shutdown() -> None:
 
 
 class StopFlag:
-    """Calling it says whether SIGINT/SIGTERM asked the node to stop (``own_signals``)."""
+    """Calling it says whether SIGINT/SIGTERM asked the node to stop."""
 
     def __init__(self) -> None:
         self.requested = False
@@ -324,6 +491,15 @@ class StopFlag:
         self.requested = True
 
 
+#: The stop flag of the node process :func:`run_node` runs (None outside it).
+_STOP: StopFlag | None = None
+
+
+def running() -> bool:
+    """The context is up and no SIGINT/SIGTERM asked this process to stop."""
+    return rclpy.ok() and not (_STOP is not None and _STOP.requested)
+
+
 def run_node(
     node_name: str,
     args: Sequence[str] | None,
@@ -331,28 +507,30 @@ def run_node(
     body: Callable[[N, StopFlag], int],
     *,
     finish: Callable[[N], None] | None = None,
-    own_signals: bool = False,
 ) -> int:
     """Run a node process from ``rclpy.init`` to shutdown; return its exit code.
 
     Bad ``--ros-args``, or ``make()`` / ``body`` raising :class:`StartupError` or a rclpy
     ``ParameterException``: one line ``<node_name>: ...`` on stderr, exit 2. Otherwise
-    ``body(node, stop)`` runs the node and returns the exit code. SIGINT/SIGTERM: by default
-    rclpy's handlers shut the context down, so every spin loop ends (KeyboardInterrupt,
-    ExternalShutdownException and an error raised under a shut-down context count as a clean
-    stop); with ``own_signals`` they only set ``stop()``, so that ``body`` can end at a
-    message boundary. Finally ``finish(node)`` (if given), ``destroy_node()`` and
-    :func:`shutdown`; signal handlers installed here are restored.
+    ``body(node, stop)`` runs the node and returns the exit code.
+
+    SIGINT and SIGTERM (a terminal's Ctrl-C goes to the whole process group) only set
+    ``stop()``; :func:`running` and :func:`spin_once` turn False, so every spin loop ends at
+    its next check (at most one spin timeout later) and nothing is interrupted mid-callback.
+    rclpy's own handlers are not installed: they raise KeyboardInterrupt wherever Python
+    runs, and inside a callback the EventsExecutor reports that as ``[FATAL] Exception in
+    'timers' callback`` with a traceback before it returns. Finally ``finish(node)`` (if
+    given), ``destroy_node()`` and :func:`shutdown`; the previous handlers are restored.
     """
+    global _STOP
     stop = StopFlag()
-    if not init(node_name, args, signal_handlers=not own_signals):
-        return 2
-    previous: dict[int, Any] = {}
-    if own_signals:
-        previous = {s: signal.signal(s, stop.request) for s in (signal.SIGINT, signal.SIGTERM)}
+    _STOP = stop
+    previous = {s: signal.signal(s, stop.request) for s in (signal.SIGINT, signal.SIGTERM)}
     node: N | None = None
     code = 0
     try:
+        if not init(node_name, args, signal_handlers=False):
+            return 2
         node = make()
         code = body(node, stop)
     except StartupError as exc:
@@ -361,12 +539,12 @@ def run_node(
     except ParameterException as exc:
         print(f"{node_name}: bad parameters: {one_line(exc)}", file=sys.stderr)
         code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+    except ExternalShutdownException:
+        pass  # the context was shut down from outside: a clean stop
     except Exception:
         if rclpy.ok():
             raise
-        # else: SIGINT/SIGTERM shut the context down under a publish; a clean stop.
+        # else: the context went down under a publish; a clean stop.
     finally:
         if node is not None:
             if finish is not None:
@@ -375,6 +553,7 @@ def run_node(
         shutdown()
         for s, handler in previous.items():
             signal.signal(s, handler)
+        _STOP = None
     return code
 
 

@@ -18,6 +18,7 @@ from arm2dof_control.controller import CONTROL_PERIOD_NS
 from arm2dof_control.params import (
     SCENARIO_CONTROLLER_KEYS,
     ControllerNodeConfig,
+    RealTime,
     controller_values,
     executor_param,
 )
@@ -79,6 +80,7 @@ class SimNodeConfig:
         5.0, "lockstep: wait at most this long (wall) for each command", "s"
     )
     executor: str = executor_param()
+    realtime: RealTime = schema.group(RealTime, name="")
 
     def __post_init__(self) -> None:
         schema.check(self)

@@ -56,6 +56,7 @@ class SimNode(Node):
         self._binding = rosnode.ParamBinding(self, params.sim_params(), params.sim_config)
         cfg: params.SimNodeConfig = self._binding.config
         self.cfg = cfg
+        rosnode.apply_realtime(self, cfg.realtime)
         self.sim = Simulator(cfg.sim)
         self.joints = cfg.joints
         self.lockstep = cfg.mode == "lockstep"
@@ -276,7 +277,7 @@ class SimNode(Node):
         """The lockstep loop (module docstring); returns the exit code."""
         cfg = self.cfg
         if not self.wait_for_peers(executor):
-            if not self.context.ok():
+            if not rosnode.running():
                 return 0  # interrupted while waiting
             print(
                 f"{ifc.SIM_NODE}: lockstep: no controller/subscribers after "
@@ -298,7 +299,7 @@ class SimNode(Node):
         advance_to = self.sim.advance_to
         latest_sample = self.sim.latest_sample
         apply, publish_drive, exchange = self._apply, self._publish_drive, self._exchange
-        ok = self.context.ok
+        ok = rosnode.running  # False once SIGINT/SIGTERM asked to stop
         loop0 = time.monotonic()
         held: tuple[float, float] | None = None
         last_stamp: int | None = None
@@ -332,8 +333,8 @@ class SimNode(Node):
         self._publish_sample(s)
         monotonic = time.monotonic
         deadline = monotonic() + self.cfg.lockstep_timeout
-        # spin_once returns False once the context is shut down, so each pass needs no
-        # separate rclpy.ok() check; done = answered and every value of a stamp received.
+        # spin_once returns False once the node should stop, so each pass needs no
+        # separate check; done = answered and every value of a stamp received.
         while not (self._answered and self._n_values >= self._n_stamped):
             left = deadline - monotonic()
             if left <= 0.0:
