@@ -1,4 +1,4 @@
-"""``arm2dof``: the user-facing command (demo, analyze, record, simulate, presets).
+"""``arm2dof``: the user-facing command (demo, analyze, record, param, fault, simulate, presets).
 
 Each subcommand lives in its own module and is imported only when used, so ``arm2dof
 analyze`` works without ROS and ``arm2dof --help`` is instant.
@@ -37,10 +37,15 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "param_main",
         "list/get/set/load a running node's parameters (no ros2cli needed)",
     ),
+    "fault": (
+        "arm2dof_control.param_cli",
+        "fault_main",
+        "clear the controller's latched output fault (~/clear_fault)",
+    ),
     "presets": ("arm2dof_control.cli", "presets_main", "list the installed parameter files"),
 }
 #: Subcommands that always need ROS (``demo`` checks for itself: its offline mode does not).
-NEEDS_ROS = frozenset({"record", "param"})
+NEEDS_ROS = frozenset({"record", "param", "fault"})
 
 
 def presets_main(argv: Sequence[str]) -> int:

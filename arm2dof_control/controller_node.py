@@ -4,27 +4,31 @@ Subscribes ``/joint_states``; publishes ``/effort_controller/commands``, ``~/com
 ``~/current_commands``, ``~/reference``, ``~/state`` and ``/diagnostics``; serves
 ``~/clear_fault`` (names and types: :mod:`arm2dof_control.interface`; topic and parameter
 tables: docs/ros_interface.md). Parameters are declared from
-:func:`arm2dof_control.params.controller_params` by :class:`arm2dof_control.rosnode.ParamBinding`:
-the on-set callback validates the whole new set, the post-set callback reconfigures the
-core (bumplessly, at the next step).
+:func:`arm2dof_control.params.controller_params` by
+:class:`arm2dof_control.rosnode.ParamBinding`: the on-set callback validates the whole new
+set, the post-set callback reconfigures the core (bumplessly, at the next step).
 
 Law time is ``t = (stamp_ns - origin_ns) * 1e-9`` with ``origin_ns`` the stamp of the first
 accepted sample, exactly as in the offline engine (docs/architecture.md, "Time base").
 
-Input, bounded work per control period: ``/joint_states`` is taken raw (CDR bytes, no
-rclpy message objects) from a keep-last-10 history. With the timer (``rate_hz > 0``) the
-subscription callback only queues the bytes (the newest :data:`INBOX` samples) and each
-tick parses what came since the previous one, oldest first, so a flood costs a queue append
-per message and at most :data:`INBOX` parses per tick. With ``rate_hz = 0`` each sample is
-parsed and stepped on arrival. The timer's rate is watched (:class:`RateMonitor`): below
-``loop_rate_min_fraction`` of ``rate_hz`` for ``loop_rate_timeout`` -> safe torque and ERROR
-until it is back; a tick overdue by ``loop_rate_timeout`` is noticed by the input callback
-too, so a starved timer cannot hide the fault.
+Input, bounded work per control period: ``/joint_states`` is read raw (CDR bytes, no
+rclpy message objects) from a keep-last-10 reader history (``rosnode.INPUT_QOS``). With the
+timer (``rate_hz > 0``) no executor serves that reader: it belongs to a hidden helper node
+(``_arm2dof_controller_input``, never spun) and each tick takes what the history holds,
+oldest first. An input flood thus costs the node no Python work per message (the DDS layer
+overwrites what is not taken, unseen) and at most 10 takes and parses per tick (a few
+microseconds each, :func:`read_joint_state`), whatever the input rate or the executor; the
+EventsExecutor queues one event per message and runs timers behind them, so a flood served
+by callbacks starved the timer. With ``rate_hz = 0`` each sample is parsed and stepped in
+its subscription callback. The timer's rate is watched (:class:`RateMonitor`): below
+``loop_rate_min_fraction`` of ``rate_hz`` for ``loop_rate_timeout`` -> safe torque and
+ERROR until it is back.
 """
 
 from __future__ import annotations
 
 import math
+import struct
 import sys
 import time
 from collections import deque
@@ -34,6 +38,7 @@ from typing import Any
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -54,15 +59,58 @@ REJECT_REASONS: tuple[str, ...] = (
     "future",
     "stamp",
 )
-#: Timer mode: samples queued between two ticks; the newest are kept, older ones are
-#: counted as ``dropped_samples`` unparsed (the normal input, 1 kHz at 800 Hz, queues 1-2).
-INBOX = 8
 #: The input timeout's upper bound (s), from its parameter spec: with ``use_sim_time`` the
 #: input also goes stale after this much steady (wall) time, so a frozen /clock cannot hold
 #: the last torque forever.
 STEADY_BACKSTOP_S = float(
     params.spec_map(params.controller_params())["input_timeout"].high or 10.0
 )
+
+
+Pair = tuple[float, float]
+_U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")
+_TWO_DOUBLES = struct.Struct("<2d")
+
+
+def read_joint_state(data: bytes, names: tuple[bytes, bytes]) -> tuple[int, Pair, Pair] | None:
+    """``(stamp_ns, q, q')`` of the usual sample, else None (then decode it in full).
+
+    The usual sample: little-endian CDR (the layout in :mod:`arm2dof_control.cdr`) of a
+    JointState whose names are exactly ``names`` (UTF-8 with the NUL, in order) with two
+    positions and two velocities. Reads only those fields (a few microseconds, a third of
+    the full decoder's time); ``test/ros/test_controller_node.py`` checks it against the
+    full decoder.
+    """
+    if len(data) < 16 or data[1] != 1:
+        return None
+    try:
+        sec, nsec = _STAMP.unpack_from(data, 4)
+        p = 16 + _U32.unpack_from(data, 12)[0]  # after header.frame_id
+        p += -(p - 4) % 4
+        if _U32.unpack_from(data, p)[0] != 2:
+            return None
+        p += 4
+        for want in names:
+            n = _U32.unpack_from(data, p)[0]
+            if data[p + 4 : p + 4 + n] != want:
+                return None
+            p += 4 + n
+            p += -(p - 4) % 4
+        if _U32.unpack_from(data, p)[0] != 2:
+            return None
+        p += 4
+        p += -(p - 4) % 8
+        q = _TWO_DOUBLES.unpack_from(data, p)
+        p += 16
+        if _U32.unpack_from(data, p)[0] != 2:
+            return None
+        p += 4
+        p += -(p - 4) % 8
+        qd = _TWO_DOUBLES.unpack_from(data, p)
+    except struct.error:
+        return None
+    return sec * 1_000_000_000 + nsec, q, qd
 
 
 @dataclass(slots=True)
@@ -122,8 +170,9 @@ class ControllerNode(Node):
         self.joints = cfg.joints
         self.rejected = dict.fromkeys(REJECT_REASONS, 0)
         self.steps = 0
+        self.ticks = 0
+        self._ticks_window = 0
         self.skipped = 0
-        self.dropped = 0
         self.overruns = 0
         self.stale_events = 0
         self.loop_faults = 0
@@ -139,7 +188,8 @@ class ControllerNode(Node):
         self._steps_window = 0
         self._window_start = time.monotonic()
         self._switches_seen = 0
-        self._inbox: deque[bytes] = deque(maxlen=INBOX)
+        self._input_node: Node | None = None
+        self._log_throttle = rosnode.LogThrottle(1.0)
         self._use_sim_time = bool(self.get_parameter("use_sim_time").value)
 
         pub = self.create_publisher
@@ -155,6 +205,7 @@ class ControllerNode(Node):
         # (rclpy serialises synchronously in publish(), so reuse cannot alter a sent message).
         self._node_clock = self.get_clock()
         self._names = list(self.joints)
+        self._name_bytes = (self.joints[0].encode() + b"\0", self.joints[1].encode() + b"\0")
         self._msg_cmd = JointState(name=list(self.joints), effort=[0.0, 0.0])
         self._msg_eff = Float64MultiArray(data=[0.0, 0.0])
         self._msg_cur = Float64MultiArray(data=[0.0, 0.0])
@@ -164,25 +215,48 @@ class ControllerNode(Node):
         self._msg_state = rosnode.labelled_array(ifc.STATE_LABELS)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.monitor: RateMonitor | None = None
-        self._starved_pub_ns = 0
         if cfg.rate_hz > 0.0:
             self._period = 1.0 / cfg.rate_hz
             self.monitor = self._make_monitor(cfg)
-            on_input = self._on_queued
+            self.sub = self._polled_input()
             self.timer = self.create_timer(self._period, self._on_timer, clock=steady)
         else:
             self._period = 0.0
-            on_input = self._on_raw
+            self.sub = self.create_subscription(
+                JointState, ifc.JOINT_STATES.name, self._on_raw, INPUT_QOS, raw=True
+            )
             watch = min(0.01, cfg.input_timeout / 4.0)
             self.timer = self.create_timer(watch, self._check_stale)
-        self.sub = self.create_subscription(
-            JointState, ifc.JOINT_STATES.name, on_input, INPUT_QOS, raw=True
-        )
         self.diagnostics = rosnode.Diagnostics(self, "control loop", "arm2dof", self._diagnose)
         mode = f"{cfg.rate_hz:g} Hz timer" if cfg.rate_hz > 0 else "every new sample"
         self.get_logger().info(
             f"law {self.controller.law_name}, stepping on {mode}, joints {list(self.joints)}"
         )
+
+    def _polled_input(self) -> Any:
+        """The ``/joint_states`` reader the timer polls: on a hidden helper node that no
+        executor spins (same context, namespace and resolved topic name, none of the
+        process' arguments: its own name, no parameters, no rosout)."""
+        self._input_node = Node(
+            f"_{self.get_name()}_input",
+            namespace=self.get_namespace(),
+            context=self.context,
+            use_global_arguments=False,
+            enable_rosout=False,
+            start_parameter_services=False,
+            parameter_overrides=[Parameter("start_type_description_service", value=False)],
+        )
+        topic = self.resolve_topic_name(ifc.JOINT_STATES.name)
+        return self._input_node.create_subscription(
+            JointState, topic, _never_called, INPUT_QOS, raw=True
+        )
+
+    def destroy_node(self) -> None:
+        """Destroy the helper input node too."""
+        if self._input_node is not None:
+            self._input_node.destroy_node()
+            self._input_node = None
+        super().destroy_node()
 
     @staticmethod
     def _make_monitor(cfg: params.ControllerNodeConfig) -> RateMonitor:
@@ -204,6 +278,7 @@ class ControllerNode(Node):
         if cfg.core == old.core:
             return
         self.controller.reconfigure(cfg.core)
+        names = params.changed(old, cfg)
         if is_law_switch(old.core, cfg.core):
             law = old.core.law.law
             if cfg.core.law.law != law:
@@ -224,10 +299,45 @@ class ControllerNode(Node):
 
     def _reject(self, reason: str, detail: str) -> None:
         self.rejected[reason] += 1
-        self.get_logger().warning(
-            f"rejected joint state ({reason}): {rosnode.short_reason(detail)}",
-            throttle_duration_sec=1.0,
-        )
+        if self._log_throttle.ready(reason):
+            self.get_logger().warning(
+                f"rejected joint state ({reason}): {rosnode.short_reason(detail)} "
+                f"({self.rejected[reason]} so far)"
+            )
+
+    def _fields(self, data: bytes) -> tuple[int, Pair, Pair] | None:
+        """Stamp (ns), q and q' of a raw sample in ``joints`` order, or None (rejected).
+
+        The usual sample (little-endian CDR, exactly our two joints in order, two positions,
+        two velocities) is read by :func:`read_joint_state`; any other goes through the full
+        decoder (:mod:`arm2dof_control.cdr`, else rclpy's for other encodings) and the name,
+        size and finiteness checks.
+        """
+        got = read_joint_state(data, self._name_bytes)
+        if got is not None:
+            st, q, qd = got
+        else:
+            msg = self._decode(data)
+            if msg is None:
+                return None
+            names, pos, vel = list(msg.name), msg.position, msg.velocity
+            n = len(names)
+            if len(set(names)) != n or any(j not in names for j in self.joints):
+                self._reject("names", f"expected joints {list(self.joints)}, got {names}")
+                return None
+            if len(pos) != n or len(vel) != n:
+                self._reject("size", f"{n} names but {len(pos)} positions, {len(vel)} velocities")
+                return None
+            i0, i1 = names.index(self.joints[0]), names.index(self.joints[1])
+            q = (float(pos[i0]), float(pos[i1]))
+            qd = (float(vel[i0]), float(vel[i1]))
+            stamp = msg.header.stamp
+            st = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+        isfinite = math.isfinite
+        if not (isfinite(q[0]) and isfinite(q[1]) and isfinite(qd[0]) and isfinite(qd[1])):
+            self._reject("nonfinite", f"position {list(q)}, velocity {list(qd)}")
+            return None
+        return st, q, qd
 
     def _decode(self, data: bytes) -> Any | None:
         """The message in ``data`` (fields ``header.stamp``, ``name``, ``position``,
@@ -244,29 +354,10 @@ class ControllerNode(Node):
 
     def _parse(self, data: bytes, now_ns: int, now_steady_ns: int) -> Sample | None:
         """Check one raw sample; the accepted one becomes the latest (and the baseline)."""
-        msg = self._decode(data)
-        if msg is None:
+        got = self._fields(data)
+        if got is None:
             return None
-        names, pos, vel = list(msg.name), msg.position, msg.velocity
-        if names == self._names and len(pos) == 2 and len(vel) == 2:
-            i0, i1 = 0, 1  # the usual case: exactly our joints, in our order
-        else:
-            n = len(names)
-            if len(set(names)) != n or any(j not in names for j in self.joints):
-                self._reject("names", f"expected joints {list(self.joints)}, got {names}")
-                return None
-            if len(pos) != n or len(vel) != n:
-                self._reject("size", f"{n} names but {len(pos)} positions, {len(vel)} velocities")
-                return None
-            i0, i1 = names.index(self.joints[0]), names.index(self.joints[1])
-        q = (float(pos[i0]), float(pos[i1]))
-        qd = (float(vel[i0]), float(vel[i1]))
-        isfinite = math.isfinite
-        if not (isfinite(q[0]) and isfinite(q[1]) and isfinite(qd[0]) and isfinite(qd[1])):
-            self._reject("nonfinite", f"position {list(q)}, velocity {list(qd)}")
-            return None
-        stamp = msg.header.stamp
-        st = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+        st, q, qd = got
         ahead = st - now_ns
         if ahead > self.cfg.max_stamp_ahead * 1e9:
             self._reject(
@@ -310,27 +401,18 @@ class ControllerNode(Node):
         if self._parse(data, self._now_ns(), time.monotonic_ns()) is not None:
             self._run()
 
-    def _on_queued(self, data: bytes) -> None:
-        """Timer mode: queue the bytes; notice a starved timer."""
-        inbox = self._inbox
-        if len(inbox) == INBOX:
-            self.dropped += 1
-        inbox.append(data)
-        monitor = self.monitor
-        assert monitor is not None
-        last = monitor.last_ns()
-        now = time.monotonic_ns()
-        if last is not None and now - last > monitor.window_ns:
-            self._starved(now)
-
     def _drain(self) -> None:
-        """Parse every queued sample, oldest first."""
-        inbox = self._inbox
-        if not inbox:
-            return
-        now_ns, now_steady = self._now_ns(), time.monotonic_ns()
-        while inbox:
-            self._parse(inbox.popleft(), now_ns, now_steady)
+        """Take and parse every sample the polled reader holds, oldest first."""
+        handle = self.sub.handle
+        now_ns = now_steady = 0
+        with handle:
+            while True:
+                got = handle.take_message(JointState, True)
+                if got is None:
+                    return
+                if not now_ns:
+                    now_ns, now_steady = self._now_ns(), time.monotonic_ns()
+                self._parse(got[0], now_ns, now_steady)
 
     # ---------------------------------------------------------------- control
     def _on_timer(self) -> None:
@@ -338,8 +420,11 @@ class ControllerNode(Node):
         monitor = self.monitor
         assert monitor is not None
         now = time.monotonic_ns()
-        monitor.tick(now)
+        self.ticks += 1
+        self._ticks_window += 1
         self._drain()
+        if self._latest is not None:  # judged from the first sample on (nothing to answer before)
+            monitor.tick(now)
         if self._check_loop_rate(now):
             self._publish_safe_now()
         elif not self._check_stale() and self._fresh:
@@ -369,16 +454,6 @@ class ControllerNode(Node):
             f"(loop_rate_min_fraction {cfg.loop_rate_min_fraction:g} of {cfg.rate_hz:g} Hz) "
             f"for {cfg.loop_rate_timeout:g} s: sending {cfg.on_timeout} torque"
         )
-
-    def _starved(self, now_ns: int) -> None:
-        """The timer is overdue by the loop-rate window (input callback's view): go safe
-        from here, at most once per control period, and report it."""
-        if not self.loop_fault:
-            self._enter_loop_fault()
-            self.diagnostics.publish()
-        if now_ns - self._starved_pub_ns >= self._period * 1e9:
-            self._starved_pub_ns = now_ns
-            self._publish_safe_now()
 
     def _restart_law(self) -> None:
         """Restart the law (integral, time, offset) after a gap; a latched output fault
@@ -511,17 +586,19 @@ class ControllerNode(Node):
         now = time.monotonic()
         dt = max(now - self._window_start, 1e-9)
         rate = self._steps_window / dt
-        self._window_start, self._steps_window = now, 0
+        tick_rate = self._ticks_window / dt
+        self._window_start, self._steps_window, self._ticks_window = now, 0, 0
         fault = self.controller.fault
         vals = {
             "law": self.controller.law_name,
             "law_requested": self.cfg.core.law.law,
             "loop_rate_hz": f"{rate:.1f}",
+            "tick_rate_hz": f"{tick_rate:.1f}",
             "rate_hz": f"{self.cfg.rate_hz:g}",
             "steps": str(self.steps),
+            "ticks": str(self.ticks),
             "overruns": str(self.overruns),
             "skipped_samples": str(self.skipped),
-            "dropped_samples": str(self.dropped),
             "rejected": str(sum(self.rejected.values())),
             **{f"rejected_{k}": str(v) for k, v in self.rejected.items()},
             "stale": str(self.stale).lower(),
@@ -550,11 +627,15 @@ class ControllerNode(Node):
             return rosnode.ERROR, "control loop below its minimum rate: safe torque", vals
         if self.stale:
             return rosnode.ERROR, "input stale: safe torque", vals
-        if sum(self.rejected.values()) or self.overruns or self.dropped:
-            return rosnode.WARN, "running; inputs rejected or dropped, or overruns", vals
+        if sum(self.rejected.values()) or self.overruns:
+            return rosnode.WARN, "running; inputs rejected or overruns", vals
         if self._latest is None:
             return rosnode.WARN, f"waiting for {ifc.JOINT_STATES.path}", vals
         return rosnode.OK, "running", vals
+
+
+def _never_called(data: bytes) -> None:
+    """Callback of the polled reader, which no executor serves."""
 
 
 def _spin(node: ControllerNode, stop: rosnode.StopFlag) -> int:

@@ -151,7 +151,7 @@ class ControllerNodeConfig:
         high=3600.0,
     )
     loop_rate_min_fraction: float = schema.positive(
-        0.5,
+        0.25,
         "timer mode: the loop must keep this fraction of rate_hz (over loop_rate_timeout),"
         " else safe torque (on_timeout) and ERROR",
         high=1.0,

@@ -22,6 +22,7 @@ import math
 import os
 import signal
 import sys
+import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -62,10 +63,9 @@ from arm2dof_control import interface
 PUB_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 #: QoS of every subscription of the control loop: reliable, keep last 100.
 SUB_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-#: QoS of the controller's input (``/joint_states``): reliable, keep last 10. A reader that
-#: falls behind (an input flood) keeps only the newest samples: the SingleThreadedExecutor
-#: takes one message per ready subscription and wait, so a deep history would hand it
-#: ever older samples.
+#: QoS of the controller's input (``/joint_states``): reliable, keep last 10. The history
+#: bounds what one control tick takes and parses (a flood overwrites the rest unseen, so
+#: the newest samples are the ones looked at); it holds 10 ms of a 1 kHz input.
 INPUT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
@@ -161,14 +161,16 @@ REASON_MAX = 400
 
 def short_reason(text: str) -> str:
     """``text`` on one line with every run of non-blank characters longer than
-    :data:`REASON_TOKEN_MAX` cut to its first 60 plus ``...(<n> chars)``, and the whole
-    cut at :data:`REASON_MAX` characters (a 1e6-character value gives a short reason)."""
+    :data:`REASON_TOKEN_MAX` cut to its first 60 plus ``...(<n> chars)``, and, if still
+    longer than :data:`REASON_MAX`, its middle cut out (the start and the last 80
+    characters kept): a 1e6-character value gives a short reason that still ends with
+    what was expected."""
     words = [
         w if len(w) <= REASON_TOKEN_MAX else f"{w[:60]}...({len(w)} chars)" for w in text.split()
     ]
     out = " ".join(words)
     if len(out) > REASON_MAX:
-        out = f"{out[: REASON_MAX - 30]}... ({len(out)} chars in all)"
+        out = f"{out[: REASON_MAX - 120]} ...({len(out)} chars)... {out[-80:]}"
     return out
 
 
@@ -555,6 +557,30 @@ def run_node(
             signal.signal(s, handler)
         _STOP = None
     return code
+
+
+# ------------------------------------------------------------------------------ logging
+class LogThrottle:
+    """At most one log line per ``period`` s for each key, decided before the logger runs.
+
+    rclpy's ``throttle_duration_sec`` inspects the caller's frame (``inspect.getframeinfo``,
+    about 1 ms) on every call before it throttles, so a log call per rejected message is
+    what starved the control loop under an input flood (profiled); this check costs one
+    clock read.
+    """
+
+    def __init__(self, period: float = 1.0) -> None:
+        self._period_ns = round(period * 1e9)
+        self._last: dict[str, int] = {}
+
+    def ready(self, key: str) -> bool:
+        """True (and the period restarts) if ``key`` was not logged within the period."""
+        now = time.monotonic_ns()
+        last = self._last.get(key)
+        if last is not None and now - last < self._period_ns:
+            return False
+        self._last[key] = now
+        return True
 
 
 # ------------------------------------------------------------------------------ messages

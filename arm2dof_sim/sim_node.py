@@ -57,6 +57,7 @@ class SimNode(Node):
         cfg: params.SimNodeConfig = self._binding.config
         self.cfg = cfg
         rosnode.apply_realtime(self, cfg.realtime)
+        self._log_throttle = rosnode.LogThrottle(1.0)
         self.sim = Simulator(cfg.sim)
         self.joints = cfg.joints
         self.lockstep = cfg.mode == "lockstep"
@@ -134,7 +135,8 @@ class SimNode(Node):
             self._value = value if ok else None
         if not ok:
             self.rejected += 1
-            self.get_logger().warning(f"rejected command {value}", throttle_duration_sec=1.0)
+            if self._log_throttle.ready("rejected"):
+                self.get_logger().warning(f"rejected command {value} ({self.rejected} so far)")
             return
         assert value is not None
         self.commands += 1
@@ -149,7 +151,8 @@ class SimNode(Node):
                 self.sim.set_torque_command(value, t_ns)
         except SimError as exc:
             self.rejected += 1
-            self.get_logger().warning(f"rejected command: {exc}", throttle_duration_sec=1.0)
+            if self._log_throttle.ready("rejected"):
+                self.get_logger().warning(f"rejected command: {exc} ({self.rejected} so far)")
 
     def _on_array(self, msg: Float64MultiArray) -> None:
         data = msg.data

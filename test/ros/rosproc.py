@@ -1,4 +1,5 @@
-"""ROS test helpers: ``Probe`` (an in-process rclpy node) and ``Nodes`` (node processes).
+"""ROS test helpers: ``Probe`` (an in-process rclpy node), ``Nodes`` (node processes),
+``FakeSim`` (a probe playing the sim), :func:`start_loop` (real sim + controller).
 
 ``Nodes`` is an ``arm2dof_control.processes.ProcessGroup``: every node it starts logs to a
 file and is ended by PID (SIGINT, then SIGKILL after a bounded wait).
@@ -9,9 +10,24 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from arm2dof_control import interface as ifc
 from arm2dof_control.processes import Process, ProcessGroup, module_argv
+from arm2dof_control.reference import Sine
+
+CONFIG = Path(__file__).resolve().parents[2] / "config"
+SCENARIO = str(CONFIG / "sim_default.yaml")
+#: Index of each ``~/drive_state`` label.
+D = {name: i for i, name in enumerate(ifc.DRIVE_LABELS)}
+J1, J2 = ifc.DEFAULT_JOINTS
+#: FakeSim's sample period (1 kHz, as the sim's sensor).
+PERIOD_NS = 1_000_000
 
 
 class Probe:
@@ -129,3 +145,104 @@ class Nodes(ProcessGroup):
     def sim(self, *ros_args: str) -> Process:
         """Start the sim node."""
         return self.node("arm2dof_sim.sim_node", *ros_args, name="sim")
+
+
+def stamp(msg: Any) -> int:
+    """Header stamp of ``msg`` in ns."""
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def diag_of(diag: list[DiagnosticArray], prefix: str) -> dict[str, str]:
+    """Key/values of the latest status whose name starts with ``prefix``."""
+    for arr in reversed(diag):
+        for st in arr.status:
+            if st.name.startswith(prefix):
+                return {kv.key: kv.value for kv in st.values}
+    return {}
+
+
+def start_loop(
+    nodes: Nodes, probe: Probe, ctrl_args: tuple[str, ...] = (), sim_args: tuple[str, ...] = ()
+) -> tuple[Process, Process]:
+    """Controller (smc preset) then sim; returns once commands drive the motors."""
+    drive = probe.collect(Float64MultiArray, ifc.DRIVE_STATE.path)
+    ctrl = nodes.controller("--params-file", SCENARIO, "--params-file",
+                            str(CONFIG / "smc.yaml"), *ctrl_args)  # fmt: skip
+    assert probe.spin_until(lambda: probe.node.count_subscribers(ifc.JOINT_STATES.path) >= 1, 20.0)
+    sim = nodes.sim("--params-file", SCENARIO, "-p", "duration:=0.0", *sim_args)
+    assert probe.wait_matched([ifc.DRIVE_STATE.path], 20.0), sim.output()
+    assert probe.spin_until(
+        lambda: len(drive) > 50 and drive[-1].data[D["watchdog_tripped"]] == 0.0, 20.0
+    ), ctrl.output() + sim.output()
+    probe.spin_for(0.3)
+    return ctrl, sim
+
+
+class FakeSim:
+    """Publishes joint states near the default sine reference and collects every output."""
+
+    def __init__(self, probe: Probe) -> None:
+        self.probe = probe
+        self.pub = probe.publisher(JointState, ifc.JOINT_STATES.path)
+        self.cmd = probe.collect(JointState, ifc.COMMAND.path)
+        self.eff = probe.collect(Float64MultiArray, ifc.EFFORT_COMMANDS.path)
+        self.cur = probe.collect(Float64MultiArray, ifc.CURRENT_COMMANDS.path)
+        self.ref = probe.collect(JointState, ifc.REFERENCE.path)
+        self.state = probe.collect(Float64MultiArray, ifc.STATE.path)
+        self.diag = probe.collect(DiagnosticArray, ifc.DIAGNOSTICS.path)
+        self.sent: list[tuple[int, tuple[float, float], tuple[float, float]]] = []
+        self._ref = Sine()
+
+    def connect(self, timeout: float = 15.0) -> None:
+        """Wait until the controller subscribes and all its outputs reach us."""
+        ok = self.probe.spin_until(lambda: self.pub.get_subscription_count() >= 1, timeout)
+        outputs = [t.path for t in (ifc.COMMAND, ifc.CURRENT_COMMANDS, ifc.REFERENCE, ifc.STATE)]
+        outputs.append(ifc.EFFORT_COMMANDS.path)
+        assert ok and self.probe.wait_matched(outputs, timeout), "controller did not come up"
+        # Discovery is asymmetric: our writer may see the controller's reader before that
+        # reader has matched our writer, and a volatile reader drops what came before its
+        # match. Give the other side a moment (a loaded CI machine lags here).
+        self.probe.spin_for(0.5)
+
+    def good(self, k: int) -> tuple[int, tuple[float, float], tuple[float, float]]:
+        """Sample k: 10 mrad below the reference, at its velocity (small, unsaturated)."""
+        t = k * PERIOD_NS * 1e-9
+        r = self._ref.sample(t)
+        q = (r.q[0] - 0.01, r.q[1] + 0.008)
+        return k * PERIOD_NS, q, r.qd
+
+    def publish(
+        self,
+        st_ns: int,
+        q: Any,
+        qd: Any,
+        names: tuple[str, ...] = (J2, J1),
+    ) -> None:
+        """Publish one JointState (default: joints in reverse order, to test name matching)."""
+        msg = JointState(name=list(names))
+        order = {J1: 0, J2: 1}
+        msg.position = [float(q[order[n]]) if n in order else 0.0 for n in names]
+        msg.velocity = [float(qd[order[n]]) if n in order else 0.0 for n in names]
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(st_ns, 1_000_000_000)
+        self.pub.publish(msg)
+
+    def step(self, k: int, timeout: float = 5.0) -> None:
+        """Publish good sample k and wait for its command."""
+        st, q, qd = self.good(k)
+        self.sent.append((st, q, qd))
+        n = len(self.cmd)
+        self.publish(st, q, qd)
+        assert self.probe.spin_until(lambda: len(self.cmd) > n, timeout), f"no answer to {k}"
+
+    def settle(self) -> None:
+        """Wait until every output topic has as many messages as ~/command."""
+        n = len(self.cmd)
+        self.probe.spin_until(
+            lambda: min(len(self.eff), len(self.cur), len(self.ref), len(self.state)) >= n, 5.0
+        )
+
+    def diag_values(self, timeout: float = 3.0) -> dict[str, str]:
+        """Key/values of the next diagnostics message."""
+        n = len(self.diag)
+        assert self.probe.spin_until(lambda: len(self.diag) > n, timeout)
+        return {kv.key: kv.value for kv in self.diag[-1].status[0].values}

@@ -12,104 +12,25 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray
-from rosproc import Nodes, Probe
+from rosproc import J1, J2, PERIOD_NS, FakeSim, Nodes, Probe, stamp
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 
 from arm2dof_control import interface as ifc
 from arm2dof_control import params
 from arm2dof_control.controller import Controller
 from arm2dof_control.interface import STATE_LABELS
 from arm2dof_control.model import mass_matrix_terms
-from arm2dof_control.reference import Sine
 from arm2dof_control.rosnode import descriptor
 
 pytestmark = pytest.mark.ros
 
 NODE = f"/{ifc.CONTROLLER_NODE}"
-J1, J2 = ifc.DEFAULT_JOINTS
-PERIOD_NS = 1_000_000
 IX = {name: i for i, name in enumerate(STATE_LABELS)}
-
-
-class FakeSim:
-    """Publishes joint states near the default sine reference and collects every output."""
-
-    def __init__(self, probe: Probe) -> None:
-        self.probe = probe
-        self.pub = probe.publisher(JointState, ifc.JOINT_STATES.path)
-        self.cmd = probe.collect(JointState, ifc.COMMAND.path)
-        self.eff = probe.collect(Float64MultiArray, ifc.EFFORT_COMMANDS.path)
-        self.cur = probe.collect(Float64MultiArray, ifc.CURRENT_COMMANDS.path)
-        self.ref = probe.collect(JointState, ifc.REFERENCE.path)
-        self.state = probe.collect(Float64MultiArray, ifc.STATE.path)
-        self.diag = probe.collect(DiagnosticArray, ifc.DIAGNOSTICS.path)
-        self.sent: list[tuple[int, tuple[float, float], tuple[float, float]]] = []
-        self._ref = Sine()
-
-    def connect(self, timeout: float = 15.0) -> None:
-        """Wait until the controller subscribes and all its outputs reach us."""
-        ok = self.probe.spin_until(lambda: self.pub.get_subscription_count() >= 1, timeout)
-        outputs = [t.path for t in (ifc.COMMAND, ifc.CURRENT_COMMANDS, ifc.REFERENCE, ifc.STATE)]
-        outputs.append(ifc.EFFORT_COMMANDS.path)
-        assert ok and self.probe.wait_matched(outputs, timeout), "controller did not come up"
-        # Discovery is asymmetric: our writer may see the controller's reader before that
-        # reader has matched our writer, and a volatile reader drops what came before its
-        # match. Give the other side a moment (a loaded CI machine lags here).
-        self.probe.spin_for(0.5)
-
-    def good(self, k: int) -> tuple[int, tuple[float, float], tuple[float, float]]:
-        """Sample k: 10 mrad below the reference, at its velocity (small, unsaturated)."""
-        t = k * PERIOD_NS * 1e-9
-        r = self._ref.sample(t)
-        q = (r.q[0] - 0.01, r.q[1] + 0.008)
-        return k * PERIOD_NS, q, r.qd
-
-    def publish(
-        self,
-        st_ns: int,
-        q: Any,
-        qd: Any,
-        names: tuple[str, ...] = (J2, J1),
-    ) -> None:
-        """Publish one JointState (default: joints in reverse order, to test name matching)."""
-        msg = JointState(name=list(names))
-        order = {J1: 0, J2: 1}
-        msg.position = [float(q[order[n]]) if n in order else 0.0 for n in names]
-        msg.velocity = [float(qd[order[n]]) if n in order else 0.0 for n in names]
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(st_ns, 1_000_000_000)
-        self.pub.publish(msg)
-
-    def step(self, k: int, timeout: float = 5.0) -> None:
-        """Publish good sample k and wait for its command."""
-        st, q, qd = self.good(k)
-        self.sent.append((st, q, qd))
-        n = len(self.cmd)
-        self.publish(st, q, qd)
-        assert self.probe.spin_until(lambda: len(self.cmd) > n, timeout), f"no answer to {k}"
-
-    def settle(self) -> None:
-        """Wait until every output topic has as many messages as ~/command."""
-        n = len(self.cmd)
-        self.probe.spin_until(
-            lambda: min(len(self.eff), len(self.cur), len(self.ref), len(self.state)) >= n, 5.0
-        )
-
-    def diag_values(self, timeout: float = 3.0) -> dict[str, str]:
-        """Key/values of the next diagnostics message."""
-        n = len(self.diag)
-        assert self.probe.spin_until(lambda: len(self.diag) > n, timeout)
-        return {kv.key: kv.value for kv in self.diag[-1].status[0].values}
 
 
 def start(nodes: Nodes, *args: str) -> None:
     """The controller stepping on each sample, never stale in these tests (see test_safety)."""
     nodes.controller("-p", "rate_hz:=0.0", "-p", "input_timeout:=10.0", *args)
-
-
-def stamp(msg: Any) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
 def replay(values: dict[str, Any], sent: list, switch: tuple[int, dict] | None = None) -> list:
