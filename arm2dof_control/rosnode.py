@@ -249,6 +249,7 @@ class ParamBinding:
         self.last_reason = ""
         node.add_pre_set_parameters_callback(self._coerce)
         node.add_on_set_parameters_callback(self._validate)
+        self._text_overrides(node)
         try:
             node.declare_parameters("", [(s.name, s.default, descriptor(s)) for s in specs])
         except InvalidParameterValueException as exc:
@@ -271,6 +272,16 @@ class ParamBinding:
         except ValueError as exc:
             raise StartupError(f"bad parameters: {one_line(exc)}") from exc
         node.add_post_set_parameters_callback(self._apply_accepted)
+
+    def _text_overrides(self, node: Node) -> None:
+        """A string parameter given as a bare number at startup (``-p cpu_affinity:=1``,
+        which rcl parses as an integer) takes the number's text."""
+        overrides: dict[str, Parameter] = getattr(node, "_parameter_overrides", {})
+        for name, p in list(overrides.items()):
+            spec = self._specs.get(name)
+            is_text = spec is not None and _type_name(spec) == "string"
+            if is_text and p.type_ in (Parameter.Type.INTEGER, Parameter.Type.DOUBLE):
+                overrides[name] = Parameter(name, Parameter.Type.STRING, str(p.value))
 
     def _changes(self, changes: list[Parameter]) -> tuple[list[str], dict[str, Any]]:
         """Our names among ``changes`` and the complete value set they would give."""

@@ -15,6 +15,7 @@ from arm2dof_control.controller import (
     Controller,
     ControllerConfig,
     InputRejected,
+    is_law_switch,
 )
 from arm2dof_control.laws import LawConfig, law_id, presets
 from arm2dof_control.reference import Hold, Sine
@@ -128,3 +129,22 @@ def test_reset_restarts_the_integral_and_time() -> None:
     c.step(0.1, (0.0, 0.0), (0.0, 0.0))
     c.reset()
     assert c.step(0.0, (0.0, 0.0), (0.0, 0.0)) == first
+
+
+def test_a_change_of_limits_alone_is_not_a_law_switch() -> None:
+    c = Controller(CFG)
+    run_steps(c, 50)
+    law = dataclasses.replace(CFG.law, torque_limit=(2.0, 1.0))
+    drives = (DriveConstants(current_limit=1.0), DriveConstants(current_limit=1.0))
+    limits = dataclasses.replace(CFG, law=law, drives=drives, velocity_limit=20.0)
+    assert not is_law_switch(CFG, limits)
+    c.reconfigure(limits)
+    s = c.step(0.1, (0.3, 0.3), (0.0, 0.0))
+    assert s.switch_count == 0 and c.config == limits
+    assert abs(s.tau[0]) <= 2.0 and abs(s.tau[1]) <= 1.0  # the new limits hold at once
+    gains = dataclasses.replace(
+        limits, law=dataclasses.replace(law, model=model.ArmParams(m1=0.4))
+    )
+    assert is_law_switch(limits, gains)
+    c.reconfigure(gains)
+    assert c.step(0.101, (0.3, 0.3), (0.0, 0.0)).switch_count == 1

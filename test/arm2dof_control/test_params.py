@@ -16,9 +16,11 @@ from arm2dof_control.laws import presets
 from arm2dof_control.params import (
     ControllerNodeConfig,
     ParamError,
+    RealTime,
     controller_config,
     controller_params,
     controller_values,
+    cpu_list,
 )
 from arm2dof_control.reference import MinimumJerk
 from arm2dof_sim.engine import default_scenario
@@ -149,3 +151,31 @@ def test_markdown_table_escapes_pipes() -> None:
     row = table.splitlines()[2]
     assert "smc \\| nismc \\| hnismc" in row
     assert row.count(" | ") == 6  # 7 cells
+
+
+def test_cpu_lists_as_taskset_takes_them() -> None:
+    assert cpu_list("") == () and cpu_list("1") == (1,)
+    assert cpu_list("0,2-3") == (0, 2, 3) and cpu_list(" 3, 1 ") == (1, 3)
+    for bad in ("a", "1,,2", "3-1", "-1", "1-", "0x3"):
+        with pytest.raises(ParamError, match="cpu_affinity"):
+            cpu_list(bad)
+    assert RealTime(cpu_affinity="0-1").cpus == (0, 1)
+    with pytest.raises(ParamError, match="cpu_affinity"):
+        controller_config({"cpu_affinity": "x"})
+    with pytest.raises(ParamError, match="rt_priority"):
+        sim_config({"rt_priority": 100})
+    assert sim_config({"rt_priority": 5}).realtime.rt_priority == 5
+
+
+def test_safety_parameters_are_bounded() -> None:
+    # No setting switches the input timeout, the stamp check or the loop watchdog off.
+    for name, bad in [
+        ("input_timeout", 1e308),
+        ("input_timeout", 0.0),
+        ("max_stamp_ahead", math.inf),
+        ("loop_rate_min_fraction", 0.0),
+        ("loop_rate_min_fraction", 1.5),
+        ("loop_rate_timeout", 11.0),
+    ]:
+        with pytest.raises(ParamError, match=name):
+            controller_config({name: bad})

@@ -7,11 +7,14 @@ so the node adds nothing but transport: name matching, time base, rejects, switc
 from __future__ import annotations
 
 import math
+import os
+import random
 import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rosproc import J1, J2, PERIOD_NS, FakeSim, Nodes, Probe, stamp
 from sensor_msgs.msg import JointState
 
@@ -20,6 +23,7 @@ from arm2dof_control import params
 from arm2dof_control.controller import Controller
 from arm2dof_control.interface import STATE_LABELS
 from arm2dof_control.model import mass_matrix_terms
+from arm2dof_control.processes import Process
 from arm2dof_control.rosnode import descriptor
 
 pytestmark = pytest.mark.ros
@@ -28,9 +32,9 @@ NODE = f"/{ifc.CONTROLLER_NODE}"
 IX = {name: i for i, name in enumerate(STATE_LABELS)}
 
 
-def start(nodes: Nodes, *args: str) -> None:
+def start(nodes: Nodes, *args: str) -> Process:
     """The controller stepping on each sample, never stale in these tests (see test_safety)."""
-    nodes.controller("-p", "rate_hz:=0.0", "-p", "input_timeout:=10.0", *args)
+    return nodes.controller("-p", "rate_hz:=0.0", "-p", "input_timeout:=10.0", *args)
 
 
 def replay(values: dict[str, Any], sent: list, switch: tuple[int, dict] | None = None) -> list:
@@ -272,3 +276,153 @@ def test_installed_console_script_runs(nodes: Nodes) -> None:
         assert f"{ifc.CONTROLLER_NODE}: bad parameters: controller: 'pd'" in proc.output()
     finally:
         proc.stop()
+
+
+def test_a_limit_change_is_not_a_law_switch(nodes: Nodes, probe: Probe) -> None:
+    # Finding 9: "reconfigure (torque_limit)" was logged and counted as a law switch.
+    ctrl = start(nodes)
+    sim = FakeSim(probe)
+    sim.connect()
+    sim.step(0)
+    for change in ({"torque_limit": [3.0, 2.0]}, {"drive.current_limit": [4.0, 4.0]}):
+        assert probe.set_parameters(NODE, change, atomic=True).successful
+    for k in (1, 2):
+        sim.step(k)
+    sim.settle()
+    assert sim.state[-1].data[IX["switch_count"]] == 0.0
+    assert sim.diag_values()["switch_count"] == "0"
+    out = ctrl.output()
+    assert "limits or settings changed (torque_limit)" in out
+    assert "switched to law" not in out and "reconfigure requested" not in out
+    assert probe.set_parameters(NODE, {"smc.gamma": [9.0, 8.0]}, atomic=True).successful
+    sim.step(3)
+    sim.settle()
+    assert sim.state[-1].data[IX["switch_count"]] == 1.0  # a gain change still is one
+
+
+def test_the_direct_reader_agrees_with_the_full_decoder() -> None:
+    # read_joint_state reads the usual sample itself; anything else must come back None
+    # (then the node decodes it in full), and the fields must equal the full decoder's.
+    from rclpy.serialization import serialize_message
+
+    from arm2dof_control import cdr
+    from arm2dof_control.controller_node import read_joint_state
+
+    names = (J1.encode() + b"\0", J2.encode() + b"\0")
+    rnd = random.Random(3)
+    usual = 0
+    for _ in range(3000):
+        nm = rnd.choice([[J1, J2], [J2, J1], [J1, J2, "w"], [J1], [], [J1, "elbo"]])
+        msg = JointState(
+            name=nm,
+            position=[rnd.uniform(-1, 1) for _ in range(rnd.choice([len(nm), 2, 1, 0]))],
+            velocity=[rnd.uniform(-1, 1) for _ in range(rnd.choice([len(nm), 2, 3]))],
+            effort=[1.0] * rnd.randint(0, 3),
+        )
+        msg.header.frame_id = "f" * rnd.randint(0, 9)
+        msg.header.stamp.sec = rnd.randint(0, 2**31 - 1)
+        msg.header.stamp.nanosec = rnd.randint(0, 10**9 - 1)
+        data = serialize_message(msg)
+        got = read_joint_state(data, names)
+        ref = cdr.deserialize_prefix(ifc.JOINT_STATE_TYPE, data)[0]
+        if list(ref.name) == [J1, J2] and len(ref.position) == 2 and len(ref.velocity) == 2:
+            usual += 1
+            st = ref.header.stamp.sec * 1_000_000_000 + ref.header.stamp.nanosec
+            assert got == (st, tuple(ref.position), tuple(ref.velocity))
+        else:
+            assert got is None, msg
+    assert usual > 100
+    assert read_joint_state(b"\x00\x00\x00\x00" + data[4:], names) is None  # big endian
+    assert read_joint_state(data[:20], names) is None  # truncated
+
+
+def test_rate_monitor_counts_ticks_in_the_window() -> None:
+    from arm2dof_control.controller_node import RateMonitor
+
+    m = RateMonitor(800.0, 0.25, 0.5)  # at least 100 ticks in any 0.5 s
+    assert m.need == 100
+    ms = 1_000_000
+    for k in range(400):  # 800 Hz for 0.5 s
+        m.tick(k * 1_250_000)
+    assert not m.low(500 * ms)
+    last_100th = 300 * 1_250_000  # the 100th most recent tick: 375 ms
+    assert not m.low(last_100th + 500 * ms)  # a 376 ms stall: still 100 ticks in 0.5 s
+    assert m.low(last_100th + 501 * ms)  # then fewer: too slow
+    fresh = RateMonitor(800.0, 0.25, 0.5)
+    fresh.tick(0)
+    assert not fresh.low(400 * ms)  # not judged before a full window
+    assert fresh.low(501 * ms)
+    assert RateMonitor(800.0, 1e-9, 0.5).need == 1  # never off: one tick per window at least
+
+
+def test_a_latched_output_fault_is_an_error_until_cleared(probe: Probe) -> None:
+    # No accepted parameter or input trips the core's output guard (its property test,
+    # test/arm2dof_control/test_safety.py), so the latch is set here as a trip sets it, to
+    # check what the node reports and that ~/clear_fault unlatches it.
+    from std_srvs.srv import Trigger
+
+    from arm2dof_control.controller_node import ControllerNode
+
+    node = ControllerNode(context=probe.context)
+    probe.executor.add_node(node)
+    diag = probe.collect(DiagnosticArray, ifc.DIAGNOSTICS.path)
+    try:
+        node.controller.fault = "command out of limits or not finite: tau [nan, 0.0]"
+        node.controller.fault_count += 1
+        n = len(diag)
+        assert probe.spin_until(lambda: len(diag) > n, 3.0)
+        (st,) = diag[-1].status
+        values = {kv.key: kv.value for kv in st.values}
+        assert st.level == DiagnosticStatus.ERROR
+        assert st.message.startswith("output fault latched (command out of limits")
+        assert values["output_faults"] == "1" and "tau [nan, 0.0]" in values["output_fault"]
+        srv = f"{NODE}/clear_fault"
+        res = probe._call(Trigger, srv, Trigger.Request(), 5.0)
+        assert res.success and res.message.startswith("output fault cleared: command out")
+        assert node.controller.fault is None
+        res = probe._call(Trigger, srv, Trigger.Request(), 5.0)
+        assert res.success and res.message == "no output fault latched"
+        n = len(diag)
+        assert probe.spin_until(lambda: len(diag) > n, 3.0)
+        assert diag[-1].status[0].level != DiagnosticStatus.ERROR
+        assert {kv.key: kv.value for kv in diag[-1].status[0].values}["output_faults"] == "1"
+    finally:
+        probe.executor.remove_node(node)
+        node.destroy_node()
+
+
+@pytest.mark.parametrize("module", ["arm2dof_control.controller_node", "arm2dof_sim.sim_node"])
+def test_rt_priority_and_cpu_affinity_apply_to_every_thread_or_warn(
+    nodes: Nodes, module: str
+) -> None:
+    proc = nodes.node(module, "-p", "rt_priority:=3", "-p", "cpu_affinity:=0")
+    proc.wait_ready(log_line="CPU affinity", timeout=60.0)
+    out = proc.output()
+    fifo = "SCHED_FIFO priority 3 for" in out
+    assert fifo or "rt_priority 3: SCHED_FIFO not permitted" in out, out
+    threads = [int(t) for t in os.listdir(f"/proc/{proc.pid}/task")]
+    n = int(out.split("CPU affinity [0] for ")[1].split()[0])
+    assert len(threads) >= n
+    for tid in sorted(threads)[:n]:  # the threads there at startup (lowest ids)
+        assert os.sched_getaffinity(tid) == {0}
+        if fifo:
+            assert os.sched_getscheduler(tid) == os.SCHED_FIFO
+            assert os.sched_getparam(tid).sched_priority == 3
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("-p", "rt_priority:=100"), "rt_priority out of range"),
+        (("-p", "cpu_affinity:=a-b"), "cpu_affinity: 'a-b' is not a CPU list"),
+        (("-p", "loop_rate_min_fraction:=0.0"), "loop_rate_min_fraction: must be (0, 1]"),
+        (("-p", "max_stamp_ahead:=-1.0"), "max_stamp_ahead out of range"),
+    ],
+)
+def test_bad_safety_and_realtime_parameters_exit_2(
+    nodes: Nodes, args: tuple[str, ...], message: str
+) -> None:
+    proc = nodes.controller(*args)
+    assert proc.wait(30.0) == 2
+    lines = proc.output().strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], lines

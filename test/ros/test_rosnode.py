@@ -1,7 +1,12 @@
-"""rosnode.ParamBinding in-process: validation in the on-set callback, application after it."""
+"""rosnode in-process: ParamBinding (validation in the on-set callback, application after
+it, the number spellings of ``ros2 param load``, fixed use_sim_time, short reasons), the log
+throttle and the stop flag."""
 
 from __future__ import annotations
 
+import math
+import signal
+import time
 from typing import Any
 
 import pytest
@@ -95,3 +100,102 @@ def test_startup_values_from_overrides_are_validated_as_a_set(probe: Probe) -> N
     b = Bound(probe, parameter_overrides=[Parameter("gain", value=4.0)])
     assert b.binding.config == (4.0, 5.0, "a") and not b.applied
     b.node.destroy_node()
+
+
+ARRAY_SPECS = (
+    *SPECS,
+    ParamSpec("limits", ParamType.DOUBLE_ARRAY, [1.0, 1.0], "limits", low=0.0, allow_inf=True),
+)
+
+
+def test_number_spellings_of_ros2_param_load_become_doubles(probe: Probe) -> None:
+    # `ros2 param load` re-parses str(value): [inf, inf] arrives as ['inf', 'inf'] and
+    # [inf, 5.0] as the string "[inf, 5.0]"; a lone inf as 'inf'.
+    node = Node("coerce_test", context=probe.context)
+    binding = rosnode.ParamBinding(node, ARRAY_SPECS, dict)
+    for value, want in [
+        (["inf", "inf"], [math.inf, math.inf]),
+        ("[inf, 5.0]", [math.inf, 5.0]),
+        (["-.inf", ".inf"], None),  # -inf is below the range: rejected, not coerced away
+        ([".INF", "2.5"], [math.inf, 2.5]),
+    ]:
+        (res,) = node.set_parameters([Parameter("limits", value=value)])
+        if want is None:
+            assert not res.successful and "limits" in res.reason
+        else:
+            assert res.successful, (value, res.reason)
+            assert binding.values["limits"] == want
+    (res,) = node.set_parameters([Parameter("gain", value="1.5")])
+    assert res.successful and binding.values["gain"] == 1.5
+    (res,) = node.set_parameters([Parameter("gain", value="inf")])  # a double now, range-checked
+    assert not res.successful and res.reason == "gain: must be finite, got inf"
+    (res,) = node.set_parameters([Parameter("shape", value="inf")])  # a string stays one
+    assert not res.successful and "'inf' is not one of" in res.reason
+    node.destroy_node()
+
+
+def test_use_sim_time_is_fixed_after_startup_and_unknown_names_are_rejected(
+    probe: Probe,
+) -> None:
+    b = Bound(probe)
+    (res,) = b.node.set_parameters([Parameter("use_sim_time", value=True)])
+    assert not res.successful and res.reason.startswith("use_sim_time: fixed at startup")
+    assert b.node.get_parameter("use_sim_time").value is False
+    # rclpy lets the empty name through its undeclared-name check (it tests names for truth).
+    (res,) = b.node.set_parameters([Parameter("", value=1.0)])
+    assert not res.successful and res.reason == "no parameter named ''"
+    assert not b.node.has_parameter("")
+    b.node.destroy_node()
+    started = Bound(probe, parameter_overrides=[Parameter("use_sim_time", value=True)])
+    assert started.node.get_parameter("use_sim_time").value is True  # at startup: allowed
+    started.node.destroy_node()
+
+
+def test_a_reject_quoting_a_huge_value_stays_short(probe: Probe) -> None:
+    b = Bound(probe)
+    (res,) = b.node.set_parameters([Parameter("shape", value="y" * 1_000_000)])
+    assert not res.successful
+    assert len(res.reason) < rosnode.REASON_MAX and "(1000002 chars)" in res.reason
+    assert res.reason.endswith("is not one of sine, step")
+    b.node.destroy_node()
+
+
+def test_short_reason_and_float_word() -> None:
+    assert rosnode.short_reason("a\n b") == "a b"
+    long = "w " * 1000 + "end"
+    out = rosnode.short_reason(long)
+    assert len(out) <= rosnode.REASON_MAX and out.startswith("w w") and out.endswith("w end")
+    assert rosnode.float_word("-.inf") == -math.inf and rosnode.float_word("1e3") == 1000.0
+    assert math.isnan(rosnode.float_word(".NaN") or 0.0)
+    assert rosnode.float_word("hnismc") is None and rosnode.float_word("") is None
+
+
+def test_log_throttle_lets_one_line_per_period_and_key() -> None:
+    t = rosnode.LogThrottle(0.2)
+    assert t.ready("a") and not t.ready("a") and t.ready("b")
+    time.sleep(0.25)
+    assert t.ready("a")
+
+
+def test_running_is_false_once_a_stop_was_requested(probe: Probe) -> None:
+    # run_node's handler only sets the flag; running() (and so spin_once) then says stop.
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(
+        domain_id=probe.context.get_domain_id(), signal_handler_options=SignalHandlerOptions.NO
+    )
+    try:
+        assert rosnode.running()
+        flag = rosnode.StopFlag()
+        rosnode._STOP = flag
+        try:
+            assert rosnode.running()
+            flag.request(signal.SIGINT, None)
+            assert not rosnode.running()
+        finally:
+            rosnode._STOP = None
+        assert rosnode.running()
+    finally:
+        rclpy.shutdown()
+    assert not rosnode.running()

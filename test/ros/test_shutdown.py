@@ -28,7 +28,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 REPO = Path(__file__).resolve().parents[2]
 #: (executor, signal) per trial: Ctrl-C 20 times with the default executor, then the rest.
-TRIALS: list[tuple[str, int]] = (
+TRIALS: list[tuple[str, signal.Signals]] = (
     [("events", signal.SIGINT)] * 20
     + [("single", signal.SIGINT)] * 4
     + [("events", signal.SIGTERM), ("single", signal.SIGTERM)] * 2
