@@ -322,9 +322,24 @@ def percentile(xs: Sequence[float], p: float) -> float:
 
 #: ROS domain ids reserved for the benchmarks (100-119), one range per bench.
 #: ``--quick`` runs (the CI smoke test) use their own ids, so they can run beside a full run.
-#: Full runs: lockstep 100-104, realtime 105-110, recorder 111-112; quick: 113-119.
-DOMAINS: dict[str, int] = {"lockstep": 100, "realtime": 105, "recorder": 111}
-QUICK_DOMAINS: dict[str, int] = {"lockstep": 113, "realtime": 116, "recorder": 118}
+#: Full runs: lockstep 100-104, realtime 105-110, recorder 111-112; quick: 113-119. The
+#: range is full, so flood (full 113-116, quick 118-119) and soak (117, full and quick)
+#: share ids with the other quick runs: they run one at a time (run_all, the smoke test),
+#: and never beside a quick run of another bench.
+DOMAINS: dict[str, int] = {
+    "lockstep": 100,
+    "realtime": 105,
+    "recorder": 111,
+    "flood": 113,
+    "soak": 117,
+}
+QUICK_DOMAINS: dict[str, int] = {
+    "lockstep": 113,
+    "realtime": 116,
+    "recorder": 118,
+    "flood": 118,
+    "soak": 117,
+}
 
 
 def domain_base(bench: str, quick: bool, override: int | None) -> int:

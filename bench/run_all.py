@@ -25,6 +25,8 @@ BENCHES: tuple[tuple[str, str, float], ...] = (
     ("lockstep", "bench_lockstep.py", 900.0),
     ("realtime", "bench_realtime.py", 900.0),
     ("recorder", "bench_recorder.py", 900.0),
+    ("flood", "bench_flood.py", 900.0),
+    ("soak", "bench_soak.py", 1200.0),
     ("analysis", "bench_analysis.py", 3600.0),
 )
 

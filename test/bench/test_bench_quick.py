@@ -29,6 +29,8 @@ SCRIPTS = {
     "lockstep": ("bench_lockstep.py", True),
     "realtime": ("bench_realtime.py", True),
     "recorder": ("bench_recorder.py", True),
+    "flood": ("bench_flood.py", True),
+    "soak": ("bench_soak.py", True),
 }
 MACHINE_KEYS = {"cpu", "cores", "python", "numpy", "date", "commit", "platform"}
 
