@@ -48,6 +48,7 @@ class FloodRun:
     invalid_answers: int
     outputs: int
     loop_faults: int
+    safe_commands: int
     rejected: int
     controller_cpu: float
 
@@ -124,8 +125,15 @@ def run_one(
     tick_hz = (int(b["values"]["ticks"]) - int(a["values"]["ticks"])) / dt
     answered = [r for r in rec["cmd_rx_ns"] if w0 <= r <= w1]
     mix_list = info["mix"]
-    in_flood = [s for s in rec["cmd_stamp_ns"] if t0 <= s <= t1]
-    invalid_answers = sum(js_flood.kind_of(s, mix_list) != "valid" for s in in_flood)
+    # Answers carry a sample's stamp; the safe torque (zero, stamped with the controller's
+    # clock) of a loop-rate fault is no answer.
+    answers = [
+        s
+        for s, zero in zip(rec["cmd_stamp_ns"], rec["cmd_zero"], strict=True)
+        if t0 <= s <= t1 and not zero
+    ]
+    invalid_answers = sum(js_flood.kind_of(s, mix_list) != "valid" for s in answers)
+    safe = sum(rec["cmd_zero"])
     last = ctrl_diag[-1]["values"]
     return FloodRun(
         name,
@@ -136,6 +144,7 @@ def run_one(
         invalid_answers,
         sum(rec["count"].values()),
         int(last["loop_faults"]),
+        safe,
         int(last["rejected"]),
         100.0 * ctrl.cpu_between(w0, w1) / ((w1 - w0) * 1e-9),
     )
@@ -182,7 +191,13 @@ def figures_for(ex: str, flood: FloodRun, base: FloodRun) -> list[common.Figure]
             base.controller_cpu,
             note="baseline: 1 kHz of valid samples",
         ),
-        common.Figure(f"loop-rate faults, {tag}", flood.loop_faults, "faults", base.loop_faults),
+        common.Figure(
+            f"loop-rate faults, {tag}",
+            flood.loop_faults,
+            "faults",
+            base.loop_faults,
+            note=f"{flood.safe_commands} safe-torque commands (baseline {base.safe_commands})",
+        ),
     ]
 
 

@@ -47,8 +47,10 @@ def template(kind: str) -> bytearray:
 
 
 def kind_of(stamp_ns: int, mix: list[str]) -> str:
-    """Which kind of ``mix`` a sample stamped ``stamp_ns`` was."""
-    return mix[stamp_ns % 10]
+    """Which kind of ``mix`` a sample stamped ``stamp_ns`` was (``"none"``: no kind's digit,
+    so not one of this flood's samples)."""
+    i = stamp_ns % 10
+    return mix[i] if i < len(mix) else "none"
 
 
 def main(argv: list[str] | None = None) -> int:

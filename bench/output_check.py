@@ -5,10 +5,10 @@ Subscribes (raw, decoded with :mod:`arm2dof_control.cdr`) to ``/effort_controlle
 A value is invalid if it is not finite, or if a torque exceeds ``min(torque_limit, drive
 max torque)`` or a current the drive's current limit (the controller's defaults, or
 ``--torque-limit`` / ``--current-limit``). On SIGINT/SIGTERM or after ``--max-seconds`` it
-writes ``--out`` (JSON): messages and invalid values per topic, the receive time (wall ns)
-and stamp of every ``~/command`` (unless ``--no-commands``), and each diagnostics status of
-the controller and the sim (receive time, node, level, key/values). Used by bench_flood.py
-and bench_soak.py.
+writes ``--out`` (JSON): messages and invalid values per topic, the receive time (wall ns),
+stamp and zero-torque flag of every ``~/command`` (unless ``--no-commands``), and each
+diagnostics status of the controller and the sim (receive time, node, level, key/values).
+Used by bench_flood.py and bench_soak.py.
 """
 
 from __future__ import annotations
@@ -62,6 +62,7 @@ class Checker(Node):
         self.invalid = {t.path: 0 for t in TOPICS}
         self.cmd_rx: list[int] = []
         self.cmd_stamp: list[int] = []
+        self.cmd_zero: list[bool] = []
         self.diag: list[dict[str, Any]] = []
         for t in TOPICS:
             self.create_subscription(CLASSES[t.type_name], t.path, self._cb(t), QOS, raw=True)
@@ -90,6 +91,7 @@ class Checker(Node):
                 self.cmd_rx.append(time.time_ns())
                 stamp = msg.header.stamp
                 self.cmd_stamp.append(int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec))
+                self.cmd_zero.append(bool(torques == [0.0, 0.0]))
 
         return cb
 
@@ -113,6 +115,7 @@ class Checker(Node):
             "invalid": self.invalid,
             "cmd_rx_ns": self.cmd_rx,
             "cmd_stamp_ns": self.cmd_stamp,
+            "cmd_zero": self.cmd_zero,
             "diag": self.diag,
         }
         tmp = path.with_suffix(".tmp")
