@@ -1,4 +1,4 @@
-"""``arm2dof``: the user-facing command (demo, analyze, record, simulate, param, bag, live, ...).
+"""``arm2dof``: the user-facing command (demo, analyze, record, simulate, param, bag, ...).
 
 Each subcommand lives in its own module and is imported only when used, so ``arm2dof
 analyze`` works without ROS and ``arm2dof --help`` is instant.
@@ -72,10 +72,15 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "canbus_main",
         "serve a CAN bus shared by local processes (127.0.0.1; for the emulated drives)",
     ),
+    "fault": (
+        "arm2dof_control.param_cli",
+        "fault_main",
+        "clear the controller's latched output fault (~/clear_fault)",
+    ),
     "presets": ("arm2dof_control.cli", "presets_main", "list the installed parameter files"),
 }
 #: Subcommands that always need ROS (``demo`` checks for itself: its offline mode does not).
-NEEDS_ROS = frozenset({"record", "param", "lifecycle"})
+NEEDS_ROS = frozenset({"record", "param", "lifecycle", "fault"})
 
 
 def presets_main(argv: Sequence[str]) -> int:

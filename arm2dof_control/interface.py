@@ -33,6 +33,7 @@ FLOAT64_MULTI_ARRAY_TYPE = "std_msgs/msg/Float64MultiArray"
 DIAGNOSTIC_ARRAY_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
 DIAGNOSTIC_STATUS_TYPE = "diagnostic_msgs/msg/DiagnosticStatus"
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+TRIGGER_TYPE = "std_srvs/srv/Trigger"
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,6 +78,8 @@ DRIVE_REFERENCE = _private(DRIVE_NODE, "reference", JOINT_STATE_TYPE)
 DRIVE_CONTROL_STATE = _private(DRIVE_NODE, "state", FLOAT64_MULTI_ARRAY_TYPE)
 #: The recorder's latched readiness status (arm2dof_control.start_barrier).
 RECORDER_STATUS = _private(RECORDER_NODE, "status", DIAGNOSTIC_STATUS_TYPE)
+#: A service, not a topic (same naming rules): unlatch the controller's output fault.
+CLEAR_FAULT = _private(CONTROLLER_NODE, "clear_fault", TRIGGER_TYPE)
 
 #: Every topic the nodes publish, in the order of docs/ros_interface.md's table.
 ALL_TOPICS: tuple[Topic, ...] = (

@@ -395,7 +395,7 @@ def _finish(node: LiveNode) -> None:
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``live_node`` (accepts ``--ros-args``); 2 on startup errors."""
-    return rosnode.run_node(ifc.LIVE_NODE, args, LiveNode, _run, finish=_finish, own_signals=True)
+    return rosnode.run_node(ifc.LIVE_NODE, args, LiveNode, _run, finish=_finish)
 
 
 def live_main(argv: Sequence[str]) -> int:

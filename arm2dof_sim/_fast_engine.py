@@ -37,7 +37,7 @@ from arm2dof_control import actuation as _actuation
 from arm2dof_control import controller as _controller
 from arm2dof_control import laws as _laws
 from arm2dof_control import reference as _reference
-from arm2dof_control.controller import ControllerConfig, InputRejected
+from arm2dof_control.controller import ControllerConfig, InputRejected, is_law_switch
 from arm2dof_control.model import scalar_args
 from arm2dof_sim import _fast
 from arm2dof_sim import sensors as _sensors
@@ -85,7 +85,8 @@ C_LIM = 31  # controller limits min(torque_limit, drive max torque) (2)
 C_ILIM, C_TPA = 33, 35  # drive current limit, torque per amp (2 each)
 C_QMAX, C_VMAX, C_TAUB, C_HOLD = 37, 38, 39, 40
 C_REF, C_REFP = 41, 42  # reference type code, its parameters (8)
-N_C = 50
+C_LAWKEY = 50  # rows with equal keys differ only in limits/settings (no law switch)
+N_C = 51
 
 # --- controller state cs (float64) -------------------------------------------------------------
 S_HAS_TPREV, S_TPREV, S_Z1, S_Z2 = 0, 1, 2, 3  # the law's state (cs[0:4])
@@ -317,7 +318,8 @@ def _switch(
     else:
         cs[S_OFF1] = cs[S_OFF2] = 0.0
     cs[S_TSWITCH] = t
-    cs[S_SWITCHES] += 1.0
+    if C[r_old, C_LAWKEY] != C[r_new, C_LAWKEY]:  # controller.is_law_switch
+        cs[S_SWITCHES] += 1.0
 
 
 @numba.njit(cache=True)
@@ -622,6 +624,10 @@ class Loop:
         if any(r is None for r in rows):
             raise ValueError("a controller configuration has no compiled form")
         self.C = np.array(rows, dtype=np.float64)
+        for r, cfg in enumerate(cfgs):  # the first row with the same law is its key
+            self.C[r, C_LAWKEY] = next(
+                k for k, other in enumerate(cfgs) if not is_law_switch(other, cfg)
+            )
         self.ev_t = np.array([round(t * 1e9) for t, _ in scenario.events], dtype=np.int64)
         self.ev_row = np.arange(1, len(cfgs), dtype=np.int64)
         sc = scenario.sim

@@ -68,6 +68,8 @@ class SimNode(Node):
         self._binding = rosnode.ParamBinding(self, params.sim_params(), params.sim_config)
         cfg: params.SimNodeConfig = self._binding.config
         self.cfg = cfg
+        rosnode.apply_realtime(self, cfg.realtime)
+        self._log_throttle = rosnode.LogThrottle(1.0)
         self.sim = Simulator(cfg.sim)
         self.joints = cfg.joints
         self.lockstep = cfg.mode == "lockstep"
@@ -153,7 +155,8 @@ class SimNode(Node):
             self._value = value if ok else None
         if not ok:
             self.rejected += 1
-            self.get_logger().warning(f"rejected command {value}", throttle_duration_sec=1.0)
+            if self._log_throttle.ready("rejected"):
+                self.get_logger().warning(f"rejected command {value} ({self.rejected} so far)")
             return
         assert value is not None
         self.commands += 1
@@ -168,7 +171,8 @@ class SimNode(Node):
                 self.sim.set_torque_command(value, t_ns)
         except SimError as exc:
             self.rejected += 1
-            self.get_logger().warning(f"rejected command: {exc}", throttle_duration_sec=1.0)
+            if self._log_throttle.ready("rejected"):
+                self.get_logger().warning(f"rejected command: {exc} ({self.rejected} so far)")
 
     def _on_array(self, msg: Float64MultiArray) -> None:
         data = msg.data
@@ -326,7 +330,7 @@ class SimNode(Node):
         """The lockstep loop (module docstring); returns the exit code."""
         cfg = self.cfg
         if not self.wait_for_peers(executor):
-            if not self.context.ok():
+            if not rosnode.running():
                 return 0  # interrupted while waiting
             self._give_up("lockstep")
             return 1
@@ -343,7 +347,7 @@ class SimNode(Node):
         advance_to = self.sim.advance_to
         latest_sample = self.sim.latest_sample
         apply, publish_drive, exchange = self._apply, self._publish_drive, self._exchange
-        ok = self.context.ok
+        ok = rosnode.running  # False once SIGINT/SIGTERM asked to stop
         loop0 = time.monotonic()
         held: tuple[float, float] | None = None
         last_stamp: int | None = None
@@ -377,8 +381,8 @@ class SimNode(Node):
         self._publish_sample(s)
         monotonic = time.monotonic
         deadline = monotonic() + self.cfg.lockstep_timeout
-        # spin_once returns False once the context is shut down, so each pass needs no
-        # separate rclpy.ok() check; done = answered and every value of a stamp received.
+        # spin_once returns False once the node should stop, so each pass needs no
+        # separate check; done = answered and every value of a stamp received.
         while not (self._answered and self._n_values >= self._n_stamped):
             left = deadline - monotonic()
             if left <= 0.0:
