@@ -34,13 +34,15 @@ ROS = ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"]
 LIVE = ["foxglove-sdk"]
 #: The real arm: CANopen master and emulated drives (drive_node, drive_emulator).
 HARDWARE = ["canopen", "python-can", "python-can-remote"]
-#: Tests, linters, type checker and the colcon build test (plus ``LIVE`` and ``HARDWARE``).
+#: Tests, linters, type checker and the colcon build test (plus ``LIVE`` and ``HARDWARE``);
+#: ``pin`` (Pinocchio) is the independent rigid-body library the URDF is checked against.
 DEV = [
     "mcap",
     "mcap-ros2-support",
     "websockets",
     "protobuf",
     "scipy",
+    "pin",
     "pytest",
     "pytest-timeout",
     "hypothesis",
@@ -68,6 +70,7 @@ setup(
             for d in sorted(glob("config/scenarios/*"))
         ),
         (f"share/{PACKAGE}/launch", sorted(glob("launch/*.py"))),
+        (f"share/{PACKAGE}/urdf", sorted(glob("urdf/*.urdf"))),
     ],
     install_requires=RUNTIME,
     extras_require={

@@ -123,6 +123,13 @@ class ControllerConfig:
         if len(self.drives) != 2:
             raise ValueError("drives must hold one DriveConstants per joint")
 
+    @property
+    def torque_limits(self) -> Pair:
+        """Each joint's torque limit (N m): the law's ``torque_limit`` or the drive's current
+        limit as torque, whichever is lower."""
+        lim, d = self.law.torque_limit, self.drives
+        return min(lim[0], d[0].max_torque), min(lim[1], d[1].max_torque)
+
 
 class ControlStep(NamedTuple):
     """One controller step: the commands and everything behind them."""
@@ -349,10 +356,7 @@ class Controller:
         """Per-joint constants of the active config, read on every step."""
         cfg = self.config
         self._drives = cfg.drives
-        self._limits = (
-            min(cfg.law.torque_limit[0], cfg.drives[0].max_torque),
-            min(cfg.law.torque_limit[1], cfg.drives[1].max_torque),
-        )
+        self._limits = cfg.torque_limits
         self._ilimits = (cfg.drives[0].current_limit, cfg.drives[1].current_limit)
         self._tpa = (cfg.drives[0].torque_per_amp, cfg.drives[1].torque_per_amp)
         self._qmax = cfg.position_limit

@@ -8,6 +8,11 @@ bumplessly, as on controller_node; everything else is read-only). Nothing is arm
 the node is activated (``arm2dof lifecycle set /arm2dof_drive configure`` then
 ``activate``, or ``ros2 lifecycle set``).
 
+At start, in any lifecycle state, the node publishes ``robot_description`` (latched): the
+URDF of its controller core's nominal model with the profile's and the core's limits
+(:meth:`~arm2dof_control.drive.params.DriveNodeConfig.robot_description`), again whenever a
+live parameter change alters that text.
+
 - configure: open the bus, :meth:`Master.configure` (identity, CST, units, limits, SYNC
   period, heartbeat, PDO mapping); a failure returns FAILURE (unconfigured) with the reason
   in the log and on /diagnostics.
@@ -72,6 +77,10 @@ class DriveNode(LifecycleNode):
         self.rejected = 0
         self._t0_ns = 0
         self.pub_js = self.create_publisher(JointState, ifc.JOINT_STATES.name, PUB_QOS)
+        # Latched: the URDF of the controller core's nominal model, at start and again when a
+        # live parameter change alters it (DriveNodeConfig.robot_description).
+        self._description = cfg.robot_description()
+        self.pub_description = rosnode.publish_robot_description(self, self._description)
         self._js = JointState(
             name=list(cfg.joints), position=[0.0, 0.0], velocity=[0.0, 0.0], effort=[0.0, 0.0]
         )
@@ -91,6 +100,10 @@ class DriveNode(LifecycleNode):
     # ---------------------------------------------------------------- parameters, input
     def _reconfigure(self, cfg: DriveNodeConfig, names: list[str]) -> None:
         old, self.cfg = self.cfg, cfg
+        text = cfg.robot_description()
+        if text != self._description:
+            self._description = text
+            rosnode.publish_robot_description(self, text, self.pub_description)
         if self.controller is not None and cfg.core != old.core:
             self.controller.reconfigure(cfg.core)
             self.get_logger().info(f"reconfigure ({', '.join(names)}): at the next cycle")

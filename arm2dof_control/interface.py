@@ -34,6 +34,7 @@ DIAGNOSTIC_ARRAY_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
 DIAGNOSTIC_STATUS_TYPE = "diagnostic_msgs/msg/DiagnosticStatus"
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 TRIGGER_TYPE = "std_srvs/srv/Trigger"
+STRING_TYPE = "std_msgs/msg/String"
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,6 +79,8 @@ DRIVE_REFERENCE = _private(DRIVE_NODE, "reference", JOINT_STATE_TYPE)
 DRIVE_CONTROL_STATE = _private(DRIVE_NODE, "state", FLOAT64_MULTI_ARRAY_TYPE)
 #: The recorder's latched readiness status (arm2dof_control.start_barrier).
 RECORDER_STATUS = _private(RECORDER_NODE, "status", DIAGNOSTIC_STATUS_TYPE)
+#: The URDF of the arm (arm2dof_control.urdf), latched, as robot_state_publisher's topic.
+ROBOT_DESCRIPTION = Topic("robot_description", STRING_TYPE)
 #: A service, not a topic (same naming rules): unlatch the controller's output fault.
 CLEAR_FAULT = _private(CONTROLLER_NODE, "clear_fault", TRIGGER_TYPE)
 
@@ -97,6 +100,7 @@ ALL_TOPICS: tuple[Topic, ...] = (
     DRIVE_REFERENCE,
     DRIVE_CONTROL_STATE,
     RECORDER_STATUS,
+    ROBOT_DESCRIPTION,
 )
 
 #: What the recorder records by default: every topic but ``~/drive_state``.

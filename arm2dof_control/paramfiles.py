@@ -1,10 +1,11 @@
-"""The generated parameter files (config/*.yaml, the emulated drive's EDS) and parameter tables
-(docs/ros_interface.md).
+"""The generated parameter files (config/*.yaml, the emulated drive's EDS), the robot
+description (urdf/arm2dof.urdf) and parameter tables (docs/ros_interface.md).
 
 Everything here is derived from the configuration dataclasses of the nodes
 (:mod:`arm2dof_control.params`, :mod:`arm2dof_sim.params`,
 :mod:`arm2dof_control.record_config`, :mod:`arm2dof_control.live`); the Foxglove layout
-config/foxglove/arm2dof.json is :func:`arm2dof_control.live.layout_text`.
+config/foxglove/arm2dof.json is :func:`arm2dof_control.live.layout_text`, the URDF and
+config/ros2_controllers.yaml come from :mod:`arm2dof_control.urdf`.
 ``python -m arm2dof_control.paramfiles --write`` regenerates the files; without ``--write``
 it lists the stale ones and exits 1 (the test).
 """
@@ -15,7 +16,7 @@ import argparse
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from arm2dof_control import interface, live, schema
+from arm2dof_control import interface, live, schema, urdf
 from arm2dof_control.drive import cia402, eds
 from arm2dof_control.drive.params import PROFILE_KEYS, DriveNodeConfig, drive_params
 from arm2dof_control.laws import presets
@@ -50,6 +51,8 @@ def config_files() -> dict[str, str]:
     sections[interface.SIM_NODE]["duration"] = 0.0
     out["sim_default.yaml"] = schema.yaml_text(sections, header)
     out["epos4_ec45.yaml"] = drive_profile_text()
+    rate = round(1e9 / DriveNodeConfig().sync_period_ns)
+    out[Path(urdf.CONTROLLERS_FILE).name] = urdf.controllers_text(interface.DEFAULT_JOINTS, rate)
     return out
 
 
@@ -123,18 +126,21 @@ def render_doc(text: str, sections: Mapping[str, str] | None = None) -> str:
 
 
 def generated_files(root: Path) -> dict[Path, str]:
-    """Every generated file under ``root`` (config/*.yaml, the Foxglove layout,
-    docs/ros_interface.md) -> text."""
+    """Every generated file under ``root`` (config/*.yaml, the Foxglove layout, the EDS, the
+    URDF, docs/ros_interface.md) -> text."""
     wanted = {root / "config" / n: t for n, t in config_files().items()}
     wanted[root / "config" / live.LAYOUT_FILE] = live.layout_text()
     wanted[root / "config" / eds.EDS_NAME] = eds.eds_text()
+    # The drive node's default description: the paper's arm (the controller's default nominal
+    # model, no rotor inertia) with the EPOS4 profile's and the controller's default limits.
+    wanted[root / urdf.URDF_FILE] = DriveNodeConfig().robot_description()
     doc = root / "docs" / "ros_interface.md"
     wanted[doc] = render_doc(doc.read_text())
     return wanted
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``--write``: regenerate config/*.yaml and docs/ros_interface.md; else compare."""
+    """``--write``: regenerate every generated file (:func:`generated_files`); else compare."""
     ap = argparse.ArgumentParser(prog="python -m arm2dof_control.paramfiles")
     ap.add_argument("--root", default=str(Path(__file__).resolve().parent.parent))
     ap.add_argument("--write", action="store_true", help="write the files (else only check)")

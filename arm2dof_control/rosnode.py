@@ -7,8 +7,9 @@
 - :class:`ParamBinding`: declares a node's parameters from its specs; the on-set callback
   only validates the whole resulting set, rclpy's post-set callback applies it.
 - :func:`apply_realtime`: the optional SCHED_FIFO priority and CPU affinity of a node.
-- :data:`PUB_QOS`, :data:`SUB_QOS`, :data:`INPUT_QOS`; :class:`Diagnostics`; message
-  helpers; :func:`short_reason`.
+- :data:`PUB_QOS`, :data:`SUB_QOS`, :data:`INPUT_QOS`, :data:`LATCHED_QOS`;
+  :class:`Diagnostics`; :func:`publish_robot_description`; message helpers;
+  :func:`short_reason`.
 
 Parameter specs and the function that turns values into a configuration are arguments
 (they live in :mod:`arm2dof_control.params`; this module does not import it). Importing this
@@ -51,9 +52,10 @@ from rclpy.exceptions import (
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.publisher import Publisher
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from arm2dof_control import interface
 
@@ -67,6 +69,13 @@ SUB_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 #: bounds what one control tick takes and parses (a flood overwrites the rest unseen, so
 #: the newest samples are the ones looked at); it holds 10 ms of a 1 kHz input.
 INPUT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+#: QoS of ``/robot_description``: reliable, transient local, keep-last 1, as
+#: robot_state_publisher's (a subscriber that joins later still gets the last message).
+LATCHED_QOS = QoSProfile(
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 N = TypeVar("N", bound=Node)
@@ -642,3 +651,12 @@ class Diagnostics:
         arr = DiagnosticArray(status=[status])
         arr.header.stamp = self._node.get_clock().now().to_msg()
         self.pub.publish(arr)
+
+
+def publish_robot_description(node: Node, urdf: str, pub: Publisher | None = None) -> Publisher:
+    """Publish the URDF text ``urdf`` on ``robot_description`` (latched, :data:`LATCHED_QOS`)
+    with ``pub``, or with a publisher made for it; returns the publisher."""
+    if pub is None:
+        pub = node.create_publisher(String, interface.ROBOT_DESCRIPTION.name, LATCHED_QOS)
+    pub.publish(String(data=urdf))
+    return pub

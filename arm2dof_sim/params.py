@@ -13,8 +13,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from arm2dof_control import interface, schema
-from arm2dof_control.controller import CONTROL_PERIOD_NS
+from arm2dof_control import interface, schema, urdf
+from arm2dof_control.controller import CONTROL_PERIOD_NS, ControllerConfig
 from arm2dof_control.params import (
     SCENARIO_CONTROLLER_KEYS,
     ControllerNodeConfig,
@@ -99,6 +99,15 @@ class SimNodeConfig:
                 f"control_rate_hz: the control period ({p} ns) must be a multiple of the "
                 f"plant sub-step ({h} ns)"
             )
+
+    def robot_description(self) -> str:
+        """The URDF this node publishes on ``/robot_description``: the true plant's arm
+        (``plant.*``, its reflected rotor inertia included) with the drive profile's default
+        position limits (the sim has none), the sim drives' torque limits and the
+        controller's default velocity limit (:func:`arm2dof_control.urdf.drive_limits`)."""
+        d0, d1 = self.sim.drives
+        lim = urdf.drive_limits(core=ControllerConfig(drives=(d0.constants, d1.constants)))
+        return urdf.urdf_text(self.sim.plant.arm, lim, self.joints)
 
 
 def sim_params(base: SimNodeConfig | None = None) -> tuple[ParamSpec, ...]:

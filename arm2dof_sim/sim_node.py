@@ -3,10 +3,11 @@
 Publishes ``joint_states`` (joints ``shoulder``, ``elbow``; stamp = sample time),
 ``~/true_joint_states`` (true angles/velocities at that stamp, effort = motor torque at the
 joint), ``~/drive_state`` (set-points, currents, watchdog flag, sim time, time of the
-last command) and ``/diagnostics``; in
-lockstep also ``/clock``. Takes torque from ``effort_controller/commands`` or
-``arm2dof_controller/command`` or current from ``arm2dof_controller/current_commands``
-(parameter ``command_input``).
+last command) and ``/diagnostics``; in lockstep also ``/clock``; once at start, latched,
+``robot_description`` (the URDF of the true plant,
+:meth:`~arm2dof_sim.params.SimNodeConfig.robot_description`). Takes torque from
+``effort_controller/commands`` or ``arm2dof_controller/command`` or current from
+``arm2dof_controller/current_commands`` (parameter ``command_input``).
 
 Start barrier (:class:`arm2dof_control.start_barrier.StartBarrier`): the run starts once
 ``joint_states`` has ``start_subscribers`` readers and, with ``start_recorder``, once the
@@ -92,6 +93,8 @@ class SimNode(Node):
         self.pub_true = pub(JointState, ifc.TRUE_JOINT_STATES.private, PUB_QOS)
         self.pub_drive = pub(Float64MultiArray, ifc.DRIVE_STATE.private, PUB_QOS)
         self.pub_clock = pub(ClockMsg, ifc.CLOCK.name, PUB_QOS) if self.lockstep else None
+        # Latched, once: the URDF of this node's true plant (SimNodeConfig.robot_description).
+        self.pub_description = rosnode.publish_robot_description(self, cfg.robot_description())
         # One message per output, preallocated; its double arrays are overwritten in place
         # before each publish (rclpy serialises synchronously, so a sent message is final).
         z2 = [0.0, 0.0]

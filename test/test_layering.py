@@ -34,7 +34,8 @@ LAYERS: dict[str, tuple[str, ...]] = {
     ),
     # The pure numerical core: model, laws, references, actuation, controller, its params,
     # the ROS interface's names and layouts (pure constants; ~/state is the controller's),
-    # and what the live view computes (frames, bounds, payloads, layout).
+    # what the live view computes (frames, bounds, payloads, layout) and the robot
+    # description (URDF text).
     "core": (
         "arm2dof_control.interface",
         "arm2dof_control.model",
@@ -53,6 +54,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_control.drive.pdo",
         "arm2dof_control.drive.eds",
         "arm2dof_control.analysis.stats",
+        "arm2dof_control.urdf",
     ),
     # The plant side: plant, drives, sensors, simulator, offline engine, sim params.
     "plant": (

@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
-from arm2dof_control import interface, schema
+from arm2dof_control import interface, schema, urdf
 from arm2dof_control.controller import ControllerConfig
 from arm2dof_control.drive.loop import LoopConfig
 from arm2dof_control.drive.profile import DriveProfile
@@ -107,9 +107,15 @@ class DriveNodeConfig:
                 "estimate quantises to the drive's Hall steps"
             )
 
+    def robot_description(self) -> str:
+        """The URDF this node publishes on ``/robot_description``: the controller core's
+        nominal model (``model.*``) with the profile's position limits and the core's torque
+        and velocity limits (:func:`arm2dof_control.urdf.drive_limits`)."""
+        lim = urdf.drive_limits(self.profile, self.core)
+        return urdf.urdf_text(self.core.law.model, lim, self.joints)
+
     def loop_config(self) -> LoopConfig:
         """The cycle's settings."""
-        lim = self.core.law.torque_limit
         return LoopConfig(
             period_ns=self.sync_period_ns,
             pace=self.pace,
@@ -118,10 +124,7 @@ class DriveNodeConfig:
             command_timeout=self.command_timeout,
             enable_timeout=self.enable_timeout,
             reenable=self.reenable,
-            torque_limit=(
-                min(lim[0], self.core.drives[0].max_torque),
-                min(lim[1], self.core.drives[1].max_torque),
-            ),
+            torque_limit=self.core.torque_limits,
         )
 
 
