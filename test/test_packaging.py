@@ -88,6 +88,7 @@ def test_pip_install_puts_config_and_scripts_in_the_venv(tmp_path: Path) -> None
         pytest.skip("arm2dof is not pip-installed in this interpreter (run via make test)")
     assert Path(cfg) == Path(sys.prefix) / "share" / "arm2dof" / "config"
     assert sorted(p.name for p in Path(cfg).glob("*.yaml"))
+    assert (Path(cfg).parent / "urdf" / "arm2dof.urdf").is_file()
     for exe in EXECUTABLES:
         assert (Path(sys.prefix) / "bin" / exe).is_file(), exe
     help_out = subprocess.run(
@@ -273,6 +274,8 @@ def test_colcon_build_installs_where_ros2_run_looks(tmp_path: Path) -> None:
     assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / "arm2dof").is_file()
     assert (prefix / "share" / "arm2dof" / "package.xml").is_file()
     assert (prefix / "share" / "arm2dof" / "config" / "foxglove" / "arm2dof.json").is_file()
+    assert (prefix / "share" / "arm2dof" / "urdf" / "arm2dof.urdf").is_file()
+    assert (prefix / "share" / "arm2dof" / "config" / "ros2_controllers.yaml").is_file()
     # What `ros2 run arm2dof X` does: prefix from the ament index, then lib/<pkg>/X.
     run_env = clean_env(AMENT_PREFIX_PATH=f"{prefix}{os.pathsep}{sys.prefix}")
     found = subprocess.run(

@@ -76,3 +76,15 @@ def test_sim_default_yaml_is_the_engine_default_scenario(law: str, reading: str)
 def test_types_cover_every_spec() -> None:
     kinds = {s.type for s in (*CONTROLLER_PARAMS, *sim_params())}
     assert kinds == set(ParamType)
+
+
+def test_robot_description_is_the_true_plants_arm_with_the_sim_drives_limits() -> None:
+    from arm2dof_control import urdf
+    from arm2dof_control.controller import ControllerConfig
+
+    cfg = sim_config({"plant.l2": 0.5, "drive.current_limit": [2.0, 4.0], "joints": ["a", "b"]})
+    d0, d1 = cfg.sim.drives
+    lim = urdf.drive_limits(core=ControllerConfig(drives=(d0.constants, d1.constants)))
+    assert (lim[0].effort, lim[1].effort) == (d0.constants.max_torque, d1.constants.max_torque)
+    assert cfg.robot_description() == urdf.urdf_text(cfg.sim.plant.arm, lim, ("a", "b"))
+    assert cfg.sim.plant.arm.l2 == 0.5 and cfg.sim.plant.arm.rotor_inertia[0] > 0.0

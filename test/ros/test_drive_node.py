@@ -322,3 +322,35 @@ def test_injected_emcy_is_a_fault_with_its_code(
     assert lifecycle(probe, "configure") and lifecycle(probe, "activate"), drive.output()
     probe.spin_for(0.5)
     assert state_of(probe) == "active"
+
+
+def test_robot_description_is_latched_at_start_and_follows_a_live_model_change(
+    nodes: Nodes, probe: Probe
+) -> None:
+    # No bus is opened before configure, so the node alone suffices (unconfigured).
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    from arm2dof_control.drive.params import drive_config
+
+    nodes.node("arm2dof_control.drive_node", "-p", "model.l1:=0.41", name="drive")
+    assert probe.spin_until(lambda: probe.node.count_publishers(ifc.JOINT_STATES.path) >= 1, 30)
+    assert state_of(probe) == "unconfigured"
+    box: list[String] = []
+    latched = QoSProfile(
+        depth=1,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+    probe.node.create_subscription(String, ifc.ROBOT_DESCRIPTION.path, box.append, latched)
+    assert probe.spin_until(lambda: len(box) >= 1, 10.0), "no latched /robot_description"
+    assert box[0].data == drive_config({"model.l1": 0.41}).robot_description()
+    assert '<origin xyz="0 0 0.41" rpy="0 0 0"/>' in box[0].data  # the elbow at L1
+    (res,) = probe.set_parameters(DRIVE, {"model.m2": 0.9})
+    assert res.successful, res.reason
+    assert probe.spin_until(lambda: len(box) >= 2, 10.0), "no new description"
+    assert box[1].data == drive_config({"model.l1": 0.41, "model.m2": 0.9}).robot_description()
+    (res,) = probe.set_parameters(DRIVE, {"switching.function": "tanh"})
+    assert res.successful, res.reason
+    probe.spin_for(0.5)
+    assert len(box) == 2  # a change that leaves the description as it is sends nothing

@@ -12,10 +12,13 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rosproc import Nodes, Probe
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 
 from arm2dof_control import interface as ifc
+from arm2dof_control import urdf
 from arm2dof_control.actuation import DriveConstants
+from arm2dof_sim.actuator import DriveParams
+from arm2dof_sim.params import sim_config
 
 pytestmark = pytest.mark.ros
 
@@ -54,6 +57,41 @@ def test_realtime_publishes_samples_on_the_sensor_grid(nodes: Nodes, probe: Prob
     hall_step = 2 * math.pi / (48 * 100)
     k = js[0].position[0] / hall_step
     assert k == pytest.approx(round(k), abs=1e-6)  # Hall-quantised angle
+
+
+def test_robot_description_reaches_a_late_subscriber_with_the_plants_parameters(
+    nodes: Nodes, probe: Probe
+) -> None:
+    import xml.etree.ElementTree as ET
+
+    import pinocchio as pin
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    diag = probe.collect(DiagnosticArray, ifc.DIAGNOSTICS.path)
+    nodes.sim("-p", "plant.l1:=0.45", "-p", "plant.m2:=1.25", "-p", "start_subscribers:=0")
+    # The node published its description at start; a second later it has sent diagnostics.
+    assert probe.spin_until(lambda: len(diag) >= 1, 15.0)
+    box: list[String] = []
+    latched = QoSProfile(
+        depth=1,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+    probe.node.create_subscription(String, ifc.ROBOT_DESCRIPTION.path, box.append, latched)
+    assert probe.spin_until(lambda: len(box) >= 1, 10.0), "no latched /robot_description"
+    probe.spin_for(0.3)
+    assert len(box) == 1  # once
+    text = box[0].data
+    cfg = sim_config({"plant.l1": 0.45, "plant.m2": 1.25, "start_subscribers": 0})
+    assert text == cfg.robot_description()
+    m = pin.buildModelFromXML(text)
+    assert m.jointPlacements[2].translation[2] == 0.45  # the elbow at L1
+    assert m.inertias[2].mass == 1.25
+    armature = {
+        float(e.get("value") or "nan")
+        for e in ET.fromstring(text).iter(f"{{{urdf.NAMESPACE}}}armature")
+    }
+    assert armature == {DriveParams().reflected_inertia}  # the true plant's rotor inertia
 
 
 @pytest.mark.parametrize(
