@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 from arm2dof_control import interface as ifc
-from arm2dof_control import schema
+from arm2dof_control import schema, urdf
 from arm2dof_control.controller import ControllerConfig
 from arm2dof_control.laws import law_names
 from arm2dof_control.model import ArmParams
@@ -40,8 +40,8 @@ TORQUE = "/arm2dof/torque"
 #: The layout, relative to config/ (installed to share/arm2dof/config/foxglove/).
 LAYOUT_FILE = "foxglove/arm2dof.json"
 
-#: Child frames of the arm below the base: shoulder link, elbow link, tip.
-LINK_FRAMES: tuple[str, str, str] = ("link1", "link2", "tool")
+#: Child frames of the arm below the base (shoulder link, elbow link, tip): the URDF's links.
+LINK_FRAMES: tuple[str, str, str] = urdf.LINKS[1:]
 #: Prefix of the desired arm's frames (``ref_link1``, ...).
 REFERENCE_PREFIX = "ref_"
 
@@ -70,9 +70,9 @@ class LiveConfig:
         "Hz",
         high=1e4,
     )
-    base_frame: str = schema.value("base_link", "frame id of the arm's base in /tf")
+    base_frame: str = schema.value(urdf.LINKS[0], "frame id of the arm's base in /tf")
     reference_arm: bool = schema.value(
-        True, "also show the desired arm (q_d) in /tf, as frames ref_link1, ref_link2, ref_tool"
+        True, "also show the desired arm (q_d) in /tf, as frames ref_link1, ref_link2, ref_tip"
     )
 
     def __post_init__(self) -> None:
@@ -107,17 +107,18 @@ def _about_y(angle: float) -> Quat:
 def arm_transforms(
     p: ArmParams, q: Sequence[float], base: str, prefix: str = ""
 ) -> tuple[Transform, Transform, Transform]:
-    """``base -> link1 -> link2 -> tool`` (child names with ``prefix``) at joint angles ``q``.
+    """``base -> link1 -> link2 -> tip`` (child names with ``prefix``) at joint angles ``q``.
 
     Each link frame's z axis runs along its link and both joints turn about y, as in
     :func:`arm2dof_control.model.joint_positions`: link1 is turned by ``q1`` at the base's
-    origin, link2 sits ``L1`` along link1's z turned by ``q2``, the tool ``L2`` along link2's z.
+    origin, link2 sits ``L1`` along link1's z turned by ``q2``, the tip ``L2`` along link2's z;
+    the frames of ``urdf/arm2dof.urdf`` (test_live checks them against Pinocchio's reading).
     """
-    link1, link2, tool = (prefix + f for f in LINK_FRAMES)
+    link1, link2, tip = (prefix + f for f in LINK_FRAMES)
     return (
         Transform(base, link1, (0.0, 0.0, 0.0), _about_y(float(q[0]))),
         Transform(link1, link2, (0.0, 0.0, p.l1), _about_y(float(q[1]))),
-        Transform(link2, tool, (0.0, 0.0, p.l2), (0.0, 0.0, 0.0, 1.0)),
+        Transform(link2, tip, (0.0, 0.0, p.l2), (0.0, 0.0, 0.0, 1.0)),
     )
 
 

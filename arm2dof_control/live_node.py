@@ -218,7 +218,7 @@ class LiveNode(Node):
         """Each link as a cylinder along its frame's z, a sphere at each joint and the tip."""
         ts = _stamp(now_ns)
         prefixes = ["", live.REFERENCE_PREFIX] if self.cfg.reference_arm else [""]
-        link1, link2, tool = live.LINK_FRAMES
+        link1, link2, tip = live.LINK_FRAMES
         d = 2.0 * _LINK_RADIUS
         entities = []
         for prefix in prefixes:
@@ -226,7 +226,7 @@ class LiveNode(Node):
             ball = SpherePrimitive(
                 pose=Pose(), size=Vector3(x=1.5 * d, y=1.5 * d, z=1.5 * d), color=color
             )
-            for frame, length in ((link1, self.arm.l1), (link2, self.arm.l2), (tool, 0.0)):
+            for frame, length in ((link1, self.arm.l1), (link2, self.arm.l2), (tip, 0.0)):
                 rod = CylinderPrimitive(
                     pose=Pose(position=Vector3(z=0.5 * length)),
                     size=Vector3(x=d, y=d, z=length),

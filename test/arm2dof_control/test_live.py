@@ -52,7 +52,7 @@ def test_frames_put_the_elbow_and_tip_where_the_model_has_them(q1: float, q2: fl
     assert [(t.parent, t.child) for t in tfs] == [
         ("base_link", "link1"),
         ("link1", "link2"),
-        ("link2", "tool"),
+        ("link2", "tip"),
     ]
     _, elbow, tip = compose(tfs)
     want = model.joint_positions(p, (q1, q2))
@@ -61,10 +61,32 @@ def test_frames_put_the_elbow_and_tip_where_the_model_has_them(q1: float, q2: fl
         assert math.fsum(c * c for c in tf.rotation) == pytest.approx(1.0, rel=1e-12)
 
 
+def test_frames_are_the_urdf_links_where_pinocchio_puts_them() -> None:
+    """The live /tf frames are the URDF's links, placed as Pinocchio reads urdf_text."""
+    pin = pytest.importorskip("pinocchio")
+    from arm2dof_control import urdf
+
+    p = ArmParams(l1=0.3, l2=0.55)
+    pm = pin.buildModelFromXML(urdf.urdf_text(p, urdf.drive_limits()))
+    data = pm.createData()
+    rng = np.random.default_rng(7)
+    for q in rng.uniform(-2 * math.pi, 2 * math.pi, (50, 2)):
+        tfs = live.arm_transforms(p, q, live.LiveConfig().base_frame)
+        assert [tfs[0].parent, *(t.child for t in tfs)] == list(urdf.LINKS)
+        pin.framesForwardKinematics(pm, data, q)
+        r, t = np.eye(3), np.zeros(3)
+        for tf in tfs:
+            t = t + r @ np.array(tf.translation)
+            r = r @ rotation(tf.rotation)
+            placement = data.oMf[pm.getFrameId(tf.child)]
+            np.testing.assert_allclose(t, placement.translation, atol=1e-12)
+            np.testing.assert_allclose(r, placement.rotation, atol=1e-12)
+
+
 def test_frames_by_hand_and_the_reference_prefix() -> None:
     p = ArmParams()
     tfs = live.arm_transforms(p, (math.pi / 2, 0.0), "base", live.REFERENCE_PREFIX)
-    assert [t.child for t in tfs] == ["ref_link1", "ref_link2", "ref_tool"]
+    assert [t.child for t in tfs] == ["ref_link1", "ref_link2", "ref_tip"]
     assert tfs[0].translation == (0.0, 0.0, 0.0)
     np.testing.assert_allclose(tfs[0].rotation, (0, math.sqrt(0.5), 0, math.sqrt(0.5)))
     assert tfs[1].translation == (0.0, 0.0, p.l1) and tfs[2].translation == (0.0, 0.0, p.l2)

@@ -259,10 +259,10 @@ def test_probe_messages_arrive_decoded_with_frames_and_law(nodes: Nodes, probe: 
         assert {e["frame_id"] for e in scene} == {
             "link1",
             "link2",
-            "tool",
+            "tip",
             "ref_link1",
             "ref_link2",
-            "ref_tool",
+            "ref_tip",
         }
     assert proc.stop() == 0
     assert re.search(r"forwarded joint_states [1-9]", proc.output()), proc.output()
