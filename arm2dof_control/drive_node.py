@@ -75,6 +75,7 @@ class DriveNode(LifecycleNode):
         self._js = JointState(
             name=list(cfg.joints), position=[0.0, 0.0], velocity=[0.0, 0.0], effort=[0.0, 0.0]
         )
+        self._js.header.frame_id = cfg.frame_id
         self.steps = StepPublisher(
             self, cfg.joints, ifc.DRIVE_COMMAND, ifc.DRIVE_REFERENCE, ifc.DRIVE_CONTROL_STATE
         )

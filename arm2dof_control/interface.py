@@ -26,6 +26,9 @@ DRIVE_NODE = "arm2dof_drive"
 
 #: Joint names of the rig, in the order of every array (parameter ``joints`` defaults).
 DEFAULT_JOINTS: tuple[str, str] = ("shoulder", "elbow")
+#: The arm's base frame: ``header.frame_id`` of ``/joint_states`` by default (parameter
+#: ``frame_id``; joint_state_broadcaster's default too).
+BASE_FRAME = "base_link"
 
 # Message types, as rosbag2 and the graph name them.
 JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"

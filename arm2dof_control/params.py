@@ -61,6 +61,15 @@ def executor_param(default: str = "events") -> str:
     )
 
 
+def frame_id_param() -> str:
+    """The ``frame_id`` parameter field of every node that publishes ``/joint_states``."""
+    return schema.value(
+        interface.BASE_FRAME,
+        "header.frame_id of /joint_states (the frame its efforts act in, e.g. for RViz)",
+        read_only=True,
+    )
+
+
 def cpu_list(text: str) -> tuple[int, ...]:
     """The CPUs of a ``taskset -c`` list (``"1"``, ``"0,2-3"``; ``""`` = none), sorted.
 

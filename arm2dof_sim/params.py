@@ -21,6 +21,7 @@ from arm2dof_control.params import (
     RealTime,
     controller_values,
     executor_param,
+    frame_id_param,
 )
 from arm2dof_control.schema import ParamError, ParamSpec, Value
 from arm2dof_sim.engine import Scenario
@@ -50,6 +51,7 @@ class SimNodeConfig:
         "joint names published on /joint_states (and the order of command arrays)",
         unique=True,
     )
+    frame_id: str = frame_id_param()
     mode: str = schema.value(
         "realtime",
         "realtime: wall-clock timer at sensor_rate_hz; lockstep: wait for each command",

@@ -2,7 +2,8 @@
 
 So the analysis treats offline and ROS runs alike. Per control tick ``j`` (log time = sim
 time of the tick, ``t_j``), in the order a lockstep ROS run produces them: ``/clock``,
-``/joint_states`` and ``/arm2dof_sim/true_joint_states`` (stamp = the sample's stamp),
+``/joint_states`` and ``/arm2dof_sim/true_joint_states`` (stamp = the sample's stamp,
+``frame_id``, effort = the joint torque of the motor current at the tick, as the sim node),
 then the controller's ``/arm2dof_controller/command`` (JointState, effort = tau, stamp =
 the answered sample), ``/effort_controller/commands``, ``/arm2dof_controller/
 current_commands``, ``/arm2dof_controller/reference`` and ``/arm2dof_controller/state``.
@@ -50,9 +51,10 @@ def _joint_state(
     position: npt.ArrayLike = _NONE,
     velocity: npt.ArrayLike = _NONE,
     effort: npt.ArrayLike = _NONE,
+    frame_id: str = "",
 ) -> Any:
     return cdr.JointState(
-        header=cdr.Header(stamp=cdr.time_from_ns(stamp_ns), frame_id=""),
+        header=cdr.Header(stamp=cdr.time_from_ns(stamp_ns), frame_id=frame_id),
         name=list(ifc.DEFAULT_JOINTS),
         position=_f64(position),
         velocity=_f64(velocity),
@@ -66,8 +68,11 @@ def _array(values: npt.ArrayLike, label: str = "") -> Any:
     return cdr.Float64MultiArray(layout=cdr.MultiArrayLayout(dim=dims, data_offset=0), data=data)
 
 
-def write_run(result: RunResult, path: str | Path) -> Path:
-    """Write ``result`` to a new MCAP bag at ``path`` (refuses to overwrite); return it."""
+def write_run(result: RunResult, path: str | Path, frame_id: str = ifc.BASE_FRAME) -> Path:
+    """Write ``result`` to a new MCAP bag at ``path`` (refuses to overwrite); return it.
+
+    ``frame_id``: of the two joint-state topics, as the sim node's parameter of that name
+    (the controller's topics carry none, as on ROS)."""
     path = Path(path)
     sc = result.scenario
     tpa = [d.constants.torque_per_amp for d in sc.sim.drives]
@@ -81,17 +86,16 @@ def write_run(result: RunResult, path: str | Path) -> Path:
             stamp_ns = round(result.stamp[j] * 1e9)
             tau = result.tau[j]
             motor = result.motor_current[j]
+            effort = (motor[0] * tpa[0], motor[1] * tpa[1])
             msgs: list[tuple[str, object]] = [
                 (ifc.CLOCK.path, cdr.Clock(clock=cdr.time_from_ns(t_ns))),
-                (ifc.JOINT_STATES.path, _joint_state(stamp_ns, result.q[j], result.qd[j])),
+                (
+                    ifc.JOINT_STATES.path,
+                    _joint_state(stamp_ns, result.q[j], result.qd[j], effort, frame_id),
+                ),
                 (
                     ifc.TRUE_JOINT_STATES.path,
-                    _joint_state(
-                        stamp_ns,
-                        result.q_true[j],
-                        result.qd_true[j],
-                        (motor[0] * tpa[0], motor[1] * tpa[1]),
-                    ),
+                    _joint_state(stamp_ns, result.q_true[j], result.qd_true[j], effort, frame_id),
                 ),
                 (ifc.COMMAND.path, _joint_state(stamp_ns, effort=tau)),
                 (ifc.EFFORT_COMMANDS.path, _array(tau, joints_label)),

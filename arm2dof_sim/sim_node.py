@@ -1,8 +1,9 @@
 """ROS 2 node ``arm2dof_sim``: the simulated rig (:class:`Simulator`) behind ROS topics.
 
-Publishes ``joint_states`` (joints ``shoulder``, ``elbow``; stamp = sample time),
-``~/true_joint_states`` (true angles/velocities at that stamp, effort = motor torque at the
-joint), ``~/drive_state`` (set-points, currents, watchdog flag, sim time, time of the
+Publishes ``joint_states`` (joints ``shoulder``, ``elbow``; stamp = sample time;
+``frame_id``; measured angles and velocities, effort = the joint torque of the measured
+motor current), ``~/true_joint_states`` (true angles/velocities at that stamp, effort = the
+same torque), ``~/drive_state`` (set-points, currents, watchdog flag, sim time, time of the
 last command) and ``/diagnostics``; in
 lockstep also ``/clock``. Takes torque from ``effort_controller/commands`` or
 ``arm2dof_controller/command`` or current from ``arm2dof_controller/current_commands``
@@ -95,8 +96,9 @@ class SimNode(Node):
         # One message per output, preallocated; its double arrays are overwritten in place
         # before each publish (rclpy serialises synchronously, so a sent message is final).
         z2 = [0.0, 0.0]
-        self._msg_js = JointState(name=list(self.joints), position=z2, velocity=z2)
+        self._msg_js = JointState(name=list(self.joints), position=z2, velocity=z2, effort=z2)
         self._msg_true = JointState(name=list(self.joints), position=z2, velocity=z2, effort=z2)
+        self._msg_js.header.frame_id = self._msg_true.header.frame_id = cfg.frame_id
         self._msg_drive = rosnode.labelled_array(ifc.DRIVE_LABELS)
         inp = cfg.command_input
         sub = self.create_subscription
@@ -200,25 +202,30 @@ class SimNode(Node):
     # ---------------------------------------------------------------- outputs
     def _publish_sample(self, s: Sample) -> None:
         sec, nsec = divmod(self._t0_ns + s.stamp_ns, 1_000_000_000)
+        sim = self.sim
+        d0, d1 = sim.drives
+        # Measured joint torque: ratio * efficiency * kt * the motor current (the sim's
+        # current sensing is exact), as a drive reports it (docs/ros_interface.md).
+        e0 = d0.constants.torque_for(d0.current)
+        e1 = d1.constants.torque_for(d1.current)
         js = self._msg_js
         a = js.position
         a[0], a[1] = s.q
         a = js.velocity
         a[0], a[1] = s.qd
+        a = js.effort
+        a[0], a[1] = e0, e1
         stamp = js.header.stamp
         stamp.sec, stamp.nanosec = sec, nsec
         self.pub_js.publish(js)
-        sim = self.sim
         tr = sim.latest_true_sample()
-        d0, d1 = sim.drives
         true = self._msg_true
         a = true.position
         a[0], a[1] = tr.q
         a = true.velocity
         a[0], a[1] = tr.qd
         a = true.effort
-        a[0] = d0.constants.torque_for(d0.current)
-        a[1] = d1.constants.torque_for(d1.current)
+        a[0], a[1] = e0, e1
         stamp = true.header.stamp
         stamp.sec, stamp.nanosec = sec, nsec
         self.pub_true.publish(true)

@@ -20,7 +20,7 @@ from arm2dof_control import interface, schema
 from arm2dof_control.controller import ControllerConfig
 from arm2dof_control.drive.loop import LoopConfig
 from arm2dof_control.drive.profile import DriveProfile
-from arm2dof_control.params import executor_param
+from arm2dof_control.params import executor_param, frame_id_param
 from arm2dof_control.schema import ParamError, ParamSpec, Value
 from arm2dof_sim.sensors import SensorParams
 
@@ -49,6 +49,7 @@ class DriveNodeConfig:
         "joint names, in the order of every array (drive 1 = first joint)",
         unique=True,
     )
+    frame_id: str = frame_id_param()
     control: str = schema.value(
         "internal",
         "internal: the controller core runs in this node on every SYNC; external: commands "

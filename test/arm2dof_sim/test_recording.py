@@ -45,6 +45,34 @@ def test_every_topic_has_one_message_per_tick(short_run: engine.RunResult, tmp_p
     np.testing.assert_array_equal(np.array(stamps) * 1e-9, short_run.stamp)
 
 
+@pytest.mark.parametrize("frame_id", [None, "arm_base"])
+def test_joint_states_carry_the_measured_torque_and_the_frame_id(
+    short_run: engine.RunResult, tmp_path: Path, frame_id: str | None
+) -> None:
+    path = tmp_path / "run.mcap"
+    if frame_id is None:
+        recording.write_run(short_run, path)  # the sim node's default
+    else:
+        recording.write_run(short_run, path, frame_id=frame_id)
+    topics = [ifc.JOINT_STATES.path, ifc.TRUE_JOINT_STATES.path, ifc.COMMAND.path]
+    got: dict[str, list[Any]] = {t: [] for t in topics}
+    for rec in read_bag(path).messages(topics):
+        got[rec.topic].append(rec.message)
+    tpa = [d.constants.torque_per_amp for d in short_run.scenario.sim.drives]
+    effort = short_run.motor_current * np.array(tpa)
+    for topic in topics[:2]:
+        assert {m.header.frame_id for m in got[topic]} == {frame_id or ifc.BASE_FRAME}
+        np.testing.assert_array_equal(np.array([m.effort for m in got[topic]]), effort)
+    assert {m.header.frame_id for m in got[ifc.COMMAND.path]} == {""}  # as the controller's
+    # The measured torque follows the switching command through the current loop's lag
+    # and limit: correlated, and the same mean (the gravity hold) within 15%.
+    settled = short_run.t >= 0.05
+    for i in (0, 1):
+        e, tau = effort[settled, i], short_run.tau[settled, i]
+        assert np.corrcoef(e, tau)[0, 1] > 0.7
+        assert e.mean() == pytest.approx(tau.mean(), rel=0.15)
+
+
 def test_state_topic_round_trips_through_our_reader(
     short_run: engine.RunResult, tmp_path: Path
 ) -> None:

@@ -144,9 +144,10 @@ def test_internal_lockstep_equals_the_offline_loop_and_deactivate_disables(
     the offline loop's samples (drive torque unit applied), bit for bit; deactivate leaves
     both drives switch on disabled (statusword read back)."""
     js = probe.collect(JointState, ifc.JOINT_STATES.path, depth=5000)
+    cmd = probe.collect(JointState, ifc.DRIVE_COMMAND.path, depth=5000)
     diag = probe.collect(DiagnosticArray, ifc.DIAGNOSTICS.path)
     lockstep = ("-p", "pace:=false", "-p", "tpdo_timeout:=2.0")  # wait, never skip a cycle
-    _, emu, drive = start_chain(nodes, probe, tmp_path, lockstep)
+    _, emu, drive = start_chain(nodes, probe, tmp_path, (*lockstep, "-p", "frame_id:=rig"))
     assert lifecycle(probe, "activate"), drive.output()
     n = 1000
     assert probe.spin_until(lambda: len(js) >= n, 60.0), drive.output() + emu.output()
@@ -171,6 +172,15 @@ def test_internal_lockstep_equals_the_offline_loop_and_deactivate_disables(
     got = np.array([(*m.position, *m.velocity) for m in js[:n]])
     bad = np.nonzero((got != np.array(ref)).any(axis=1))[0]
     assert bad.size == 0, (bad[:5], got[bad[:3]], np.array(ref)[bad[:3]])
+    # effort = the drives' torque actual values (measured current): finite, and following
+    # the commanded torque through the current loop (same mean within 15% after 0.2 s).
+    assert {m.header.frame_id for m in js[:n]} == {"rig"}
+    eff = np.array([m.effort for m in js[:n]])
+    assert eff.shape == (n, 2) and np.isfinite(eff).all()
+    by_stamp = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: m.effort for m in cmd}
+    tau = np.array([by_stamp[t0 + s] for s in stamps[200:]])
+    for i in (0, 1):
+        assert eff[200:, i].mean() == pytest.approx(tau[:, i].mean(), rel=0.15), i
     assert probe.spin_until(lambda: "disabled_states" in (drive_status(diag) or (0, "", {}))[2], 5)
     status = drive_status(diag)
     assert status is not None

@@ -39,6 +39,11 @@ def test_realtime_publishes_samples_on_the_sensor_grid(nodes: Nodes, probe: Prob
     wait_for(probe, js, 200)
     wait_for(probe, drive, 5)
     assert all(list(m.name) == list(ifc.DEFAULT_JOINTS) for m in js)
+    # The default frame_id; no command yet: set-point 0, so only the back EMF of the
+    # falling arm drives a small current (the PI loop holds it near 0).
+    assert all(m.header.frame_id == ifc.BASE_FRAME for m in (*js, *true))
+    small = 0.01 * DriveConstants().max_torque  # 1% of the torque at the current limit
+    assert all(len(m.effort) == 2 and max(map(abs, m.effort)) < small for m in js)
     stamps = [stamp(m) for m in js]
     assert all(b > a for a, b in itertools.pairwise(stamps))
     # Every stamp is t_start + a whole number of 1 ms sensor periods.
@@ -97,6 +102,31 @@ def test_command_inputs_set_the_drive_and_the_watchdog_clears_them(
     tripped = next(m for m in after if m.data[D["watchdog_tripped"]] == 1.0)
     assert tripped.data[D["setpoint1"]] == 0.0 and tripped.data[D["setpoint2"]] == 0.0
     assert 0.15 <= tripped.data[D["t"]] - t_sent <= 0.25
+
+
+def test_joint_states_effort_is_the_measured_torque_in_frame_id(
+    nodes: Nodes, probe: Probe
+) -> None:
+    js = probe.collect(JointState, ifc.JOINT_STATES.path)
+    true = probe.collect(JointState, ifc.TRUE_JOINT_STATES.path)
+    nodes.sim("-p", "command_timeout:=.inf", "-p", "frame_id:=arm_base")
+    pub = probe.publisher(Float64MultiArray, ifc.EFFORT_COMMANDS.path)
+    assert probe.spin_until(lambda: pub.get_subscription_count() >= 1 and len(js) > 0, 15.0)
+    probe.spin_for(0.5)  # the sim's reader must match our writer too (volatile QoS)
+    tau = [1.5, -0.8]  # N m, well inside the current limit (5 A = 13.8 N m)
+    pub.publish(Float64MultiArray(data=tau))
+    assert probe.spin_until(lambda: js[-1].effort[0] != 0.0, 5.0)
+    n = len(js)
+    wait_for(probe, js, n + 100)  # 100 ms more: the 50 us current loop has long settled
+    assert all(m.header.frame_id == "arm_base" for m in (*js, *true))
+    assert all(len(m.effort) == 2 and all(map(math.isfinite, m.effort)) for m in js)
+    late = js[n + 20 :]
+    for i in (0, 1):
+        # The command's sign and nearly its magnitude: the PI current loop lags the rising
+        # back EMF of the accelerating arm by a few per cent (5% and 12% here), never more.
+        assert all(0.8 <= m.effort[i] / tau[i] <= 1.0 for m in late), i
+    by_stamp = {stamp(m): list(m.effort) for m in true}
+    assert all(list(m.effort) == by_stamp[stamp(m)] for m in late if stamp(m) in by_stamp)
 
 
 def test_bad_commands_are_rejected_and_counted(nodes: Nodes, probe: Probe) -> None:
