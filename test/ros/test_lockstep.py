@@ -85,6 +85,9 @@ def assert_equal_to_engine(s: Streams, r: RunResult) -> None:
     np.testing.assert_allclose(Streams.arr(s.js, "position"), r.q, rtol=0, atol=1e-9)
     np.testing.assert_allclose(Streams.arr(s.js, "velocity"), r.qd, rtol=0, atol=1e-9)
     np.testing.assert_allclose(Streams.arr(s.true, "position"), r.q_true, rtol=0, atol=1e-9)
+    # effort = the measured joint torque, as the offline recording writes it.
+    tpa = np.array([d.constants.torque_per_amp for d in r.scenario.sim.drives])
+    np.testing.assert_allclose(Streams.arr(s.js, "effort"), r.motor_current * tpa, atol=1e-9)
     np.testing.assert_allclose(Streams.arr(s.cmd, "effort"), r.tau, rtol=0, atol=1e-9)
     np.testing.assert_allclose(Streams.arr(s.ref, "position"), r.q_d, rtol=0, atol=1e-9)
 
