@@ -90,6 +90,18 @@ def drive_profile_text() -> str:
     return "\n".join(lines) + "\n"
 
 
+def node_params() -> dict[str, tuple[schema.ParamSpec, ...]]:
+    """Every node's parameter specs, by node name (the drive node's include the controller
+    core's)."""
+    return {
+        interface.CONTROLLER_NODE: controller_params(),
+        interface.SIM_NODE: sim_params(),
+        interface.RECORDER_NODE: recorder_params(),
+        interface.LIVE_NODE: live.live_params(),
+        interface.DRIVE_NODE: drive_params(),
+    }
+
+
 def doc_sections() -> dict[str, str]:
     """Generated blocks of docs/ros_interface.md: tag -> Markdown."""
     return {
