@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from arm2dof_control.cli import COMMANDS, main
+from arm2dof_control.cli import COMMANDS, NEEDS_ROS, main
 
 
 def test_usage_lists_every_command(capsys: pytest.CaptureFixture[str]) -> None:
@@ -71,3 +71,42 @@ def test_the_study_commands_are_listed_with_their_help(capsys: pytest.CaptureFix
             main([name, "--help"])
         assert exc.value.code == 0
         assert capsys.readouterr().out.startswith(f"usage: arm2dof {name}")
+
+
+def _needs(name: str) -> None:
+    """Skip a command whose module cannot import here (ROS, the Foxglove SDK, CANopen)."""
+    if name in NEEDS_ROS or name in ("live", "canbus"):
+        pytest.importorskip("rclpy")
+    if name == "live":
+        pytest.importorskip("foxglove")
+    if name == "canbus":
+        pytest.importorskip("can")
+
+
+@pytest.mark.parametrize("name", list(COMMANDS))
+def test_every_command_help_is_its_own_and_exits_0(
+    name: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _needs(name)
+    with pytest.raises(SystemExit) as exc:
+        main([name, "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr()
+    assert out.out.startswith(f"usage: arm2dof {name}"), out.out[:80]
+    assert "python -m" not in out.out and out.err == ""
+
+
+@pytest.mark.parametrize("name", list(COMMANDS))
+def test_every_command_rejects_a_bad_option_with_exit_2_and_one_error_line(
+    name: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _needs(name)
+    with pytest.raises(SystemExit) as exc:
+        main([name, "--no-such-option"])
+    assert exc.value.code == 2
+    out = capsys.readouterr()
+    assert out.out == ""
+    lines = out.err.rstrip("\n").splitlines()
+    assert lines[0].startswith(f"usage: arm2dof {name}")
+    errors = [ln for ln in lines if ": error: " in ln]
+    assert errors == [lines[-1]] and lines[-1].startswith(f"arm2dof {name}: error: ")
