@@ -1,0 +1,116 @@
+"""The README's commands as written: every ``arm2dof X`` names a command and options it has,
+the offline recipe runs (shortened), and the default scenario runs until stopped."""
+
+from __future__ import annotations
+
+import re
+import shlex
+from pathlib import Path
+
+import pytest
+import yaml
+
+from arm2dof_control import interface as ifc
+from arm2dof_control.cli import COMMANDS, main
+
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
+#: Subcommands whose second word is a verb with its own options.
+VERBS = {"param", "bag", "lifecycle", "fault"}
+
+
+def code_lines(text: str = README) -> list[str]:
+    """The command lines of the fenced ``sh`` blocks (continuations joined, comments cut)."""
+    out: list[str] = []
+    for block in re.findall(r"^ *```sh\n(.*?)^ *```", text, re.M | re.S):
+        joined = re.sub(r"\\\n\s*", " ", block)
+        out += [ln.split(" #", 1)[0].strip() for ln in joined.splitlines() if ln.strip()]
+    return out
+
+
+def arm2dof_calls(text: str = README) -> list[list[str]]:
+    """The argument lists of every ``arm2dof ...`` call in a code block or inline code."""
+    calls = []
+    inline = re.findall(r"`((?:\w+/bin/)?arm2dof [^`]+)`", text)
+    for line in [*code_lines(text), *inline]:
+        for part in re.split(r"&&|;|\||&(?!\w)", line):
+            words = shlex.split(part.replace("$(", "( "), posix=True)
+            for i, w in enumerate(words):
+                before = words[i - 1] if i else ""
+                is_exe = w == "arm2dof" or w.endswith("/bin/arm2dof")
+                if is_exe and before not in ("run", "launch", "prefix"):
+                    calls.append(words[i + 1 :])
+    return calls
+
+
+def test_the_call_finder_reads_blocks_inline_code_and_continuations() -> None:
+    text = (
+        "Run `arm2dof bag info BAG` or `v/bin/arm2dof presets`.\n"
+        "```sh\n"
+        "v/bin/arm2dof demo --mode offline   # no ROS needed\n"
+        "arm2dof param set /n controller \\\n    smc &\n"
+        "ros2 run arm2dof sim_node\n"
+        "```\n"
+    )
+    assert arm2dof_calls(text) == [
+        ["demo", "--mode", "offline"],
+        ["param", "set", "/n", "controller", "smc"],
+        ["bag", "info", "BAG"],
+        ["presets"],
+    ]
+
+
+def _help(args: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    with pytest.raises(SystemExit) as exc:
+        main([*args, "--help"])
+    assert exc.value.code == 0, args
+    return capsys.readouterr().out
+
+
+def test_every_readme_call_names_a_command_and_options_it_has(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    calls = arm2dof_calls()
+    assert {c[0] for c in calls} >= {"demo", "analyze", "record", "param", "bag", "live"}
+    pytest.importorskip("rclpy")  # record, param, live ... parse their options under ROS
+    pytest.importorskip("foxglove")
+    for call in calls:
+        assert call[0] in COMMANDS, call
+        head = call[:2] if call[0] in VERBS and len(call) > 1 else call[:1]
+        if head[-1] in ("-h", "--help"):
+            head = head[:-1]
+        text = _help(head, capsys)
+        for word in call[len(head) :]:
+            if word.startswith("-"):
+                assert word.split("=", 1)[0] in text, (call, word)
+
+
+def test_the_default_scenario_runs_until_stopped() -> None:
+    # The README's nodes start with sim_default.yaml and run until killed; the demo and the
+    # launch file pass their own duration.
+    data = yaml.safe_load((ROOT / "config" / "sim_default.yaml").read_text())
+    assert data[ifc.SIM_NODE]["ros__parameters"]["duration"] == 0.0
+
+
+@pytest.mark.slow
+def test_the_offline_recipe_runs_as_written(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``make demo DEMO_ARGS=...`` (offline, shortened), then ``arm2dof analyze`` and
+    ``arm2dof bag info`` on its bags, as the README writes them."""
+    m = re.search(r'make demo DEMO_ARGS="([^"]*--mode offline[^"]*)"', README)
+    assert m is not None, "README: the offline make demo example"
+    out = tmp_path / "demo"
+    assert main(["demo", *shlex.split(m.group(1)), "--duration", "0.3", "--out", str(out)]) == 0
+    bags = sorted(out.rglob("*.mcap"))
+    laws = re.search(r"--laws (\S+)", m.group(1))
+    assert laws is not None and len(bags) == len(laws.group(1).split(",")), bags
+    analyze = next(c for c in arm2dof_calls() if c[0] == "analyze" and "--out" in c)
+    args = [w for w in analyze[1:] if not w.endswith(".mcap")]
+    args[args.index("--out") + 1] = str(tmp_path / "report")
+    assert main(["analyze", *map(str, bags), *args]) == 0
+    assert (tmp_path / "report" / "index.html").is_file()
+    assert ["bag", "info", "BAG"] in arm2dof_calls()
+    capsys.readouterr()
+    assert main(["bag", "info", str(bags[0])]) == 0
+    assert ifc.JOINT_STATES.path in capsys.readouterr().out
