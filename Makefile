@@ -3,7 +3,9 @@
 PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
-PIP    := $(BIN)/python -m pip install -q -c constraints.txt --build-constraint constraints.txt
+# --no-compile: no bytecode for all of site-packages at install (17 s of a fresh `make demo`
+# on a loaded 2-core machine); Python writes it for the modules that are imported.
+PIP    := $(BIN)/python -m pip install -q --no-compile -c constraints.txt --build-constraint constraints.txt
 SRC    := $(shell find arm2dof_control arm2dof_sim -name '*.py') setup.py setup.cfg package.xml \
           $(wildcard config/*.yaml) $(wildcard config/*.eds) $(wildcard config/scenarios/*/*.yaml) \
           $(wildcard launch/*.py) $(wildcard urdf/*) resource/arm2dof
@@ -32,9 +34,15 @@ $(BIN)/.dev: $(BIN)/python constraints.txt $(SRC)
 	$(PIP) '.[ros,dev]'
 	touch $@ $(BIN)/.run
 
-# Compile the installed copy's numba kernel and offline tick once per venv, one line saying so (the
+# Compile the installed copy's numba simulator kernel once per venv, one line saying so (the
 # console scripts run that copy; later starts load it from numba's cache in under a second).
+# Every ROS mode of the demo needs only this kernel; the offline engine's compiled tick (20 s
+# more) is compiled by its first use (an offline demo, simulate, sweep) or by `make install`.
 $(BIN)/.kernel: $(BIN)/.run
+	@cd / && $(abspath $(BIN))/python -c "from arm2dof_sim import _fast; print(_fast.warm_up_report())"
+	@touch $@
+
+$(BIN)/.tick: $(BIN)/.kernel
 	@cd / && $(abspath $(BIN))/python -c "from arm2dof_sim import _fast_engine; print(_fast_engine.warm_up_report())"
 	@touch $@
 
@@ -42,7 +50,7 @@ run-env: $(BIN)/.run $(BIN)/.kernel
 
 venv: $(BIN)/.dev
 
-install: venv $(BIN)/.kernel
+install: venv $(BIN)/.tick
 
 demo: run-env
 	$(BIN)/arm2dof demo $(DEMO_ARGS)
