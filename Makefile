@@ -3,9 +3,9 @@
 PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
-# --no-compile: no bytecode for all of site-packages at install (17 s of a fresh `make demo`
-# on a loaded 2-core machine); Python writes it for the modules that are imported.
-PIP    := $(BIN)/python -m pip install -q --no-compile -c constraints.txt --build-constraint constraints.txt
+# (pip byte-compiles at install: with PYTHONDONTWRITEBYTECODE set, as on CI machines, nothing
+# else would, and every node start would compile its imports again.)
+PIP    := $(BIN)/python -m pip install -q -c constraints.txt --build-constraint constraints.txt
 SRC    := $(shell find arm2dof_control arm2dof_sim -name '*.py') setup.py setup.cfg package.xml \
           $(wildcard config/*.yaml) $(wildcard config/*.eds) $(wildcard config/scenarios/*/*.yaml) \
           $(wildcard launch/*.py) $(wildcard urdf/*) resource/arm2dof
