@@ -114,3 +114,21 @@ def test_the_offline_recipe_runs_as_written(
     capsys.readouterr()
     assert main(["bag", "info", str(bags[0])]) == 0
     assert ifc.JOINT_STATES.path in capsys.readouterr().out
+
+
+def test_the_ros_install_recipe_builds_a_workspace_with_rosdep_and_colcon() -> None:
+    lines = code_lines()
+    at = {
+        cmd: next((i for i, ln in enumerate(lines) if ln.startswith(cmd)), -1)
+        for cmd in (
+            "source /opt/ros/jazzy/setup.bash",
+            "mkdir -p ~/ws/src && ln -s",
+            "rosdep install --from-paths src --ignore-src -y",
+            "colcon build",
+            "source install/setup.bash",
+        )
+    }
+    assert -1 not in at.values(), at
+    assert list(at.values()) == sorted(at.values()), "in this order"
+    assert "~/ws/src/arm2dof" in lines[at["mkdir -p ~/ws/src && ln -s"]]
+    assert "src/arm2dof/" in README and "build/ install/ log/" in README  # the layout
