@@ -70,7 +70,7 @@ class LiveConfig:
         "Hz",
         high=1e4,
     )
-    base_frame: str = schema.value("base_link", "frame id of the arm's base in /tf")
+    base_frame: str = schema.value(ifc.BASE_FRAME, "frame id of the arm's base in /tf")
     reference_arm: bool = schema.value(
         True, "also show the desired arm (q_d) in /tf, as frames ref_link1, ref_link2, ref_tool"
     )

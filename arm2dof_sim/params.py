@@ -37,9 +37,10 @@ SIM_NODE = interface.SIM_NODE
 class SimNodeConfig:
     """The simulator's configuration plus the sim node's own settings.
 
-    ``mode``: ``realtime`` (wall-clock timer at the sensor rate) or ``lockstep`` (one control
-    tick per answered sample, see arm2dof_sim.sim_node); ``command_input``: which topic
-    drives the motors; ``control_period_ns``: lockstep tick; ``duration`` (s, 0 = forever);
+    ``frame_id``: header.frame_id of the joint states; ``mode``: ``realtime`` (wall-clock
+    timer at the sensor rate) or ``lockstep`` (one control tick per answered sample, see
+    arm2dof_sim.sim_node); ``command_input``: which topic drives the motors;
+    ``control_period_ns``: lockstep tick; ``duration`` (s, 0 = forever);
     ``start_subscribers``: the run starts once ``/joint_states`` has this many readers;
     ``start_recorder``: and once the recorder is ready on every recorded topic
     (:mod:`arm2dof_control.start_barrier`); ``start_timeout``/``lockstep_timeout`` (s,
