@@ -37,7 +37,7 @@ $(BIN)/.dev: $(BIN)/python constraints.txt $(SRC)
 # Compile the installed copy's numba simulator kernel once per venv, one line saying so (the
 # console scripts run that copy; later starts load it from numba's cache in under a second).
 # Every ROS mode of the demo needs only this kernel; the offline engine's compiled tick (20 s
-# more) is compiled by its first use (an offline demo, simulate, sweep) or by `make install`.
+# more) is compiled here for an offline demo and `make install`, else by its first use.
 $(BIN)/.kernel: $(BIN)/.run
 	@cd / && $(abspath $(BIN))/python -c "from arm2dof_sim import _fast; print(_fast.warm_up_report())"
 	@touch $@
@@ -52,7 +52,7 @@ venv: $(BIN)/.dev
 
 install: venv $(BIN)/.tick
 
-demo: run-env
+demo: run-env $(if $(findstring offline,$(DEMO_ARGS)),$(BIN)/.tick)
 	$(BIN)/arm2dof demo $(DEMO_ARGS)
 
 lint: venv
