@@ -43,7 +43,7 @@ ROBOT_NAME = "arm2dof"
 URDF_FILE = "urdf/arm2dof.urdf"
 CONTROLLERS_FILE = "config/ros2_controllers.yaml"
 #: Link names, base to tip (the joints take their names from ``joints``).
-LINKS: tuple[str, str, str, str] = ("base_link", "link1", "link2", "tip")
+LINKS: tuple[str, str, str, str] = (interface.BASE_FRAME, "link1", "link2", "tip")
 #: ros2_control's mock hardware (hardware_interface): it loads and echoes commands, nothing
 #: moves. A user of ros2_control replaces it with a plugin for the real drives.
 HARDWARE_PLUGIN = "mock_components/GenericSystem"

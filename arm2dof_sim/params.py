@@ -21,6 +21,7 @@ from arm2dof_control.params import (
     RealTime,
     controller_values,
     executor_param,
+    frame_id_param,
 )
 from arm2dof_control.schema import ParamError, ParamSpec, Value
 from arm2dof_sim.engine import Scenario
@@ -36,9 +37,10 @@ SIM_NODE = interface.SIM_NODE
 class SimNodeConfig:
     """The simulator's configuration plus the sim node's own settings.
 
-    ``mode``: ``realtime`` (wall-clock timer at the sensor rate) or ``lockstep`` (one control
-    tick per answered sample, see arm2dof_sim.sim_node); ``command_input``: which topic
-    drives the motors; ``control_period_ns``: lockstep tick; ``duration`` (s, 0 = forever);
+    ``frame_id``: header.frame_id of the joint states; ``mode``: ``realtime`` (wall-clock
+    timer at the sensor rate) or ``lockstep`` (one control tick per answered sample, see
+    arm2dof_sim.sim_node); ``command_input``: which topic drives the motors;
+    ``control_period_ns``: lockstep tick; ``duration`` (s, 0 = forever);
     ``start_subscribers``: the run starts once ``/joint_states`` has this many readers;
     ``start_recorder``: and once the recorder is ready on every recorded topic
     (:mod:`arm2dof_control.start_barrier`); ``start_timeout``/``lockstep_timeout`` (s,
@@ -50,6 +52,7 @@ class SimNodeConfig:
         "joint names published on /joint_states (and the order of command arrays)",
         unique=True,
     )
+    frame_id: str = frame_id_param()
     mode: str = schema.value(
         "realtime",
         "realtime: wall-clock timer at sensor_rate_hz; lockstep: wait for each command",
