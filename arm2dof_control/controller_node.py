@@ -1,4 +1,4 @@
-"""ROS 2 node ``arm2dof_controller``: a thin rclpy shell around :class:`Controller`.
+"""ROS 2 lifecycle node ``arm2dof_controller``: a thin rclpy shell around :class:`Controller`.
 
 Subscribes ``/joint_states``; publishes ``/effort_controller/commands``, ``~/command``,
 ``~/current_commands``, ``~/reference``, ``~/state`` and ``/diagnostics``; serves
@@ -7,6 +7,16 @@ tables: docs/ros_interface.md). Parameters are declared from
 :func:`arm2dof_control.params.controller_params` by
 :class:`arm2dof_control.rosnode.ParamBinding`: the on-set callback validates the whole new
 set, the post-set callback reconfigures the core (bumplessly, at the next step).
+
+Lifecycle (``~/change_state``; ``autostart: true``, the default, configures and activates
+at start). Only while active does the node step the law and publish on its five command
+topics (lifecycle publishers: nothing leaves them otherwise); in every state it reads and
+checks ``/joint_states`` (counted on /diagnostics), takes parameters and serves
+``~/clear_fault``. activate: the law restarts (a latched output fault stays latched) with
+the pending parameters and law time 0 at the next accepted sample; deactivate (and
+shutdown from active): one safe command (``on_timeout``) if this activation commanded
+anything, then silence; configure and cleanup hold no resources (the node has none to
+acquire; cleanup forgets the stamp baseline).
 
 Law time is ``t = (stamp_ns - origin_ns) * 1e-9`` with ``origin_ns`` the stamp of the first
 accepted sample, exactly as in the offline engine (docs/architecture.md, "Time base").
@@ -37,6 +47,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
@@ -65,6 +76,7 @@ REJECT_REASONS: tuple[str, ...] = (
 STEADY_BACKSTOP_S = float(
     params.spec_map(params.controller_params())["input_timeout"].high or 10.0
 )
+OK = TransitionCallbackReturn.SUCCESS
 
 
 Pair = tuple[float, float]
@@ -155,7 +167,7 @@ class RateMonitor:
         return self.ticks[-1] if self.ticks else None
 
 
-class ControllerNode(Node):
+class ControllerNode(LifecycleNode):
     """The ``arm2dof_controller`` node (see the module docstring)."""
 
     def __init__(self, **kwargs: Any) -> None:
@@ -169,6 +181,7 @@ class ControllerNode(Node):
         self.controller = Controller(cfg.core)
         self.joints = cfg.joints
         self.rejected = dict.fromkeys(REJECT_REASONS, 0)
+        self.samples = 0  # accepted, in any lifecycle state
         self.steps = 0
         self.ticks = 0
         self._ticks_window = 0
@@ -185,6 +198,8 @@ class ControllerNode(Node):
         self._stamp_before_gap: int | None = None
         self._latest: Sample | None = None
         self._fresh = False
+        self._active = False  # the law steps and commands only while active
+        self._commanded = False  # a command went out during this activation
         self._steps_window = 0
         self._window_start = time.monotonic()
         self._switches_seen = 0
@@ -192,7 +207,7 @@ class ControllerNode(Node):
         self._log_throttle = rosnode.LogThrottle(1.0)
         self._use_sim_time = bool(self.get_parameter("use_sim_time").value)
 
-        pub = self.create_publisher
+        pub = self.create_lifecycle_publisher
         self.pub_effort = pub(Float64MultiArray, ifc.EFFORT_COMMANDS.name, PUB_QOS)
         self.pub_command = pub(JointState, ifc.COMMAND.private, PUB_QOS)
         self.pub_current = pub(Float64MultiArray, ifc.CURRENT_COMMANDS.private, PUB_QOS)
@@ -232,6 +247,13 @@ class ControllerNode(Node):
         self.get_logger().info(
             f"law {self.controller.law_name}, stepping on {mode}, joints {list(self.joints)}"
         )
+        if cfg.autostart:
+            rosnode.autostart(self)
+        else:
+            self.get_logger().info(
+                f"unconfigured (autostart false): nothing commanded until {self.get_name()}"
+                "/change_state configure, then activate"
+            )
 
     def _polled_input(self) -> Any:
         """The ``/joint_states`` reader the timer polls: on a hidden helper node that no
@@ -279,7 +301,12 @@ class ControllerNode(Node):
             return
         self.controller.reconfigure(cfg.core)
         names = params.changed(old, cfg)
-        if is_law_switch(old.core, cfg.core):
+        if not self._active:
+            self.get_logger().info(
+                f"parameters changed ({', '.join(names)}): applied at activation "
+                f"(law {cfg.core.law.law})"
+            )
+        elif is_law_switch(old.core, cfg.core):
             law = old.core.law.law
             if cfg.core.law.law != law:
                 law = f"{law} -> {cfg.core.law.law}"
@@ -389,6 +416,7 @@ class ControllerNode(Node):
             self._origin_ns = st
         self._stamp_before_gap = None
         self._last_stamp_ns = st
+        self.samples += 1
         sample = Sample(st, q, qd, now_ns, now_steady_ns)
         if self._fresh:
             self.skipped += 1
@@ -399,7 +427,10 @@ class ControllerNode(Node):
     def _on_raw(self, data: bytes) -> None:
         """Sample mode: parse and step on arrival."""
         if self._parse(data, self._now_ns(), time.monotonic_ns()) is not None:
-            self._run()
+            if self._active:
+                self._run()
+            else:
+                self._fresh = False
 
     def _drain(self) -> None:
         """Take and parse every sample the polled reader holds, oldest first."""
@@ -423,6 +454,9 @@ class ControllerNode(Node):
         self.ticks += 1
         self._ticks_window += 1
         self._drain()
+        if not self._active:
+            self._fresh = False
+            return
         if self._latest is not None:  # judged from the first sample on (nothing to answer before)
             monitor.tick(now)
         if self._check_loop_rate(now):
@@ -467,9 +501,9 @@ class ControllerNode(Node):
 
         Stale: no accepted sample for ``input_timeout`` of steady time, or with
         ``use_sim_time`` of sim time (then also after :data:`STEADY_BACKSTOP_S` of steady
-        time: a frozen /clock cannot hold the last torque)."""
+        time: a frozen /clock cannot hold the last torque). Not active: nothing (False)."""
         last = self._latest
-        if last is None:
+        if last is None or not self._active:
             return False  # nothing to answer yet: publish nothing until the first sample
         timeout = self.cfg.input_timeout
         age_steady = (time.monotonic_ns() - last.rx_steady_ns) * 1e-9
@@ -515,6 +549,7 @@ class ControllerNode(Node):
         a[0], a[1] = t0, t1
         a = cur_msg.data
         a[0], a[1] = cur
+        self._commanded = True
         self.pub_command.publish(cmd)
         self.pub_effort.publish(eff)
         self.pub_current.publish(cur_msg)
@@ -568,6 +603,52 @@ class ControllerNode(Node):
                 f" (switch {step.switch_count})"
             )
 
+    # ---------------------------------------------------------------- lifecycle
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.get_logger().info(f"configured: law {self.cfg.core.law.law}; inactive")
+        return OK
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        # A fresh start: the law (with the pending parameters) and its time origin (the
+        # next accepted sample), the stamp baseline and the loop-rate window.
+        self._restart_law()
+        self._origin_ns = self._last_stamp_ns = self._stamp_before_gap = None
+        self._fresh = self.stale = self.loop_fault = self._commanded = False
+        if self.monitor is not None:
+            self.monitor = self._make_monitor(self.cfg)
+        ret = super().on_activate(state)  # enables the lifecycle publishers
+        self._active = ret == OK
+        self.get_logger().info(
+            f"active: law {self.controller.law_name}, commanding from the next sample"
+        )
+        return ret
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop_commanding()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._last_stamp_ns = self._origin_ns = None
+        self.get_logger().info("cleaned up: unconfigured")
+        return super().on_cleanup(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        if self._active:  # (rclpy calls no on_deactivate on the way from active)
+            self._stop_commanding()
+            super().on_deactivate(state)
+        return super().on_shutdown(state)
+
+    def _stop_commanding(self) -> None:
+        """Leave the active state: one safe command (``on_timeout``) if this activation
+        commanded anything, so no downstream drive holds a stale torque, then none."""
+        if self._commanded and self._latest is not None:
+            self._publish_safe(self._latest)
+            msg = f"one {self.cfg.on_timeout} command sent"
+        else:
+            msg = "nothing had been commanded"
+        self._active = self._commanded = self._fresh = self.stale = self.loop_fault = False
+        self.get_logger().info(f"inactive: commanding stopped ({msg})")
+
     # ---------------------------------------------------------------- fault latch
     def _on_clear(self, request: Trigger.Request, response: Trigger.Response) -> Any:
         """``~/clear_fault``: unlatch the core's output fault (the law restarts from zero)."""
@@ -590,6 +671,8 @@ class ControllerNode(Node):
         self._window_start, self._steps_window, self._ticks_window = now, 0, 0
         fault = self.controller.fault
         vals = {
+            "lifecycle": rosnode.lifecycle_state(self),
+            "samples": str(self.samples),
             "law": self.controller.law_name,
             "law_requested": self.cfg.core.law.law,
             "loop_rate_hz": f"{rate:.1f}",
@@ -623,6 +706,10 @@ class ControllerNode(Node):
                 f"torque until {ifc.CLEAR_FAULT.path}",
                 vals,
             )
+        if not self._active:
+            waiting = "" if self._latest is not None else f"; waiting for {ifc.JOINT_STATES.path}"
+            level = rosnode.WARN if sum(self.rejected.values()) else rosnode.OK
+            return level, f"{vals['lifecycle']}: not commanding{waiting}", vals
         if self.loop_fault:
             return rosnode.ERROR, "control loop below its minimum rate: safe torque", vals
         if self.stale:

@@ -266,14 +266,14 @@ class DriveNode(LifecycleNode):
         self.fault = loop.fault
         self.get_logger().error(f"{self._fault_text()}: target 0, quick stop; error path")
         self.diagnostics.publish()
-        if self._state_machine.current_state[1] == "active":
+        if rosnode.lifecycle_state(self) == "active":
             self.trigger_deactivate()
 
     # ---------------------------------------------------------------- diagnostics
     def diagnostic_values(self) -> dict[str, str]:
         """The key/value pairs published on /diagnostics."""
         vals = {
-            "lifecycle": str(self._state_machine.current_state[1]),
+            "lifecycle": rosnode.lifecycle_state(self),
             "control": self.cfg.control,
             "rejected_commands": str(self.rejected),
         }

@@ -119,7 +119,9 @@ class ControllerNodeConfig:
     no valid sample for this long -> safe torque per ``on_timeout`` (``zero`` | ``hold``);
     ``max_stamp_ahead`` (s): samples stamped further ahead of the node's clock are rejected;
     ``loop_rate_min_fraction`` / ``loop_rate_timeout``: the timer running below that
-    fraction of ``rate_hz`` for that long -> safe torque and ERROR until the rate is back.
+    fraction of ``rate_hz`` for that long -> safe torque and ERROR until the rate is back;
+    ``autostart``: configure and activate the lifecycle node at start (else it waits,
+    unconfigured, for ``~/change_state``).
     """
 
     joints: tuple[str, str] = schema.value(
@@ -161,6 +163,12 @@ class ControllerNodeConfig:
         "timer mode: how long the loop may run below loop_rate_min_fraction of rate_hz",
         "s",
         high=10.0,
+    )
+    autostart: bool = schema.value(
+        True,
+        "configure and activate at start; false: start unconfigured and command nothing "
+        "until activated through ~/change_state (configure, then activate)",
+        read_only=True,
     )
     executor: str = executor_param()
     realtime: RealTime = schema.group(RealTime, name="")

@@ -7,6 +7,7 @@
 - :class:`ParamBinding`: declares a node's parameters from its specs; the on-set callback
   only validates the whole resulting set, rclpy's post-set callback applies it.
 - :func:`apply_realtime`: the optional SCHED_FIFO priority and CPU affinity of a node.
+- :func:`lifecycle_state`, :func:`autostart`: the lifecycle nodes' shared plumbing.
 - :data:`PUB_QOS`, :data:`SUB_QOS`, :data:`INPUT_QOS`; :class:`Diagnostics`; message
   helpers; :func:`short_reason`.
 
@@ -49,6 +50,7 @@ from rclpy.exceptions import (
     ParameterException,
 )
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -568,6 +570,27 @@ def run_node(
             signal.signal(s, handler)
         _STOP = None
     return code
+
+
+# ------------------------------------------------------------------------------ lifecycle
+def lifecycle_state(node: LifecycleNode) -> str:
+    """The label of ``node``'s lifecycle state (``unconfigured``, ``inactive``, ``active``,
+    ``finalized``, or a transition state such as ``activating``), as ``~/get_state`` says."""
+    return str(node._state_machine.current_state[1])
+
+
+def autostart(node: LifecycleNode) -> None:
+    """Configure, then activate ``node`` (what ``~/change_state`` would do); a transition
+    that does not succeed raises :class:`StartupError` naming it and the state left."""
+    for name, trigger in (
+        ("configure", node.trigger_configure),
+        ("activate", node.trigger_activate),
+    ):
+        ret = trigger()
+        if ret != TransitionCallbackReturn.SUCCESS:
+            raise StartupError(
+                f"autostart: {name} returned {ret.to_label()}, state {lifecycle_state(node)}"
+            )
 
 
 # ------------------------------------------------------------------------------ logging

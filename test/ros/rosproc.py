@@ -123,6 +123,22 @@ class Probe:
         res = self._call(GetParameters, f"{node}/get_parameters", req, timeout)
         return [parameter_value_to_python(v) for v in res.values]
 
+    def change_state(self, node: str, transition: str, timeout: float = 20.0) -> bool:
+        """Trigger the lifecycle ``transition`` (a label: configure, activate, ...) on
+        ``node`` through its ``~/change_state``; True if it succeeded."""
+        from lifecycle_msgs.msg import Transition
+        from lifecycle_msgs.srv import ChangeState
+
+        req = ChangeState.Request(transition=Transition(label=transition))
+        return bool(self._call(ChangeState, f"{node}/change_state", req, timeout).success)
+
+    def lifecycle_state(self, node: str, timeout: float = 10.0) -> str:
+        """The label of ``node``'s lifecycle state (its ``~/get_state``)."""
+        from lifecycle_msgs.srv import GetState
+
+        res = self._call(GetState, f"{node}/get_state", GetState.Request(), timeout)
+        return str(res.current_state.label)
+
     def close(self) -> None:
         """Destroy the node and shut the context down."""
         self.executor.shutdown()

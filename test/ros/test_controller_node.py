@@ -15,7 +15,7 @@ from typing import Any
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rosproc import J1, J2, PERIOD_NS, FakeSim, Nodes, Probe, stamp
+from rosproc import J1, J2, PERIOD_NS, FakeSim, Nodes, Probe, diag_of, stamp
 from sensor_msgs.msg import JointState
 
 from arm2dof_control import interface as ifc
@@ -23,7 +23,7 @@ from arm2dof_control import params
 from arm2dof_control.controller import Controller
 from arm2dof_control.interface import STATE_LABELS
 from arm2dof_control.model import mass_matrix_terms
-from arm2dof_control.processes import Process
+from arm2dof_control.processes import Process, module_argv
 from arm2dof_control.rosnode import descriptor
 
 pytestmark = pytest.mark.ros
@@ -298,6 +298,103 @@ def test_a_limit_change_is_not_a_law_switch(nodes: Nodes, probe: Probe) -> None:
     sim.step(3)
     sim.settle()
     assert sim.state[-1].data[IX["switch_count"]] == 1.0  # a gain change still is one
+
+
+def test_autostart_configures_and_activates_at_start(nodes: Nodes, probe: Probe) -> None:
+    start(nodes)
+    sim = FakeSim(probe)
+    sim.connect()
+    assert probe.lifecycle_state(NODE) == "active"
+    cli = nodes.start("lifecycle", module_argv("arm2dof_control.cli", "lifecycle", "get", NODE))
+    assert cli.wait(30.0) == 0, cli.output()
+    assert cli.output().strip().splitlines()[-1] == "active", cli.output()
+    sim.step(0)
+    assert sim.diag_values()["lifecycle"] == "active"
+
+
+def fed_unanswered(probe: Probe, sim: FakeSim, ks: range, total: int) -> dict[str, str]:
+    """Publish samples ``ks`` without waiting for answers; the controller's diagnostics once
+    they report ``total`` samples accepted in all (every command it sent for them was sent
+    before that report)."""
+    for k in ks:
+        sim.publish(*sim.good(k))
+        probe.spin_for(0.005)
+    vals: dict[str, str] = {}
+
+    def counted() -> bool:
+        vals.update(diag_of(sim.diag, f"{ifc.CONTROLLER_NODE}: "))
+        return vals.get("samples") == str(total)
+
+    assert probe.spin_until(counted, 10.0), vals
+    probe.spin_for(0.2)  # the other topics' writers: what was sent before has arrived
+    return vals
+
+
+@pytest.mark.parametrize("rate_hz", ["0.0", "800.0"])
+def test_autostart_false_commands_only_while_active(
+    nodes: Nodes, probe: Probe, rate_hz: str
+) -> None:
+    ctrl = nodes.controller(
+        "-p", f"rate_hz:={rate_hz}", "-p", "input_timeout:=10.0", "-p", "autostart:=false"
+    )
+    sim = FakeSim(probe)
+    sim.connect()
+    outputs = (sim.cmd, sim.eff, sim.cur, sim.ref, sim.state)
+
+    def counts() -> list[int]:
+        return [len(m) for m in outputs]
+
+    assert probe.lifecycle_state(NODE) == "unconfigured"
+    vals = fed_unanswered(probe, sim, range(0, 10), 10)
+    assert vals["lifecycle"] == "unconfigured" and vals["steps"] == "0"
+    assert counts() == [0] * 5, "commanded while unconfigured"
+    # Parameters and a law switch are taken while not active, and apply at activation.
+    assert probe.set_parameters(NODE, {"controller": "hnismc"}, atomic=True).successful
+    assert probe.change_state(NODE, "configure") and probe.lifecycle_state(NODE) == "inactive"
+    vals = fed_unanswered(probe, sim, range(10, 20), 20)
+    assert vals["lifecycle"] == "inactive" and vals["law_requested"] == "hnismc"
+    assert counts() == [0] * 5, "commanded while inactive"
+
+    assert probe.change_state(NODE, "activate") and probe.lifecycle_state(NODE) == "active"
+    for k in range(20, 30):
+        sim.step(k)
+    sim.settle()
+    assert counts() == [10] * 5
+    # Exactly the core's run from activation on: the law with the new parameters, fresh,
+    # law time 0 at the first sample after activation.
+    expected = replay({"controller": "hnismc"}, sim.sent)
+    assert [list(m.effort) for m in sim.cmd] == [list(s.tau) for s in expected]
+    assert [list(m.data) for m in sim.state] == [s.state_vector() for s in expected]
+    assert sim.state[0].data[IX["t"]] == 0.0 and sim.state[-1].data[IX["law_id"]] == 3.0
+    assert sim.state[-1].data[IX["switch_count"]] == 0.0
+
+    # deactivate: one zero command (on_timeout: zero) on the three command topics, then none.
+    assert probe.change_state(NODE, "deactivate") and probe.lifecycle_state(NODE) == "inactive"
+    fed_unanswered(probe, sim, range(30, 40), 40)
+    assert counts() == [11, 11, 11, 10, 10], ctrl.output()
+    assert list(sim.cmd[-1].effort) == [0.0, 0.0] and list(sim.cmd[-1].name) == [J1, J2]
+    assert list(sim.eff[-1].data) == [0.0, 0.0] and list(sim.cur[-1].data) == [0.0, 0.0]
+    assert "inactive: commanding stopped (one zero command sent)" in ctrl.output()
+
+    # cleanup, configure, activate: commanding again, the law time from 0 again.
+    for transition, state in [("cleanup", "unconfigured"), ("configure", "inactive"),
+                              ("activate", "active")]:  # fmt: skip
+        assert probe.change_state(NODE, transition), transition
+        assert probe.lifecycle_state(NODE) == state
+    sim.step(40)
+    sim.step(41)
+    sim.settle()
+    assert counts() == [13, 13, 13, 12, 12]
+    assert sim.state[-2].data[IX["t"]] == 0.0
+    assert sim.state[-1].data[IX["t"]] == pytest.approx(PERIOD_NS * 1e-9, abs=1e-15)
+
+    # shutdown from active: the same one safe command, then nothing, whatever comes in.
+    assert probe.change_state(NODE, "shutdown") and probe.lifecycle_state(NODE) == "finalized"
+    vals = fed_unanswered(probe, sim, range(42, 50), 50)
+    assert vals["lifecycle"] == "finalized"
+    assert counts() == [14, 14, 14, 12, 12]
+    assert list(sim.eff[-1].data) == [0.0, 0.0]
+    assert not probe.change_state(NODE, "activate")  # finalized is final
 
 
 def test_the_direct_reader_agrees_with_the_full_decoder() -> None:

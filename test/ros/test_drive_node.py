@@ -18,7 +18,6 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from lifecycle_msgs.msg import TransitionEvent
-from lifecycle_msgs.srv import ChangeState, GetState
 from rosproc import Nodes, Probe
 from sensor_msgs.msg import JointState
 
@@ -83,16 +82,11 @@ class Monitor:
 
 
 def lifecycle(probe: Probe, transition: str, timeout: float = 20.0) -> bool:
-    from lifecycle_msgs.msg import Transition
-
-    req = ChangeState.Request(transition=Transition(label=transition))
-    return bool(probe._call(ChangeState, f"{DRIVE}/change_state", req, timeout).success)
+    return probe.change_state(DRIVE, transition, timeout)
 
 
 def state_of(probe: Probe) -> str:
-    return str(
-        probe._call(GetState, f"{DRIVE}/get_state", GetState.Request(), 10.0).current_state.label
-    )
+    return probe.lifecycle_state(DRIVE)
 
 
 def drive_status(diag: list[DiagnosticArray]) -> tuple[int, str, dict[str, str]] | None:
