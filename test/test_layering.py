@@ -106,6 +106,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_control.demo",
         "arm2dof_control.param_cli",
         "arm2dof_control.lifecycle_cli",
+        "arm2dof_control.launch_common",
         "arm2dof_control.processes",
         "arm2dof_control.paramfiles",
         "arm2dof_control.analysis.cli",

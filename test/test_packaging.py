@@ -157,9 +157,13 @@ def test_install_requires_covers_every_import_and_keeps_ros_in_the_extra() -> No
     assert not [r for r in runtime if r.startswith(("ros-", "rclpy"))]
     assert {r.split("[")[0] for r in ros} == {"ros-jazzy-rclpy", "ros-jazzy-common-interfaces"}
     dists = packages_distributions()
+    # ROS packages of package.xml's exec_depends (rosdistro "-": a ROS install provides
+    # them) import under their own name: launch, launch_ros (arm2dof_control.launch_common).
+    names = rosdistro_names()
+    from_ros = {n for n in package_xml_depends()["exec_depend"] if names[n] == "-"}
     missing = {
         mod: dists.get(mod)
-        for mod in third_party_imports()
+        for mod in third_party_imports() - from_ros
         if not (runtime | optional | hardware | study) & {d.lower() for d in dists.get(mod, [])}
     }
     assert not missing, f"imported but not in setup.py RUNTIME (module: distributions): {missing}"

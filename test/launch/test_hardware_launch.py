@@ -1,4 +1,6 @@
-"""launch/hardware.launch.py imports and builds its node set (launch faked: not in the venv)."""
+"""launch/hardware.launch.py (and sim.launch.py, which shares its arguments and recorder
+through arm2dof_control.launch_common) import and build their node sets (launch faked: not
+in the venv)."""
 
 from __future__ import annotations
 
@@ -10,7 +12,7 @@ from typing import Any, ClassVar
 
 import pytest
 
-from arm2dof_control import interface
+from arm2dof_control import interface, params
 from arm2dof_control.params import preset_values
 
 REPO = Path(__file__).resolve().parents[2]
@@ -28,10 +30,12 @@ class Config(Recorder):
         return self.values[self.args[0]]
 
 
-def load(monkeypatch: pytest.MonkeyPatch) -> Any:
+def load(monkeypatch: pytest.MonkeyPatch, name: str = "hardware") -> Any:
     names = (
         "launch",
         "launch.actions",
+        "launch.event_handlers",
+        "launch.events",
         "launch.substitutions",
         "launch_ros",
         "launch_ros.actions",
@@ -39,16 +43,24 @@ def load(monkeypatch: pytest.MonkeyPatch) -> Any:
     mods = {n: types.ModuleType(n) for n in names}
     for mod, attrs in {
         "launch": ("LaunchContext", "LaunchDescription"),
-        "launch.actions": ("DeclareLaunchArgument", "ExecuteProcess", "OpaqueFunction"),
+        "launch.actions": (
+            "DeclareLaunchArgument",
+            "EmitEvent",
+            "ExecuteProcess",
+            "OpaqueFunction",
+            "RegisterEventHandler",
+        ),
+        "launch.event_handlers": ("OnProcessExit",),
+        "launch.events": ("Shutdown",),
         "launch_ros.actions": ("Node",),
     }.items():
         for n in attrs:
             setattr(mods[mod], n, type(n, (Recorder,), {}))
     mods["launch.substitutions"].LaunchConfiguration = Config  # type: ignore[attr-defined]
-    for name, m in mods.items():
-        monkeypatch.setitem(sys.modules, name, m)
-    path = REPO / "launch" / "hardware.launch.py"
-    spec = importlib.util.spec_from_file_location("hardware_launch", path)
+    for mod_name, m in mods.items():
+        monkeypatch.setitem(sys.modules, mod_name, m)
+    path = REPO / "launch" / f"{name}.launch.py"
+    spec = importlib.util.spec_from_file_location(f"{name}_launch", path)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -85,4 +97,30 @@ def test_external_emulated_recorded(monkeypatch) -> None:
     ]
     drive = out[2].kwargs["parameters"]
     assert {"can.interface": "remote", "can.channel": "ws://127.0.0.1:47001/"} in drive
-    assert out[3].kwargs["parameters"][0].endswith("config/smc.yaml")
+    ctrl = out[3].kwargs["parameters"]
+    assert (
+        ctrl[0].endswith("config/smc.yaml") and out[3].kwargs["name"] == interface.CONTROLLER_NODE
+    )
+    # Nothing commanded until the controller is activated (its default is autostart true).
+    assert ctrl[1] == {"rate_hz": 0.0, "autostart": False}
+    assert params.ControllerNodeConfig().autostart
+    assert out[4].kwargs["parameters"] == [{"output": "runs/"}]
+
+
+def test_sim_launch_shares_the_arguments_and_the_recorder(monkeypatch) -> None:
+    hw = load(monkeypatch)
+    sim = load(monkeypatch, "sim")
+
+    def declared(module: Any) -> dict[str, dict[str, Any]]:
+        return {a.args[0]: a.kwargs for a in module.generate_launch_description().args[0][:-1]}
+
+    shared = ("law", "reading", "preset", "record", "output")
+    assert all(declared(sim)[n] == declared(hw)[n] for n in shared)
+    out = nodes(sim, law="nismc", reading="b", mode="lockstep", record="true", output="x/")
+    kinds = [n.kwargs.get("executable") for n in out]
+    assert kinds == ["controller_node", "sim_node", None, "recorder_node"]
+    ctrl = out[0].kwargs["parameters"]
+    assert ctrl[1].endswith("config/nismc_b.yaml")
+    assert ctrl[2] == {"rate_hz": 0.0, "use_sim_time": True}  # autostart: its default, true
+    assert out[3].kwargs["parameters"] == [{"output": "x/"}]
+    assert out[3].kwargs == nodes(hw, record="true", output="x/")[-1].kwargs
