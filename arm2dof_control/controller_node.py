@@ -618,9 +618,10 @@ class ControllerNode(LifecycleNode):
             self.monitor = self._make_monitor(self.cfg)
         ret = super().on_activate(state)  # enables the lifecycle publishers
         self._active = ret == OK
-        self.get_logger().info(
-            f"active: law {self.controller.law_name}, commanding from the next sample"
-        )
+        if self._active:
+            self.get_logger().info(
+                f"active: law {self.controller.law_name}, commanding from the next sample"
+            )
         return ret
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -647,7 +648,7 @@ class ControllerNode(LifecycleNode):
         else:
             msg = "nothing had been commanded"
         self._active = self._commanded = self._fresh = self.stale = self.loop_fault = False
-        self.get_logger().info(f"inactive: commanding stopped ({msg})")
+        self.get_logger().info(f"commanding stopped ({msg})")
 
     # ---------------------------------------------------------------- fault latch
     def _on_clear(self, request: Trigger.Request, response: Trigger.Response) -> Any:

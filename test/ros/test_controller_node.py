@@ -374,7 +374,7 @@ def test_autostart_false_commands_only_while_active(
     assert counts() == [11, 11, 11, 10, 10], ctrl.output()
     assert list(sim.cmd[-1].effort) == [0.0, 0.0] and list(sim.cmd[-1].name) == [J1, J2]
     assert list(sim.eff[-1].data) == [0.0, 0.0] and list(sim.cur[-1].data) == [0.0, 0.0]
-    assert "inactive: commanding stopped (one zero command sent)" in ctrl.output()
+    assert "commanding stopped (one zero command sent)" in ctrl.output()
 
     # cleanup, configure, activate: commanding again, the law time from 0 again.
     for transition, state in [("cleanup", "unconfigured"), ("configure", "inactive"),
