@@ -44,6 +44,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from arm2dof_control.progress import Progress
+
 PROG = "arm2dof sweep"
 #: Columns before the metrics, in order.
 BASE_COLUMNS: tuple[str, ...] = (
@@ -361,52 +363,6 @@ def load(out: Path) -> Any:
     return table.sort_by([("index", "ascending"), ("run_id", "ascending")])
 
 
-# --- progress ------------------------------------------------------------------------------------
-
-
-class Progress:
-    """A tqdm bar on a terminal, else one plain line per 10% (or per 30 s)."""
-
-    def __init__(self, total: int, desc: str, stream: Any = None, enabled: bool = True) -> None:
-        self.total, self.done, self.desc = total, 0, desc
-        self.stream = stream if stream is not None else sys.stderr
-        self.t0 = time.monotonic()
-        self._bar: Any = None
-        self._next_pct, self._last = 10, self.t0
-        self.enabled = enabled
-        if enabled and total and getattr(self.stream, "isatty", lambda: False)():
-            from tqdm import tqdm
-
-            self._bar = tqdm(total=total, desc=desc, unit="run", file=self.stream)
-
-    def update(self, n: int = 1) -> None:
-        """``n`` more runs finished."""
-        self.done += n
-        if self._bar is not None:
-            self._bar.update(n)
-            return
-        if not self.enabled or not self.total:
-            return
-        pct = 100 * self.done // self.total
-        now = time.monotonic()
-        if pct >= self._next_pct or now - self._last >= 30.0 or self.done == self.total:
-            rate = self.done / max(now - self.t0, 1e-9)
-            eta = (self.total - self.done) / rate if rate > 0 else math.inf
-            print(
-                f"{self.desc}: {self.done}/{self.total} runs ({pct}%), {rate:.1f} runs/s, "
-                f"eta {eta:.0f} s",
-                file=self.stream,
-                flush=True,
-            )
-            self._next_pct = (pct // 10 + 1) * 10
-            self._last = now
-
-    def close(self) -> None:
-        """End the bar."""
-        if self._bar is not None:
-            self._bar.close()
-
-
 # --- executors -----------------------------------------------------------------------------------
 
 
@@ -483,7 +439,7 @@ def run_all(
     if not todo:
         return 0, skipped
     warm()
-    bar = Progress(len(todo), desc, enabled=progress)
+    bar = Progress(len(todo), desc, "runs", enabled=progress)
     pending: list[dict[str, Any]] = []
     source: Iterable[dict[str, Any]]
     if scheduler:
@@ -535,7 +491,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def missing_extra() -> str | None:
     """None if the study extra imports, else one line naming the fix."""
-    for mod in ("yaml", "pyarrow", "tqdm"):
+    for mod in ("yaml", "pyarrow"):
         try:
             __import__(mod)
         except ImportError:

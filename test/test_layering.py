@@ -24,13 +24,14 @@ PACKAGES = ("arm2dof_control", "arm2dof_sim")
 #: Layer name -> module patterns (fnmatch), lowest layer first.
 LAYERS: dict[str, tuple[str, ...]] = {
     # Plain definitions that everything may use: parameter metadata, where share data
-    # lives, the ROS import guard.
+    # lives, the ROS import guard, the progress display (tqdm only, on a terminal).
     "base": (
         "arm2dof_control",
         "arm2dof_sim",
         "arm2dof_control.schema",
         "arm2dof_control.paths",
         "arm2dof_control.rosenv",
+        "arm2dof_control.progress",
     ),
     # The pure numerical core: model, laws, references, actuation, controller, its params,
     # the ROS interface's names and layouts (pure constants; ~/state is the controller's),

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import os
@@ -126,14 +125,20 @@ def test_resume_skips_finished_rows_and_parts_are_atomic(tmp_path: Path) -> None
     assert table.column("index").to_pylist() == list(range(6))
 
 
-def test_progress_is_plain_lines_when_not_a_terminal() -> None:
-    buf = io.StringIO()
-    bar = sweep.Progress(20, "sweep", stream=buf)
-    for _ in range(20):
-        bar.update()
-    lines = buf.getvalue().splitlines()
-    assert 2 <= len(lines) <= 11 and lines[-1].startswith("sweep: 20/20 runs (100%)")
-    assert "runs/s" in lines[-1] and "\r" not in buf.getvalue()
+def test_run_all_shows_its_runs_on_the_shared_progress(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    shown: list[tuple[float, str, str]] = []
+    real = sweep.Progress
+
+    def spy(total: float, desc: str, unit: str = "", **kw: object) -> object:
+        shown.append((total, desc, unit))
+        return real(total, desc, unit, **kw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(sweep, "Progress", spy)
+    runs = sweep.plan(SPEC)[:2]
+    assert sweep.run_all(runs, tmp_path / "p.parquet", workers=1, desc="grid") == (2, 0)
+    assert shown == [(2, "grid", "runs")]
 
 
 def same_rows(a, b) -> bool:
