@@ -61,6 +61,7 @@ from arm2dof_control.laws import (
     reading_matters,
 )
 from arm2dof_control.model import ArmParams
+from arm2dof_control.progress import Progress
 from arm2dof_control.reference import Sine
 from arm2dof_sim.plant import DisturbanceParams, FrictionParams, PlantParams, default_arm
 from arm2dof_sim.simulator import SimConfig, Simulator, fast_kernel
@@ -164,22 +165,32 @@ def _fast_engine() -> ModuleType | None:
     return fe
 
 
-def run(scenario: Scenario, compiled: bool | None = None) -> RunResult:
+#: Ticks between two calls of :func:`run`'s ``progress`` (10 s of sim time at 800 Hz).
+PROGRESS_TICKS = 8000
+#: ``progress(ticks done, ticks in all)``.
+ProgressFn = Callable[[int, int], None]
+
+
+def run(
+    scenario: Scenario, compiled: bool | None = None, progress: ProgressFn | None = None
+) -> RunResult:
     """Run the closed loop of ``scenario``; deterministic (same scenario, same arrays).
 
     ``compiled``: None (default) runs the whole tick compiled with numba when
     :func:`compiled_available`, else on the Python path; False forces the Python path
     (``Controller`` + ``Simulator``, the ROS nodes' code); True requires the compiled tick.
-    Both give bit-identical arrays (test_fast_engine.py).
+    Both give bit-identical arrays (test_fast_engine.py). ``progress`` is called after
+    every :data:`PROGRESS_TICKS` ticks and after the last one (the compiled loop then runs
+    in chunks of that many ticks; same arrays).
     """
     if compiled is None:
         compiled = compiled_available(scenario)
     if compiled:
-        return _run_compiled(scenario)
-    return _run_python(scenario)
+        return _run_compiled(scenario, progress)
+    return _run_python(scenario, progress)
 
 
-def _run_compiled(scenario: Scenario) -> RunResult:
+def _run_compiled(scenario: Scenario, progress: ProgressFn | None = None) -> RunResult:
     """:func:`run` by :mod:`arm2dof_sim._fast_engine` (ValueError if it cannot)."""
     wall0 = time.perf_counter()
     fe = _fast_engine()
@@ -189,7 +200,12 @@ def _run_compiled(scenario: Scenario) -> RunResult:
             "reference without one); run it with compiled=False"
         )
     loop = fe.Loop(scenario)
-    loop.run()
+    if progress is None:
+        loop.run()
+    else:
+        while loop.next_tick < loop.n_ticks:
+            loop.run(PROGRESS_TICKS)
+            progress(loop.next_tick, loop.n_ticks)
     a = loop.arrays()
     state = a["state"]
     return RunResult(
@@ -200,7 +216,7 @@ def _run_compiled(scenario: Scenario) -> RunResult:
     )
 
 
-def _run_python(scenario: Scenario) -> RunResult:
+def _run_python(scenario: Scenario, progress: ProgressFn | None = None) -> RunResult:
     """:func:`run` on the Python path (``Controller.step`` and ``Simulator``)."""
     wall0 = time.perf_counter()
     sim = Simulator(scenario.sim)
@@ -220,7 +236,10 @@ def _run_python(scenario: Scenario) -> RunResult:
     rows_ref: list[tuple[float, ...]] = []
     rows_cmd: list[tuple[float, ...]] = []
     rows_state: list[list[float]] = []
-    for j in range(scenario.n_ticks):
+    n_ticks = scenario.n_ticks
+    for j in range(n_ticks):
+        if progress is not None and j and j % PROGRESS_TICKS == 0:
+            progress(j, n_ticks)
         t_ns = j * period
         sim.advance_to(t_ns)
         s = sim.latest_sample()
@@ -244,6 +263,8 @@ def _run_python(scenario: Scenario) -> RunResult:
         rows_ref.append((*ref.q, *ref.qd, *ref.qdd))
         rows_cmd.append((*step.tau, *step.current, i1, i2))
         rows_state.append(step.state_vector())
+    if progress is not None:
+        progress(n_ticks, n_ticks)
     ref_a = np.array(rows_ref, dtype=float)
     cmd_a = np.array(rows_cmd, dtype=float)
     state = np.array(rows_state, dtype=float)
@@ -566,7 +587,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     def factory(law: str) -> Scenario:
         return default_scenario(law, args.reading, duration=args.duration)
 
-    rows = compare(laws, factory, args.transient)
+    rows: list[MetricsRow] = []
+    for law in laws:  # compare(), with a progress display per law
+        scenario = factory(law)
+        with Progress(scenario.duration, f"{law} simulate", "s") as bar:
+
+            def show(done: int, total: int, bar: Progress = bar, d: float = args.duration) -> None:
+                bar.set(d * done / total)
+
+            result = run(scenario, progress=show)
+        rows.extend(metrics(result, args.transient))
     print(
         f"default scenario, {args.duration:g} s; errors q_d - q (true and measured position), "
         f"whole run and t >= {args.transient:g} s (docs/scenario.md, docs/metrics.md)"

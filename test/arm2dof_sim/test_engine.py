@@ -60,6 +60,25 @@ def test_same_scenario_gives_identical_arrays() -> None:
         assert np.array_equal(arr, b.arrays()[name]), name
 
 
+@pytest.mark.parametrize("compiled", [True, False])
+def test_progress_runs_in_chunks_and_gives_the_same_arrays_bit_for_bit(
+    compiled: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from arm2dof_sim import engine
+
+    if compiled and not engine.compiled_available(default_scenario("smc")):
+        pytest.skip("numba is not available")
+    sc = default_scenario("hnismc", "b", duration=0.5)  # 401 ticks
+    whole = run(sc, compiled=compiled)
+    monkeypatch.setattr(engine, "PROGRESS_TICKS", 150)
+    calls: list[tuple[int, int]] = []
+    chunked = run(sc, compiled=compiled, progress=lambda done, n: calls.append((done, n)))
+    assert calls == [(150, 401), (300, 401), (401, 401)]
+    for name, arr in whole.arrays().items():
+        other = chunked.arrays()[name]
+        assert arr.dtype == other.dtype and arr.tobytes() == other.tobytes(), name
+
+
 def _nominal(law: str, reading: str, sensors: SensorParams, duration: float) -> RunResult:
     """Nominal plant (= the controller's model), no friction or disturbance, 0.1 rad off."""
     plant = PlantParams(arm=default_arm(), friction=FrictionParams.none())
@@ -210,8 +229,9 @@ def test_compare_table_and_main(capsys: pytest.CaptureFixture[str]) -> None:
     for col in ("RMSE true (mrad)", "max meas (mrad)", "clipped", "(%)", "(s)", ">=1s"):
         assert col in table
     assert main(["--duration", "0.05", "--laws", "smc,nismc,hnismc"]) == 0
-    out = capsys.readouterr().out
+    out, err = capsys.readouterr()
     assert "hnismc (a)" in out and "RMSE true" in out
+    assert err == ""  # well under the progress display's 2 s: no progress lines
 
 
 def test_metrics_after_the_transient_window_and_every_metric_by_name() -> None:
