@@ -35,6 +35,7 @@ simulator's own.
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from collections.abc import Mapping
@@ -49,6 +50,7 @@ from std_msgs.msg import Float64MultiArray
 
 from arm2dof_control import interface as ifc
 from arm2dof_control import rosnode
+from arm2dof_control.progress import sim_time_line
 from arm2dof_control.rosnode import PUB_QOS, SUB_QOS, spin_once
 from arm2dof_control.start_barrier import StartBarrier
 from arm2dof_sim import params
@@ -57,6 +59,7 @@ from arm2dof_sim.simulator import Sample, SimError, Simulator
 
 _SETTLE_S = 0.3  # let both discovery directions settle once the counts are met
 _BARRIER_CHECK_S = 0.02  # realtime: how often the timer looks at the start barrier
+_SIM_TIME_LOG_S = 2.0  # a "sim time" log line at most this often (wall s; 30 s if endless)
 
 
 class SimNode(Node):
@@ -70,6 +73,7 @@ class SimNode(Node):
         self.cfg = cfg
         rosnode.apply_realtime(self, cfg.realtime)
         self._log_throttle = rosnode.LogThrottle(1.0)
+        self._load_kernel()
         self.sim = Simulator(cfg.sim)
         self.joints = cfg.joints
         self.lockstep = cfg.mode == "lockstep"
@@ -86,6 +90,7 @@ class SimNode(Node):
         self._answered = False
         self._t0_ns = 0
         self._published_stamp: int | None = None
+        self._next_time_log = 0.0
 
         pub = self.create_publisher
         self.pub_js = pub(JointState, ifc.JOINT_STATES.name, PUB_QOS)
@@ -132,9 +137,33 @@ class SimNode(Node):
             period = cfg.sim.sensor_period_ns * 1e-9
             self.timer = self.create_timer(period, self._on_realtime_tick, clock=steady)
         self.get_logger().info(
-            f"{cfg.mode} mode, sensor {1e9 / cfg.sim.sensor_period_ns:g} Hz, "
-            f"command input {inp}, duration {cfg.duration:g} s (0 = forever)"
+            f"{cfg.mode} mode, sensor {1e9 / cfg.sim.sensor_period_ns:g} Hz"
+            + (f", control {1e9 / cfg.control_period_ns:g} Hz" if self.lockstep else "")
+            + f", command input {inp}, "
+            + (f"duration {cfg.duration:g} s" if cfg.duration > 0.0 else "runs until stopped")
         )
+
+    def _load_kernel(self) -> None:
+        """Log a line before and after the first fast Simulator compiles (first use after an
+        install or a kernel change: up to a minute) or loads the numba kernel."""
+        from arm2dof_sim import simulator
+
+        fast = self.cfg.sim.fast and os.environ.get("ARM2DOF_SIM_FAST", "1") != "0"
+        if not fast or simulator.kernel_load_seconds is not None:
+            return
+        try:
+            from arm2dof_sim import _fast
+        except ImportError:
+            return  # the Simulator warns and takes its Python path
+        self.get_logger().info("numba simulator kernel: compiling, or loading from the cache ...")
+        self.get_logger().info(_fast.warm_up_report())
+
+    def _log_sim_time(self) -> None:
+        """The periodic sim-time line (:func:`progress.sim_time_line`; the demo follows it)."""
+        now = time.monotonic()
+        if now >= self._next_time_log:
+            self._next_time_log = now + (_SIM_TIME_LOG_S if self.cfg.duration > 0.0 else 30.0)
+            self.get_logger().info(sim_time_line(self.sim.t_ns * 1e-9, self.cfg.duration))
 
     # ---------------------------------------------------------------- commands
     def _pair_from(self, msg: JointState) -> tuple[float, float] | None:
@@ -278,8 +307,13 @@ class SimNode(Node):
             if s.stamp_ns != self._published_stamp:
                 self._publish_sample(s)
             self._publish_drive()
+            self._log_sim_time()
         if self.cfg.duration > 0.0 and self.sim.t_ns >= self._duration_ns():
             self.finished = True
+            self.get_logger().info(
+                f"realtime done (duration reached): sim time {self.sim.t_ns * 1e-9:.6f} s, "
+                f"{self.sim.t_ns // period} sensor steps, {self.late_ticks} late ticks"
+            )
 
     def _give_up(self, mode: str) -> None:
         """The start barrier did not pass within start_timeout: one line, exit 1."""
@@ -365,10 +399,13 @@ class SimNode(Node):
                 apply(held, t_ns)
             publish_drive()
             j += 1
+            if j % 80 == 0:
+                self._log_sim_time()
         self.finished = True
         wall = time.monotonic() - loop0
+        why = "duration reached" if n_ticks is not None and j >= n_ticks else "stopped"
         self.get_logger().info(
-            f"lockstep done: {j} ticks, {self.lockstep_timeouts} timeouts, sim t = "
+            f"lockstep done ({why}): {j} ticks, {self.lockstep_timeouts} timeouts, sim t = "
             f"{self.sim.t_ns * 1e-9:.6f} s, loop {wall:.3f} s wall ({j / max(wall, 1e-9):.0f} "
             "ticks/s)"
         )

@@ -16,6 +16,7 @@ from std_msgs.msg import Float64MultiArray
 
 from arm2dof_control import interface as ifc
 from arm2dof_control.actuation import DriveConstants
+from arm2dof_control.progress import sim_time_of
 
 pytestmark = pytest.mark.ros
 
@@ -123,6 +124,36 @@ def test_bad_commands_are_rejected_and_counted(nodes: Nodes, probe: Probe) -> No
 def test_realtime_duration_ends_the_node(nodes: Nodes) -> None:
     proc = nodes.sim("-p", "duration:=0.3", "-p", "start_subscribers:=0")
     assert proc.wait(timeout=20.0) == 0
+    out = proc.output()
+    # The log says how it starts, how it got its kernel, and how the run ended.
+    assert "realtime mode, sensor 1000 Hz, command input effort, duration 0.3 s" in out
+    (before,) = [ln for ln in out.splitlines() if "numba simulator kernel: compiling" in ln]
+    (after,) = [ln for ln in out.splitlines() if "numba simulator kernel loaded" in ln]
+    assert "from the cache in" in after or "compiled once in" in after
+    assert out.index(before) < out.index(after)
+    assert "realtime done (duration reached): sim time 0.300000 s, 300 sensor steps" in out
+    assert sim_time_of(out) is not None  # the periodic line the demo follows
+
+
+def test_lockstep_logs_its_sim_time_and_the_end_of_its_run(nodes: Nodes, probe: Probe) -> None:
+    sim = nodes.sim(
+        "-p", "mode:=lockstep", "-p", "duration:=0.2", "-p", "start_subscribers:=0",
+        "-p", "lockstep_timeout:=0.001", "-p", "command_timeout:=.inf",
+    )  # fmt: skip
+    # No controller: a publisher on the command topics lets the start barrier pass, and
+    # every tick waits its 1 ms lockstep timeout.
+    pubs = [
+        probe.publisher(JointState, ifc.COMMAND.path),
+        probe.publisher(Float64MultiArray, ifc.EFFORT_COMMANDS.path),
+    ]
+    assert sim.wait(timeout=40.0) == 0, sim.output()
+    assert pubs
+    out = sim.output()
+    assert "lockstep mode, sensor 1000 Hz, control 800 Hz, command input" in out
+    assert "duration 0.2 s" in out
+    assert "lockstep done (duration reached): 161 ticks" in out
+    assert "sim t = 0.200000 s" in out
+    assert "sim time 0.099 s of 0.2 s" in out  # tick 80 (the first check), sim t 98.75 ms
 
 
 def test_lockstep_without_a_controller_gives_up_after_start_timeout(nodes: Nodes) -> None:
