@@ -25,10 +25,11 @@ import time
 from collections.abc import Sequence
 from datetime import datetime
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
 
 from arm2dof_control.laws import READINGS, preset_name
-from arm2dof_control.processes import ProcessGroup, module_argv, sigterm_as_interrupt
+from arm2dof_control.processes import Process, ProcessGroup, module_argv, sigterm_as_interrupt
+from arm2dof_control.progress import Progress, sim_time_of
 from arm2dof_sim.engine import ScenarioError, add_law_options, parse_laws
 
 MODES = ("lockstep", "realtime", "offline")
@@ -109,26 +110,6 @@ def _laws(text: str) -> list[str]:
         raise DemoError(str(exc)) from None
 
 
-class Progress:
-    """One status line, rewritten in place on a terminal, printed sparsely otherwise."""
-
-    def __init__(self, stream: TextIO | None = None) -> None:
-        self.stream = sys.stdout if stream is None else stream  # the stream of the moment
-        self.tty = self.stream.isatty()
-        self._last = 0.0
-
-    def show(self, text: str, final: bool = False) -> None:
-        """Show ``text``; on a non-terminal at most every 2 s (and always when final)."""
-        now = time.monotonic()
-        if self.tty:
-            self.stream.write("\r\033[K" + text + ("\n" if final else ""))
-            self.stream.flush()
-        elif final or now - self._last >= 2.0:
-            self.stream.write(text + "\n")
-            self.stream.flush()
-            self._last = now
-
-
 # --- child processes ------------------------------------------------------------------------
 
 
@@ -148,9 +129,10 @@ def _ros_run(
     args: argparse.Namespace,
     bag: Path,
     children: ProcessGroup,
-    progress: Progress,
 ) -> None:
-    """One law as ROS processes: recorder + controller + sim; returns when the bag is closed."""
+    """One law as ROS processes: recorder + controller + sim; returns when the bag is closed.
+
+    Progress: the sim time of the sim node's periodic log line, of ``--duration``."""
     from arm2dof_control.paths import config_path
 
     lockstep = args.mode == "lockstep"
@@ -193,6 +175,8 @@ def _ros_run(
         ),
     )
     t0 = time.monotonic()
+    bar = Progress(args.duration, f"{law} {args.mode}", "s")
+    sim_log = _LogFollower(sim)
     try:
         while sim.running():
             elapsed = time.monotonic() - t0
@@ -204,12 +188,15 @@ def _ros_run(
                     raise DemoError(
                         f"{law}: {name} exited early with code {code} (see {proc.log_path})"
                     )
-            size = bag.stat().st_size / 1e6 if bag.exists() else 0.0
-            progress.show(f"  {law:<7} {args.mode}: {elapsed:5.1f} s wall, bag {size:5.1f} MB")
+            t_sim = sim_time_of(sim_log.read())
+            if t_sim is not None:
+                bar.set(t_sim)
             time.sleep(0.2)
+        bar.set(args.duration if sim.poll() == 0 else bar.done)
         if sim.poll() != 0:
             raise DemoError(f"{law}: sim_node exited with code {sim.poll()} (see {sim.log_path})")
     finally:
+        bar.close()
         # Lockstep: the controller publishes only in answer to samples, so it outlives the
         # recorder's quiet drain (its last messages may still be in flight to it). Real
         # time: it sends safe torque on its own once the samples stop, so it goes first.
@@ -223,22 +210,44 @@ def _ros_run(
         last = rec.tail(1).strip()
         raise DemoError(f"{law}: the recorder failed (code {rc_rec}: {last}; see {rec.log_path})")
     if rc_ctrl not in (0, -signal.SIGINT):
-        progress.show(f"  {law}: controller exited with code {rc_ctrl}", final=True)
-    progress.show(
-        f"  {law:<7} {args.mode}: done in {time.monotonic() - t0:.1f} s -> {bag}", final=True
-    )
+        print(f"  {law}: controller exited with code {rc_ctrl}", flush=True)
+    print(f"  {law:<7} {args.mode}: done in {time.monotonic() - t0:.1f} s -> {bag}", flush=True)
 
 
-def _offline_run(law: str, args: argparse.Namespace, bag: Path, progress: Progress) -> None:
+class _LogFollower:
+    """What a child process wrote to its log since the last :meth:`read`."""
+
+    def __init__(self, proc: Process) -> None:
+        self.path = proc.log_path
+        self.offset = 0
+
+    def read(self) -> str:
+        """The log's new text ("" if none, or no log yet)."""
+        try:
+            with open(self.path, "rb") as f:
+                f.seek(self.offset)
+                data = f.read()
+        except OSError:
+            return ""
+        self.offset += len(data)
+        return data.decode("utf-8", "replace")
+
+
+def _offline_run(law: str, args: argparse.Namespace, bag: Path) -> None:
+    """One law on the offline engine, then its bag; progress of each in sim seconds."""
     from arm2dof_sim import engine, recording
 
     t0 = time.monotonic()
-    progress.show(f"  {law:<7} offline: running {args.duration:g} s ...", final=False)
     scenario = engine.default_scenario(law, args.reading, duration=args.duration)
-    recording.write_run(engine.run(scenario), bag)
-    progress.show(
-        f"  {law:<7} offline: done in {time.monotonic() - t0:.1f} s -> {bag}", final=True
-    )
+
+    def shown(bar: Progress) -> engine.ProgressFn:  # ticks -> the sim seconds they cover
+        return lambda done, _total: bar.set(done * scenario.control_period_ns * 1e-9)
+
+    with Progress(args.duration, f"{law} offline: simulate", "s") as bar:
+        result = engine.run(scenario, progress=shown(bar))
+    with Progress(args.duration, f"{law} offline: write bag", "s") as bar:
+        recording.write_run(result, bag, progress=shown(bar))
+    print(f"  {law:<7} offline: done in {time.monotonic() - t0:.1f} s -> {bag}", flush=True)
 
 
 def _new_run_dir(out: Path) -> Path:
@@ -271,7 +280,6 @@ def run_demo(args: argparse.Namespace) -> Path:
     run_dir = _new_run_dir(args.out)
     bags_dir = run_dir / "bags"
     bags_dir.mkdir()
-    progress = Progress()
     domain = args.domain_id if args.domain_id is not None else random.randint(150, 230)
     print(
         f"arm2dof demo: {', '.join(laws)} ({args.mode}, {args.duration:g} s each) -> "
@@ -284,9 +292,9 @@ def run_demo(args: argparse.Namespace) -> Path:
         for law in laws:
             bag = bags_dir / f"{law}.mcap"
             if args.mode == "offline":
-                _offline_run(law, args, bag, progress)
+                _offline_run(law, args, bag)
             else:
-                _ros_run(law, args, bag, children, progress)
+                _ros_run(law, args, bag, children)
             bags.append(bag)
     from arm2dof_control.analysis.cli import summary, warnings
     from arm2dof_control.analysis.report import analyze

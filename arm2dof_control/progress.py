@@ -3,8 +3,9 @@
 The one progress display of every command (``arm2dof demo``, ``simulate``, ``analyze``,
 ``sweep``, ``study``). Rules, the same everywhere:
 
-- Nothing is shown during the first :data:`DELAY_S` seconds: a task that ends sooner prints
-  no progress at all (not even its final line).
+- Nothing is shown during the first :data:`DELAY_S` seconds (the environment variable
+  ``ARM2DOF_PROGRESS_DELAY`` overrides it, e.g. ``0`` to always show progress): a task that
+  ends sooner prints no progress at all (not even its final line).
 - On a terminal (the stream's ``isatty()``) a tqdm bar, rewritten in place and left on its
   final state; otherwise plain lines, one per :data:`STEP_PCT` % of the total or per
   :data:`EVERY_S` seconds, whichever comes first, and a final line at :meth:`Progress.close`.
@@ -18,6 +19,7 @@ let a parent process (the demo) follow a ROS run's sim time through the node's l
 from __future__ import annotations
 
 import math
+import os
 import re
 import sys
 import time
@@ -26,6 +28,8 @@ from typing import Any, TextIO
 
 #: Seconds before anything is shown (a shorter task prints no progress).
 DELAY_S = 2.0
+#: Environment variable overriding :data:`DELAY_S` (seconds).
+DELAY_ENV = "ARM2DOF_PROGRESS_DELAY"
 #: Plain lines: one per this many percent of the total ...
 STEP_PCT = 10
 #: ... or after this many seconds without a line.
@@ -52,7 +56,7 @@ class Progress:
         *,
         stream: TextIO | None = None,
         enabled: bool = True,
-        delay: float = DELAY_S,
+        delay: float | None = None,
         clock: Any = time.monotonic,
     ) -> None:
         self.total = float(total)
@@ -60,7 +64,7 @@ class Progress:
         self.done = 0.0
         self.stream: TextIO = sys.stderr if stream is None else stream
         self.enabled = enabled and self.total > 0.0
-        self.delay = delay
+        self.delay = float(os.environ.get(DELAY_ENV, DELAY_S)) if delay is None else delay
         self._clock = clock
         self.t0 = clock()
         self._integral = isinstance(total, int)
@@ -79,7 +83,7 @@ class Progress:
                 desc=desc,
                 unit=unit or "it",
                 file=self.stream,
-                delay=delay,
+                delay=self.delay,
                 dynamic_ncols=True,
                 bar_format=(
                     "{l_bar}{bar}| {n:" + fmt + "}/{total:" + fmt + "} {unit} "
@@ -138,7 +142,7 @@ class Progress:
         )
         self.stream.write(
             f"{self.desc}: {_num(self.done, self._integral)}/{_num(self.total, self._integral)}"
-            f"{unit} ({pct:.0f}%), {tail}\n"
+            f"{unit} ({math.floor(pct)}%), {tail}\n"
         )
         self.stream.flush()
         self._printed += 1

@@ -592,8 +592,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         scenario = factory(law)
         with Progress(scenario.duration, f"{law} simulate", "s") as bar:
 
-            def show(done: int, total: int, bar: Progress = bar, d: float = args.duration) -> None:
-                bar.set(d * done / total)
+            def show(done: int, _total: int, bar: Progress = bar, sc: Scenario = scenario) -> None:
+                bar.set(done * sc.control_period_ns * 1e-9)  # the sim seconds covered
 
             result = run(scenario, progress=show)
         rows.extend(metrics(result, args.transient))

@@ -19,7 +19,7 @@ import numpy.typing as npt
 from arm2dof_control import cdr
 from arm2dof_control import interface as ifc
 from arm2dof_control.bag import BagWriter
-from arm2dof_sim.engine import RunResult
+from arm2dof_sim.engine import PROGRESS_TICKS, ProgressFn, RunResult
 
 #: The topics of an offline run (path -> type), in the order a lockstep tick publishes them.
 TOPICS: dict[str, str] = {
@@ -66,8 +66,10 @@ def _array(values: npt.ArrayLike, label: str = "") -> Any:
     return cdr.Float64MultiArray(layout=cdr.MultiArrayLayout(dim=dims, data_offset=0), data=data)
 
 
-def write_run(result: RunResult, path: str | Path) -> Path:
-    """Write ``result`` to a new MCAP bag at ``path`` (refuses to overwrite); return it."""
+def write_run(result: RunResult, path: str | Path, progress: ProgressFn | None = None) -> Path:
+    """Write ``result`` to a new MCAP bag at ``path`` (refuses to overwrite); return it.
+
+    ``progress(ticks written, ticks in all)`` as :func:`engine.run` calls it."""
     path = Path(path)
     sc = result.scenario
     tpa = [d.constants.torque_per_amp for d in sc.sim.drives]
@@ -76,7 +78,10 @@ def write_run(result: RunResult, path: str | Path) -> Path:
     with BagWriter(path) as bag:
         for topic, type_name in TOPICS.items():
             bag.add_topic(topic, type_name)
-        for j in range(result.t.shape[0]):
+        n_ticks = result.t.shape[0]
+        for j in range(n_ticks):
+            if progress is not None and j and j % PROGRESS_TICKS == 0:
+                progress(j, n_ticks)
             t_ns = j * sc.control_period_ns
             stamp_ns = round(result.stamp[j] * 1e9)
             tau = result.tau[j]
@@ -110,4 +115,6 @@ def write_run(result: RunResult, path: str | Path) -> Path:
             ]
             for topic, msg in msgs:
                 bag.write_message(topic, msg, t_ns, t_ns)
+    if progress is not None:
+        progress(n_ticks, n_ticks)
     return path

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -10,9 +11,12 @@ from pathlib import Path
 import pytest
 
 from arm2dof_control.demo import DemoError, _laws, build_parser
+from arm2dof_control.progress import DELAY_ENV
 
 
-def run_demo(out: Path, *extra: str) -> subprocess.CompletedProcess[str]:
+def run_demo(
+    out: Path, *extra: str, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [
             sys.executable,
@@ -31,6 +35,7 @@ def run_demo(out: Path, *extra: str) -> subprocess.CompletedProcess[str]:
         text=True,
         timeout=300,
         check=False,
+        env=None if env is None else {**os.environ, **env},
     )
 
 
@@ -59,6 +64,26 @@ def test_offline_demo_writes_three_bags_and_a_report(tmp_path: Path) -> None:
     assert again.returncode == 0, again.stderr
     assert (tmp_path / "latest").resolve() != run_dir
     assert before == {p: p.stat().st_mtime_ns for p in run_dir.rglob("*") if p.is_file()}
+
+
+def test_offline_progress_is_plain_lines_on_stderr_when_it_is_not_a_terminal(
+    tmp_path: Path,
+) -> None:
+    # 20 s of sim time: the engine reports after 8000 and 16000 of its 16001 ticks and at
+    # the end; the delay is 0 here (by default a law that is done within 2 s shows none).
+    res = run_demo(tmp_path, "--laws", "smc", "--duration", "20", env={DELAY_ENV: "0"})
+    assert res.returncode == 0, res.stderr
+    lines = res.stderr.splitlines()
+    sim = [ln for ln in lines if ln.startswith("smc offline: simulate: ")]
+    bag = [ln for ln in lines if ln.startswith("smc offline: write bag: ")]
+    assert [ln.split(", ")[0] for ln in sim] == [
+        "smc offline: simulate: 10.0/20.0 s (50%)",
+        "smc offline: simulate: 20.0/20.0 s (100%)",
+    ]
+    assert "eta" in sim[0] and "done in" in sim[-1]
+    assert len(bag) == 2 and "(100%), done in" in bag[-1]
+    assert "\r" not in res.stderr and "|" not in res.stderr  # plain lines, no bar
+    assert "offline: done in" in res.stdout  # the per-law result stays on stdout
 
 
 def test_bad_options_fail_with_a_clear_message(tmp_path: Path) -> None:

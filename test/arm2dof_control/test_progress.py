@@ -61,7 +61,10 @@ def test_plain_lines_every_30_s_on_slow_progress_and_a_final_line_at_close() -> 
     assert len(lines) == 5 and lines[-1].startswith("smc offline: 0.5/10.0 s (5%), ")
 
 
-def test_nothing_is_shown_for_a_task_shorter_than_the_delay() -> None:
+def test_nothing_is_shown_for_a_task_shorter_than_the_delay(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.delenv(progress.DELAY_ENV, raising=False)
     buf, clock = io.StringIO(), Clock()
     with Progress(5.0, "demo", "s", stream=buf, clock=clock) as bar:
         for i in range(1, 6):
@@ -69,6 +72,18 @@ def test_nothing_is_shown_for_a_task_shorter_than_the_delay() -> None:
             bar.set(i)
     assert buf.getvalue() == ""
     assert progress.DELAY_S == 2.0
+
+
+def test_the_environment_overrides_the_delay(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv(progress.DELAY_ENV, "0")
+    buf, clock = io.StringIO(), Clock()
+    with Progress(2, "sweep", "runs", stream=buf, clock=clock) as bar:
+        bar.update()
+        bar.update()
+    assert buf.getvalue().splitlines() == [
+        "sweep: 1/2 runs (50%), 1000000000.0 runs/s, eta 0 s",
+        "sweep: 2/2 runs (100%), done in 0.0 s",
+    ]
 
 
 def test_disabled_shows_nothing() -> None:
