@@ -132,7 +132,8 @@ def _ros_run(
 ) -> None:
     """One law as ROS processes: recorder + controller + sim; returns when the bag is closed.
 
-    Progress: the sim time of the sim node's periodic log line, of ``--duration``."""
+    Progress: the sim time of the sim node's periodic log line (from its first one, when
+    the run has started), of ``--duration``."""
     from arm2dof_control.paths import config_path
 
     lockstep = args.mode == "lockstep"
@@ -175,7 +176,7 @@ def _ros_run(
         ),
     )
     t0 = time.monotonic()
-    bar = Progress(args.duration, f"{law} {args.mode}", "s")
+    bar: Progress | None = None  # made at the sim's first sim-time line (it has started)
     sim_log = _LogFollower(sim)
     try:
         while sim.running():
@@ -190,13 +191,16 @@ def _ros_run(
                     )
             t_sim = sim_time_of(sim_log.read())
             if t_sim is not None:
+                bar = bar or Progress(args.duration, f"{law} {args.mode}", "s")
                 bar.set(t_sim)
             time.sleep(0.2)
-        bar.set(args.duration if sim.poll() == 0 else bar.done)
+        if bar is not None and sim.poll() == 0:
+            bar.set(args.duration)
         if sim.poll() != 0:
             raise DemoError(f"{law}: sim_node exited with code {sim.poll()} (see {sim.log_path})")
     finally:
-        bar.close()
+        if bar is not None:
+            bar.close()
         # Lockstep: the controller publishes only in answer to samples, so it outlives the
         # recorder's quiet drain (its last messages may still be in flight to it). Real
         # time: it sends safe torque on its own once the samples stop, so it goes first.
@@ -263,13 +267,15 @@ def _new_run_dir(out: Path) -> Path:
     raise DemoError(f"cannot create a fresh run directory in {out}")
 
 
-def _point_latest(out: Path, run_dir: Path) -> None:
+def _point_latest(out: Path, run_dir: Path) -> bool:
+    """Point ``out/latest`` at ``run_dir``; False if it could not (not a symlink there)."""
     link = out / "latest"
     with contextlib.suppress(OSError):
         if link.is_symlink():
             link.unlink()
         if not link.exists():
             link.symlink_to(run_dir.name)
+    return link.is_symlink() and link.resolve() == run_dir.resolve()
 
 
 def run_demo(args: argparse.Namespace) -> Path:
@@ -308,8 +314,12 @@ def run_demo(args: argparse.Namespace) -> Path:
     print()
     print(summary(report))
     print(f"\nbags:   {bags_dir}\nreport: {run_dir / 'report' / 'index.html'}")
+    latest = args.out / "latest"
+    if _point_latest(args.out, run_dir):
+        print(f"latest: {latest} -> {run_dir.name} (this run)")
+    else:
+        print(f"latest: {latest} is not a symlink this demo may replace; left as it is")
     print(f"total:  {time.monotonic() - t0:.1f} s")
-    _point_latest(args.out, run_dir)
     return run_dir
 
 

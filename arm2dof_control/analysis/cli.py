@@ -19,7 +19,13 @@ from pathlib import Path
 from typing import Any
 
 from arm2dof_control.analysis.extract import JOINTS, ExtractError
-from arm2dof_control.analysis.metrics import DEFAULT_TRANSIENT_S, HF_CUTOFF_HZ, MetricError
+from arm2dof_control.analysis.metrics import (
+    DEFAULT_TRANSIENT_S,
+    ERROR_BASES,
+    HF_CUTOFF_HZ,
+    MetricError,
+    describe,
+)
 from arm2dof_control.analysis.report import AnalysisError, analyze
 
 PROG = "arm2dof analyze"
@@ -84,14 +90,6 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _mrad(x: Any) -> str:
-    return "-" if x is None else f"{x * 1e3:.3f}"
-
-
-def _fmt(x: Any) -> str:
-    return "-" if x is None else f"{x:.4g}"
-
-
 def _err(block: dict[str, Any] | None, joint: str, key: str) -> tuple[Any, str]:
     """``(value, which error)`` of an error metric: the true error where the bag has it."""
     if block is None:
@@ -103,33 +101,69 @@ def _err(block: dict[str, Any] | None, joint: str, key: str) -> tuple[Any, str]:
     return v[key], "meas"
 
 
+#: The console table's metric columns: (name, unit, metric, window, scale to the unit).
+COLUMNS: tuple[tuple[str, str, str, str, float], ...] = (
+    ("RMSE", "mrad", "rmse", "all", 1e3),
+    ("RMSE {cut}", "mrad", "rmse", "after", 1e3),
+    ("max|e|", "mrad", "max_abs_error", "all", 1e3),
+    ("max|e| {cut}", "mrad", "max_abs_error", "after", 1e3),
+    ("rms tau", "N m", "rms_torque", "all", 1.0),
+    ("tv tau", "N m/s", "tv_torque", "all", 1.0),
+)
+
+
+def _cell(x: Any, scale: float) -> str:
+    if x is None:
+        return "-"
+    return f"{x * scale:.3f}" if scale != 1.0 else f"{x:.4g}"
+
+
+def legend(transient_s: float) -> list[str]:
+    """What every column of :func:`summary` means: the metrics' own one-line definitions
+    (:func:`metrics.describe`), the error bases and the window."""
+    cut = f"t>={transient_s:g}s"
+    seen: dict[str, str] = {}
+    for name, _unit, metric, _window, _scale in COLUMNS:
+        label = name.split(" {")[0]
+        seen.setdefault(label, describe(metric))
+    lines = ["legend (docs/metrics.md):"]
+    lines += [f"  {k}: {v}" for k, v in seen.items()]
+    lines.append(
+        f"  {cut}: over the samples from {transient_s:g} s after the start on (the start "
+        "transient left out); other columns: the whole run"
+    )
+    lines += [f"  error {k}: the error metrics are of e = {v}" for k, v in ERROR_BASES.items()]
+    lines.append("  seg: law segment of the run (a law switch mid-run starts a new one)")
+    return lines
+
+
 def summary(report: dict[str, Any]) -> str:
-    """The metrics table printed after a run: every column names its unit; errors are of
-    the true position where the bag has it (column ``error``), whole run and after the
-    transient window."""
-    cut = f">={report['transient_s']:g}s"
+    """The metrics table printed after a run, then its legend: every column header names
+    its unit; errors are of the true position where the bag has it (column ``error`` says
+    which, per row), over the whole run and after the transient window."""
+    cut = f"t>={report['transient_s']:g}s"
+    heads = [f"{n.format(cut=cut)} [{u}]" for n, u, *_ in COLUMNS]
     lines = [
         f"{'run':<20} {'law':<7} {'seg':>3} {'joint':<8} {'error':<5} "
-        f"{'RMSE (mrad)':>11} {'RMSE ' + cut:>11} {'max|e| (mrad)':>13} {'max ' + cut:>10} "
-        f"{'rms tau (N m)':>13} {'tv tau (N m/s)':>14}",
-        f"{'':<20} {'':<7} {'':>3} {'':<8} {'':<5} {'':>11} {'(mrad)':>11} {'':>13} "
-        f"{'(mrad)':>10}",
+        + " ".join(f"{h:>{max(len(h), 9)}}" for h in heads)
     ]
     for r in report["runs"]:
         for s in r["segments"]:
             for joint in JOINTS:
-                rm, which = _err(s, joint, "rmse")
-                mx, _ = _err(s, joint, "max_abs_error")
-                rma, _ = _err(s.get("after"), joint, "rmse")
-                mxa, _ = _err(s.get("after"), joint, "max_abs_error")
-                v = s["joints"][joint]
+                _, which = _err(s, joint, "rmse")
+                cells = []
+                for h, (_n, _u, metric, window, scale) in zip(heads, COLUMNS, strict=True):
+                    block = s if window == "all" else s.get("after")
+                    if metric in ("rms_torque", "tv_torque"):
+                        x = None if block is None else block["joints"][joint][metric]
+                    else:
+                        x, _ = _err(block, joint, metric)
+                    cells.append(f"{_cell(x, scale):>{max(len(h), 9)}}")
                 lines.append(
                     f"{r['name'][:20]:<20} {s['law']:<7} {s['index']:>3} {joint:<8} {which:<5} "
-                    f"{_mrad(rm):>11} {_mrad(rma):>11} {_mrad(mx):>13} {_mrad(mxa):>10} "
-                    f"{_fmt(v['rms_torque']):>13} {_fmt(v['tv_torque']):>14}"
+                    + " ".join(cells)
                 )
-    lines[1] = lines[1].rstrip()
-    lines.append(report["ordering"]["sentence"])
+    lines += ["", *legend(report["transient_s"]), "", report["ordering"]["sentence"]]
     return "\n".join(lines)
 
 

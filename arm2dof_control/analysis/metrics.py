@@ -327,6 +327,21 @@ TORQUE_METRICS: tuple[str, ...] = (
     "saturation_fraction",
 )
 METRIC_NAMES: tuple[str, ...] = ERROR_METRICS + TORQUE_METRICS
+#: The two errors a run's error metrics can be of (docs/metrics.md, "True and measured").
+ERROR_BASES: dict[str, str] = {
+    "true": "q_d - q_true, the simulator's true angle",
+    "meas": "q_d - q, the measured angle (a bag without the true state)",
+}
+
+
+def describe(name: str) -> str:
+    """What metric ``name`` (one of :data:`METRIC_NAMES`) is, in one line: the first
+    paragraph of its function's docstring without markup (what console legends print)."""
+    if name not in METRIC_NAMES:
+        raise KeyError(f"no metric {name!r}; metrics: {', '.join(METRIC_NAMES)}")
+    doc = globals()[name].__doc__ or ""
+    first = " ".join(doc.strip().split("\n\n")[0].split())
+    return first.replace("``", "").removesuffix(".")
 
 
 def error_metrics(t: ArrayLike, e: ArrayLike) -> dict[str, float]:

@@ -9,7 +9,7 @@ metrics.json (``schema`` = :data:`SCHEMA`)::
     {"schema", "transient_s", "hf_cutoff_hz", "joints", "units",
      "runs": [{"name", "path", "law", "laws", "law_source", "duration_s", "t0_ns",
                "n_samples", "tau_source", "topics": {topic: {"type", "count"}},
-               "lost", "notes", "warnings", "timing": {...} | null,
+               "lost", "notes", "warnings", "timing": {...} | null, "sim_clock",
                "segments": [{"index", "law", "switch_count", "t_start", "t_end",
                              "t_from", "t_to", "n_samples", "n_commands",
                              "joints": {joint: {<METRIC_NAMES>: float | null,
@@ -25,6 +25,12 @@ over the part of it after the transient window (``after``; null when fewer than 
 remain). The transient window is measured from the start of each run (t = 0, its first
 sample). The ordering verdict uses the true error (the sim's true state) where the bags
 have it, after the transient where every segment has that window.
+
+``sim_clock`` is true for a run whose bag holds ``/clock`` messages: the sim node publishes
+them only in lockstep (and the offline engine's bags have them too, but no timing). A
+lockstep loop waits for every command, so its wall-clock periods and latencies time the
+machine, not a control loop: index.html leaves those runs out of the loop-timing table and
+says so in one line (metrics.json keeps their ``timing``).
 """
 
 from __future__ import annotations
@@ -42,6 +48,7 @@ from typing import Any
 
 import numpy as np
 
+from arm2dof_control import interface as ifc
 from arm2dof_control.analysis.extract import JOINTS, ExtractError, Run, Segment, load_runs
 from arm2dof_control.analysis.metrics import (
     DEFAULT_TRANSIENT_S,
@@ -186,6 +193,7 @@ def run_entry(
         "notes": list(run.notes),
         "warnings": list(run.warnings),
         "timing": run.timing.as_dict() if run.timing is not None else None,
+        "sim_clock": run.counts.get(ifc.CLOCK.path, 0) > 0,
         "segments": [
             segment_metrics(run, s, transient, cutoff_hz, torque_limit) for s in run.segments
         ],
@@ -362,6 +370,15 @@ def _cell(x: Any) -> str:
     return html.escape(str(x))
 
 
+def timing_hidden_line(names: Sequence[str]) -> str:
+    """Why the loop timing of the lockstep runs ``names`` is not shown (one line)."""
+    return (
+        f"No loop timing for {', '.join(names)}: lockstep runs (their bags hold the sim's "
+        "/clock), whose loop waits for every command, so wall-clock periods and latencies "
+        "would time this machine, not a control loop."
+    )
+
+
 def html_text(report: dict[str, Any]) -> str:
     """index.html: the ordering sentence, the figures, the metrics and timing tables."""
     esc = html.escape
@@ -386,9 +403,13 @@ def html_text(report: dict[str, Any]) -> str:
     )
     timing_rows = []
     keys = ("period_p50", "period_p99", "latency_p50", "latency_p99", "late_fraction")
+    hidden = []
     for r in report["runs"]:
         tm = r["timing"]
         if tm is None:
+            continue
+        if r.get("sim_clock"):
+            hidden.append(r["name"])
             continue
         cells = "".join(f"<td>{_cell(tm[k])}</td>" for k in keys)
         timing_rows.append(f"<tr><td>{esc(r['name'])}</td>{cells}</tr>")
@@ -399,6 +420,9 @@ def html_text(report: dict[str, Any]) -> str:
             "<h2>Loop timing (s)</h2><table><tr><th>run</th>"
             f"{th}</tr>{''.join(timing_rows)}</table>"
         )
+    if hidden:
+        timing += f'<p class="timing-hidden">{esc(timing_hidden_line(hidden))}</p>'
+
     notes = []
     for r in report["runs"]:
         src = f"law from {r['law_source']}; torque from {r['tau_source'] or 'nowhere'}"

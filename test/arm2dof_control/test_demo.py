@@ -57,7 +57,10 @@ def test_offline_demo_writes_three_bags_and_a_report(tmp_path: Path) -> None:
         assert (report / name).is_file(), name
     metrics = json.loads((report / "metrics.json").read_text())
     assert sorted(r["law"] for r in metrics["runs"]) == ["hnismc", "nismc", "smc"]
-    assert "RMSE (mrad)" in res.stdout and "index.html" in res.stdout
+    assert "RMSE [mrad]" in res.stdout and "index.html" in res.stdout
+    assert "  tv tau: Total variation of the torque" in res.stdout  # the legend
+    latest = f"latest: {tmp_path / 'latest'} -> {run_dir.name} (this run)"
+    assert latest in res.stdout.splitlines()[-2]
     # A second run never touches the first one's files.
     before = {p: p.stat().st_mtime_ns for p in run_dir.rglob("*") if p.is_file()}
     again = run_demo(tmp_path, "--laws", "smc")

@@ -29,6 +29,7 @@ JOINT_STATE_DEF = (
     f"float64[] effort\n{SEP}\nMSG: std_msgs/Header\n{HEADER_DEF}{SEP}\n"
     f"MSG: builtin_interfaces/Time\n{TIME_DEF}"
 )
+CLOCK_DEF = f"builtin_interfaces/Time clock\n{SEP}\nMSG: builtin_interfaces/Time\n{TIME_DEF}"
 MULTI_ARRAY_DEF = (
     f"MultiArrayLayout layout\nfloat64[] data\n{SEP}\nMSG: std_msgs/MultiArrayLayout\n"
     f"MultiArrayDimension[] dim\nuint32 data_offset\n{SEP}\n"
@@ -63,6 +64,7 @@ class Spec:
     reversed_names: bool = True  # publish joints as (elbow, shoulder): match by name
     true_offset: float = 0.001  # rad: true q = measured q + this
     transport: bool = True  # False: offline-engine style, log time = publish time
+    clock: bool = False  # a /clock message per control tick (the lockstep sim's)
 
 
 def _time(ns: int) -> dict[str, int]:
@@ -163,6 +165,8 @@ def events(spec: Spec) -> list[tuple[int, int, str, dict[str, Any]]]:
         sent, recv = stamp + 200_000, stamp + 300_000
         if not spec.transport:
             recv = sent
+        if spec.clock:
+            out.append((sent, sent, ifc.CLOCK.path, {"clock": _time(tick - origin)}))
         out.append((recv, sent, ifc.EFFORT_COMMANDS.path, _array(s["tau"])))
         out.append((recv, sent, ifc.COMMAND.path, _js(stamp, [], [], s["tau"], False)))
         out.append(
@@ -208,6 +212,10 @@ def write_bag(
         for log_ns, pub_ns, topic, msg in sorted(evts, key=lambda e: e[0]):
             text = JOINT_STATE_DEF if "position" in msg else MULTI_ARRAY_DEF
             schema = js if "position" in msg else ma
+            if "clock" in msg:
+                if "clock" not in extra:
+                    extra["clock"] = w.register_msgdef("rosgraph_msgs/msg/Clock", CLOCK_DEF)
+                schema = extra["clock"]
             if types and topic in types:
                 # Same layout under another type name: an unknown schema to the analysis.
                 if topic not in extra:
@@ -221,7 +229,8 @@ def write_bag(
 def write_run(path: Path, spec: Spec | None = None) -> Path:
     """Write a synthetic run with the topics of ``spec``."""
     spec = spec or Spec()
-    return write_bag(path, [e for e in events(spec) if e[2] in spec.topics])
+    wanted = (*spec.topics, ifc.CLOCK.path)
+    return write_bag(path, [e for e in events(spec) if e[2] in wanted])
 
 
 @dataclass

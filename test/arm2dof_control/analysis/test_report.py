@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import html
 import json
 import math
 import os
@@ -15,7 +16,7 @@ from typing import Any
 import pytest
 
 from arm2dof_control import interface as ifc
-from arm2dof_control.analysis import cli, report
+from arm2dof_control.analysis import cli, metrics, report
 from arm2dof_control.analysis.metrics import METRIC_NAMES
 
 REPO = Path(__file__).resolve().parents[3]
@@ -94,6 +95,28 @@ def test_ordering_sentence_in_json_and_html(analysed: Path) -> None:
     assert page.count("<tr>") >= 1 + 3 * 2  # header + 3 runs x 2 joints
 
 
+def test_lockstep_runs_have_no_loop_timing_table_and_one_line_says_why(
+    synth, tmp_path: Path
+) -> None:
+    lock = synth.write_run(tmp_path / "lock.mcap", synth.Spec(clock=True))
+    real = synth.write_run(tmp_path / "real.mcap", synth.Spec())
+    # Only the lockstep run: its timing is in metrics.json, not in a table.
+    doc = report.analyze([lock], tmp_path / "a")
+    (run,) = doc["runs"]
+    assert run["sim_clock"] is True and run["timing"] is not None
+    page = (tmp_path / "a" / "index.html").read_text()
+    assert "Loop timing (s)" not in page and "period_p50" not in page
+    assert report.timing_hidden_line(["lock"]) in html.unescape(page)
+    assert "No loop timing for lock: lockstep runs" in report.timing_hidden_line(["lock"])
+    # With a wall-clock run the table shows that run only, and the line names the other.
+    doc = report.analyze([lock, real], tmp_path / "b")
+    assert [r["sim_clock"] for r in doc["runs"]] == [True, False]
+    page = (tmp_path / "b" / "index.html").read_text()
+    table = page.split("<h2>Loop timing (s)</h2>")[1].split("</table>")[0]
+    assert "<td>real</td>" in table and "<td>lock</td>" not in table
+    assert report.timing_hidden_line(["lock"]) in html.unescape(page)
+
+
 def test_csv_has_one_row_per_run_segment_window_joint(analysed: Path) -> None:
     with open(analysed / "metrics.csv", newline="") as f:
         rows = list(csv.DictReader(f))
@@ -126,8 +149,28 @@ def test_console_summary_has_units_and_uses_the_true_error(analysed: Path) -> No
     doc = json.loads((analysed / "metrics.json").read_text())
     text = cli.summary(doc)
     head = text.splitlines()[0]
-    for col in ("RMSE (mrad)", "max|e| (mrad)", "rms tau (N m)", "tv tau (N m/s)", "RMSE >=1s"):
+    for col in (
+        "RMSE [mrad]",
+        "RMSE t>=1s [mrad]",
+        "max|e| [mrad]",
+        "max|e| t>=1s [mrad]",
+        "rms tau [N m]",
+        "tv tau [N m/s]",
+    ):
         assert col in head
+    # Every metric column has a legend line, and its text is the metric's own definition.
+    lines = text.splitlines()
+    for label, metric in (
+        ("RMSE", "rmse"),
+        ("max|e|", "max_abs_error"),
+        ("rms tau", "rms_torque"),
+        ("tv tau", "tv_torque"),
+    ):
+        assert f"  {label}: {metrics.describe(metric)}" in lines
+    assert metrics.describe("tv_torque").startswith("Total variation of the torque")
+    assert any(ln.startswith("  error true: ") and "true angle" in ln for ln in lines)
+    assert any(ln.startswith("  t>=1s: ") for ln in lines)
+    assert lines[-1] == doc["ordering"]["sentence"]
     row = next(line for line in text.splitlines() if line.startswith("smc") or " smc " in line)
     assert " true " in row
     a = AMPS["smc"][0]
