@@ -308,7 +308,7 @@ def run_demo(args: argparse.Namespace) -> Path:
 
     labels = [f"{law} ({args.reading})" if reading_matters(law) else law for law in laws]
     scenario = f"default scenario (docs/scenario.md), {args.duration:g} s, {args.mode}"
-    report = analyze(bags, run_dir / "report", labels=labels, scenario=scenario)
+    report = analyze(bags, run_dir / "report", labels=labels, scenario=scenario, progress=True)
     for line in warnings(report):
         print(f"arm2dof demo: warning: {line}", file=sys.stderr)
     print()

@@ -214,6 +214,7 @@ def analyze_main(argv: Sequence[str] | None = None) -> int:
             torque_limit=args.torque_limit,
             scenario=args.scenario,
             formats=[f.strip() for f in args.formats.split(",") if f.strip()],
+            progress=True,
         )
     except (ExtractError, AnalysisError, MetricError, OSError) as exc:
         _remove(created)

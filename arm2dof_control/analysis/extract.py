@@ -34,7 +34,7 @@ import math
 import re
 from array import array
 from collections import Counter
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -52,6 +52,7 @@ from arm2dof_control.analysis.metrics import (
 )
 from arm2dof_control.interface import STATE_LABELS
 from arm2dof_control.laws import law_id, law_names
+from arm2dof_control.progress import Progress
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -926,14 +927,46 @@ def _wanted_topics(reader: Any, name: str) -> list[str]:
     return wanted
 
 
+#: Bags at least this big (bytes, all files of a folder; a 10 s demo bag has about 4 MB)
+#: show progress while they are read, in messages (``load_run(progress=True)``).
+PROGRESS_BAG_BYTES = 50_000_000
+#: Messages read between two progress updates.
+PROGRESS_MESSAGES = 20_000
+
+
+def _bag_bytes(path: Path) -> int:
+    """Size of a bag file, or of every file in a bag folder."""
+    if path.is_dir():
+        return sum(f.stat().st_size for f in path.iterdir() if f.is_file())
+    return path.stat().st_size
+
+
+def _counted(messages: Iterable[Any], bar: Progress) -> Iterator[Any]:
+    """``messages`` as they are, counted onto ``bar`` every :data:`PROGRESS_MESSAGES`."""
+    n = 0
+    for n, msg in enumerate(messages, 1):
+        if n % PROGRESS_MESSAGES == 0:
+            bar.set(n)
+        yield msg
+    bar.set(n)
+
+
 def run_name(path: str | Path) -> str:
     """Default run name: the bag file's stem or the bag folder's name."""
     p = Path(path)
     return p.name if p.is_dir() else p.stem
 
 
-def load_run(path: str | Path, label: str | None = None, joints: tuple[str, str] = JOINTS) -> Run:
+def load_run(
+    path: str | Path,
+    label: str | None = None,
+    joints: tuple[str, str] = JOINTS,
+    progress: bool = False,
+) -> Run:
     """Read one bag (an ``.mcap`` file or a ``ros2 bag record`` folder) into a :class:`Run`.
+
+    ``progress``: show the messages read (:mod:`arm2dof_control.progress`, on stderr) if the
+    bag has at least :data:`PROGRESS_BAG_BYTES`.
 
     Raises :class:`ExtractError` (one line) for a missing file, a file that is not an MCAP
     bag, an empty bag, no JointState topic or an unexpected schema on a topic it reads.
@@ -953,16 +986,20 @@ def load_run(path: str | Path, label: str | None = None, joints: tuple[str, str]
         wanted = _wanted_topics(reader, name)
         if not any(reader.topics[t].type_name == JOINT_STATE for t in wanted):
             raise ExtractError(f"{name}: no JointState topic (need {TOPIC_JOINT_STATES})")
+        messages: Iterable[Any] = reader.messages(wanted, raw=True)
+        size = _bag_bytes(p) if progress else 0
+        bar = None
+        if progress and size >= PROGRESS_BAG_BYTES:
+            total = sum(reader.topics[t].message_count for t in wanted)
+            bar = Progress(total, f"reading {name} ({size / 1e6:.0f} MB)", "messages")
+            messages = _counted(messages, bar)
         try:
-            run = extract_run(
-                reader.messages(wanted, raw=True),
-                name=name,
-                path=str(p),
-                label=label,
-                joints=joints,
-            )
+            run = extract_run(messages, name=name, path=str(p), label=label, joints=joints)
         except bag.BagError as exc:
             raise ExtractError(f"{name}: {exc}") from exc
+        finally:
+            if bar is not None:
+                bar.close()
         run.topics = {t: i.type_name for t, i in reader.topics.items()}
         run.counts = {t: i.message_count for t, i in reader.topics.items()}
         if reader.truncated is not None:
@@ -1000,6 +1037,7 @@ def load_runs(
     paths: Sequence[str | Path],
     labels: Sequence[str] | None = None,
     joints: tuple[str, str] = JOINTS,
+    progress: bool = False,
 ) -> list[Run]:
     """:func:`load_run` for each path; run names made unique with a ``#k`` suffix."""
     labels = list(labels or [])
@@ -1008,7 +1046,7 @@ def load_runs(
     runs: list[Run] = []
     seen: Counter[str] = Counter()
     for i, p in enumerate(paths):
-        run = load_run(p, labels[i] if i < len(labels) else None, joints)
+        run = load_run(p, labels[i] if i < len(labels) else None, joints, progress)
         seen[run.name] += 1
         if seen[run.name] > 1:
             run.name = f"{run.name}#{seen[run.name]}"

@@ -544,11 +544,13 @@ def analyze(
     *,
     scenario: str = "",
     formats: Sequence[str] = ("png",),
+    progress: bool = False,
 ) -> dict[str, Any]:
     """Analyse bags into ``out_dir`` (see the module docstring); returns the report.
 
     ``scenario`` names the runs' scenario in the figures' titles; ``formats`` adds SVG
-    and/or PDF copies of the figures.
+    and/or PDF copies of the figures; ``progress`` shows the reading of big bags
+    (:func:`~arm2dof_control.analysis.extract.load_run`).
 
     ``transient`` (s) starts the ``after`` window; None = :data:`DEFAULT_TRANSIENT_S`, and
     then a run shorter than it just has no ``after`` metrics, whereas a value given that
@@ -572,7 +574,7 @@ def analyze(
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise AnalysisError(f"{out}: exists and is not a directory")
-    runs = load_runs(paths, labels)
+    runs = load_runs(paths, labels, progress=progress)
     for r in runs:
         if explicit and transient > 0.0 and r.t.size and not np.any(r.t >= transient):
             raise AnalysisError(

@@ -117,6 +117,29 @@ def test_lockstep_runs_have_no_loop_timing_table_and_one_line_says_why(
     assert report.timing_hidden_line(["lock"]) in html.unescape(page)
 
 
+def test_reading_a_big_bag_shows_progress_and_a_small_one_does_not(
+    three_bags: list[Path],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from arm2dof_control.analysis import extract
+    from arm2dof_control.progress import DELAY_ENV
+
+    monkeypatch.setenv(DELAY_ENV, "0")
+    bag = str(three_bags[0])
+    assert cli.analyze_main([bag, "--out", str(tmp_path / "small")]) == 0
+    assert "reading" not in capsys.readouterr().err  # 2 s of run: far below 50 MB
+    monkeypatch.setattr(extract, "PROGRESS_BAG_BYTES", 0)  # every bag is big now
+    monkeypatch.setattr(extract, "PROGRESS_MESSAGES", 1000)
+    assert cli.analyze_main([bag, "--out", str(tmp_path / "big")]) == 0
+    err = capsys.readouterr().err.splitlines()
+    lines = [ln for ln in err if ln.startswith("reading run_smc (0 MB): ")]
+    total = int(lines[-1].split("/")[1].split()[0])
+    assert total > 8000 and len(lines) <= 11 + 1  # one per 10% at most, and the last
+    assert lines[-1].startswith(f"reading run_smc (0 MB): {total}/{total} messages (100%), done")
+
+
 def test_csv_has_one_row_per_run_segment_window_joint(analysed: Path) -> None:
     with open(analysed / "metrics.csv", newline="") as f:
         rows = list(csv.DictReader(f))
