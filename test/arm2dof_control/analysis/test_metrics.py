@@ -188,3 +188,13 @@ def test_loop_timing_drops_latency_across_clocks() -> None:
     assert lt.period_p50 == pytest.approx(1e-3)
     with pytest.raises(m.MetricError):
         m.loop_timing([1, 2])
+
+
+def test_describe_gives_each_metric_its_docstring_line() -> None:
+    for name in m.METRIC_NAMES:
+        text = m.describe(name)
+        assert text and "\n" not in text and "``" not in text and not text.endswith(".")
+        assert text.split()[0].lower() in " ".join(getattr(m, name).__doc__.split()).lower()
+    assert m.describe("tv_torque").startswith("Total variation of the torque per second")
+    with pytest.raises(KeyError, match="no metric 'loop_timing'"):
+        m.describe("loop_timing")

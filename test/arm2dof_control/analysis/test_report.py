@@ -200,6 +200,17 @@ def test_console_summary_has_units_and_uses_the_true_error(analysed: Path) -> No
     assert f"{math.sqrt(a * a / 2 + 0.001**2) * 1e3:.3f}"[:4] in row
 
 
+def test_the_readme_shows_the_console_table_as_it_is_printed(analysed: Path) -> None:
+    readme = (Path(__file__).resolve().parents[3] / "README.md").read_text().splitlines()
+    doc = json.loads((analysed / "metrics.json").read_text())
+    printed = cli.summary(doc).splitlines()
+    assert printed[0] in readme  # the header, units and all
+    start = readme.index("legend (docs/metrics.md):")
+    end = readme.index("", start)
+    assert readme[start:end] == cli.legend(1.0)
+    assert any(ln.startswith("latest: demo_out/latest -> ") for ln in readme)
+
+
 def test_transient_window_and_switch_segments(synth, tmp_path: Path) -> None:
     bag = synth.write_run(tmp_path / "sw.mcap", synth.Spec(switch_at=1.0))
     doc = report.analyze([bag], tmp_path / "out", transient=0.5)
