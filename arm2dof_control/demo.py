@@ -247,8 +247,9 @@ def _offline_run(law: str, args: argparse.Namespace, bag: Path) -> None:
     def shown(bar: Progress) -> engine.ProgressFn:  # ticks -> the sim seconds they cover
         return lambda done, _total: bar.set(done * scenario.control_period_ns * 1e-9)
 
+    compiled = engine.compiled_available(scenario)  # loads the kernel first: not progress
     with Progress(args.duration, f"{law} offline: simulate", "s") as bar:
-        result = engine.run(scenario, progress=shown(bar))
+        result = engine.run(scenario, compiled, progress=shown(bar))
     with Progress(args.duration, f"{law} offline: write bag", "s") as bar:
         recording.write_run(result, bag, progress=shown(bar))
     print(f"  {law:<7} offline: done in {time.monotonic() - t0:.1f} s -> {bag}", flush=True)

@@ -590,12 +590,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     rows: list[MetricsRow] = []
     for law in laws:  # compare(), with a progress display per law
         scenario = factory(law)
+        compiled = compiled_available(scenario)  # loads the kernel first: not progress
         with Progress(scenario.duration, f"{law} simulate", "s") as bar:
 
             def show(done: int, _total: int, bar: Progress = bar, sc: Scenario = scenario) -> None:
                 bar.set(done * sc.control_period_ns * 1e-9)  # the sim seconds covered
 
-            result = run(scenario, progress=show)
+            result = run(scenario, compiled, progress=show)
         rows.extend(metrics(result, args.transient))
     print(
         f"default scenario, {args.duration:g} s; errors q_d - q (true and measured position), "
