@@ -36,6 +36,15 @@ STEP_PCT = 10
 EVERY_S = 30.0
 
 
+def _sized(stream: TextIO) -> bool:
+    """True if the terminal ``stream`` writes to reports a size (columns and lines)."""
+    try:
+        size = os.get_terminal_size(stream.fileno())
+    except (AttributeError, OSError, ValueError):
+        return False
+    return size.columns > 0 and size.lines > 0
+
+
 def _num(x: float, integral: bool) -> str:
     return f"{x:.0f}" if integral else f"{x:.1f}"
 
@@ -77,6 +86,7 @@ class Progress:
         if self.enabled and self.tty:
             from tqdm import tqdm
 
+            sized = _sized(self.stream)
             fmt = "" if self._integral else ".1f"
             self._bar = tqdm(
                 total=self.total if not self._integral else int(self.total),
@@ -84,7 +94,11 @@ class Progress:
                 unit=unit or "it",
                 file=self.stream,
                 delay=self.delay,
-                dynamic_ncols=True,
+                # Follow the terminal's size; one that reports none (0 x 0, e.g. a serial
+                # console or `script`) gets 80 x 20, where tqdm would draw nothing.
+                dynamic_ncols=sized,
+                ncols=None if sized else 80,
+                nrows=None if sized else 20,
                 bar_format=(
                     "{l_bar}{bar}| {n:" + fmt + "}/{total:" + fmt + "} {unit} "
                     "[{elapsed}<{remaining}]"
