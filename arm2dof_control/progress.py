@@ -149,14 +149,15 @@ class Progress:
         rate = self.done / elapsed
         eta = (self.total - self.done) / rate if rate > 0.0 else math.inf
         unit = f" {self.unit}" if self.unit else ""
-        tail = (
-            f"done in {elapsed:.1f} s"
-            if self.done >= self.total
-            else f"{rate:.1f}{unit}/s, eta {eta:.0f} s"
-        )
+        if self.done >= self.total:
+            tail = f", done in {elapsed:.1f} s"
+        elif elapsed >= 1.0:  # a rate over less than a second says little
+            tail = f", {rate:.1f}{unit}/s, eta {eta:.0f} s"
+        else:
+            tail = ""
         self.stream.write(
             f"{self.desc}: {_num(self.done, self._integral)}/{_num(self.total, self._integral)}"
-            f"{unit} ({math.floor(pct)}%), {tail}\n"
+            f"{unit} ({math.floor(pct)}%){tail}\n"
         )
         self.stream.flush()
         self._printed += 1

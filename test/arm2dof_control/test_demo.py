@@ -83,7 +83,7 @@ def test_offline_progress_is_plain_lines_on_stderr_when_it_is_not_a_terminal(
         "smc offline: simulate: 10.0/20.0 s (50%)",
         "smc offline: simulate: 20.0/20.0 s (100%)",
     ]
-    assert "eta" in sim[0] and "done in" in sim[-1]
+    assert "done in" not in sim[0] and "done in" in sim[-1]
     assert len(bag) == 2 and "(100%), done in" in bag[-1]
     assert "\r" not in res.stderr and "|" not in res.stderr  # plain lines, no bar
     assert "offline: done in" in res.stdout  # the per-law result stays on stdout

@@ -81,7 +81,7 @@ def test_the_environment_overrides_the_delay(monkeypatch: pytest.MonkeyPatch) ->
         bar.update()
         bar.update()
     assert buf.getvalue().splitlines() == [
-        "sweep: 1/2 runs (50%), 1000000000.0 runs/s, eta 0 s",
+        "sweep: 1/2 runs (50%)",  # no rate over less than a second
         "sweep: 2/2 runs (100%), done in 0.0 s",
     ]
 
