@@ -20,7 +20,7 @@ import numpy.typing as npt
 from arm2dof_control import cdr
 from arm2dof_control import interface as ifc
 from arm2dof_control.bag import BagWriter
-from arm2dof_sim.engine import RunResult
+from arm2dof_sim.engine import PROGRESS_TICKS, ProgressFn, RunResult
 
 #: The topics of an offline run (path -> type), in the order a lockstep tick publishes them.
 TOPICS: dict[str, str] = {
@@ -68,11 +68,17 @@ def _array(values: npt.ArrayLike, label: str = "") -> Any:
     return cdr.Float64MultiArray(layout=cdr.MultiArrayLayout(dim=dims, data_offset=0), data=data)
 
 
-def write_run(result: RunResult, path: str | Path, frame_id: str = ifc.BASE_FRAME) -> Path:
+def write_run(
+    result: RunResult,
+    path: str | Path,
+    frame_id: str = ifc.BASE_FRAME,
+    progress: ProgressFn | None = None,
+) -> Path:
     """Write ``result`` to a new MCAP bag at ``path`` (refuses to overwrite); return it.
 
     ``frame_id``: of the two joint-state topics, as the sim node's parameter of that name
-    (the controller's topics carry none, as on ROS)."""
+    (the controller's topics carry none, as on ROS). ``progress(ticks written, ticks in
+    all)`` as :func:`engine.run` calls it."""
     path = Path(path)
     sc = result.scenario
     tpa = [d.constants.torque_per_amp for d in sc.sim.drives]
@@ -81,7 +87,10 @@ def write_run(result: RunResult, path: str | Path, frame_id: str = ifc.BASE_FRAM
     with BagWriter(path) as bag:
         for topic, type_name in TOPICS.items():
             bag.add_topic(topic, type_name)
-        for j in range(result.t.shape[0]):
+        n_ticks = result.t.shape[0]
+        for j in range(n_ticks):
+            if progress is not None and j and j % PROGRESS_TICKS == 0:
+                progress(j, n_ticks)
             t_ns = j * sc.control_period_ns
             stamp_ns = round(result.stamp[j] * 1e9)
             tau = result.tau[j]
@@ -114,4 +123,6 @@ def write_run(result: RunResult, path: str | Path, frame_id: str = ifc.BASE_FRAM
             ]
             for topic, msg in msgs:
                 bag.write_message(topic, msg, t_ns, t_ns)
+    if progress is not None:
+        progress(n_ticks, n_ticks)
     return path
