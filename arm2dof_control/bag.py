@@ -1,22 +1,29 @@
 """rosbag2-compatible MCAP bags: a chunked, crash-tolerant writer and a reader.
 
+Layouts (:data:`LAYOUTS`): ``folder`` (the default, what ``ros2 bag record -s mcap`` makes),
+a bag folder ``<bag>/`` holding ``<bag>_0.mcap`` and, once the writer closes it,
+``metadata.yaml`` (rosbag2's ``rosbag2_bagfile_information``, written atomically); or
+``file``, the bare ``.mcap`` alone. A path ending in ``.mcap`` is a bare file.
+
 The writer produces what ``ros2 bag record -s mcap`` (rosbag2 Jazzy, rosbag2_storage_mcap)
-writes: header profile ``ros2``; one Schema per message type, encoding ``ros2msg``, data =
-:func:`msgdefs.full_text`; one Channel per topic, message encoding ``cdr``, metadata
-``offered_qos_profiles`` (the YAML list rosbag2 metadata version 9 writes) and
-``topic_type_hash`` (RIHS01); Message records with log time = receive time and publish time
-= send time; a ``rosbag2`` Metadata record with ``serialized_metadata`` (bag metadata YAML,
-version 9) at open and again at close; then summary (schemas, channels, statistics,
-metadata and chunk indexes), summary offsets and footer. Differences from rosbag2, none
-visible to readers: schemas and channels are written when a topic is added (outside chunks,
-so a crashed file still lists every topic), chunks carry a CRC, the library string is ours,
-and chunks are compressed (zstd by default; rosbag2's default is none).
+writes into the ``.mcap``: header profile ``ros2``; one Schema per message type, encoding
+``ros2msg``, data = :func:`msgdefs.full_text`; one Channel per topic, message encoding
+``cdr``, metadata ``offered_qos_profiles`` (the YAML list rosbag2 metadata version 9
+writes) and ``topic_type_hash`` (RIHS01); Message records with log time = receive time (on
+the recorder's clock) and publish time = send time; a ``rosbag2`` Metadata record with
+``serialized_metadata`` (bag metadata YAML, version 9: what metadata.yaml holds) at open
+and again at close; then summary (schemas, channels, statistics, metadata and chunk
+indexes), summary offsets and footer. Differences from rosbag2, none visible to readers:
+schemas and channels are written when a topic is added (outside chunks, so a crashed file
+still lists every topic), chunks carry a CRC, the library string is ours, and chunks are
+compressed (zstd by default; rosbag2's default is none).
 
 Crash safety: a chunk closes when it holds ``chunk_size`` bytes or when its messages would
 span ``chunk_duration_ns`` of log time, or on :meth:`BagWriter.flush_due`; a closed chunk is
 written with its message indexes and flushed to the OS at once, so a SIGKILL loses at most
 the open chunk. :class:`BagReader` reads such a file up to the last complete chunk and says
-what was lost in :attr:`BagReader.truncated`.
+what was lost in :attr:`BagReader.truncated`; a folder that a crash left without
+metadata.yaml (as rosbag2 leaves one) is read from its ``.mcap`` alone.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import heapq
+import importlib
 import mmap
 import os
 import re
@@ -47,6 +55,13 @@ METADATA_VERSION = 9
 DEFAULT_CHUNK_SIZE = 768 * 1024
 DEFAULT_CHUNK_DURATION_NS = 1_000_000_000
 COMPRESSIONS = ("zstd", "lz4", "")
+#: The Python package each compression needs.
+COMPRESSION_MODULES = {"zstd": "zstandard", "lz4": "lz4.frame"}
+#: Bag layouts: a rosbag2 folder (metadata.yaml + <bag>_0.mcap) or a bare .mcap file.
+LAYOUTS = ("folder", "file")
+DEFAULT_LAYOUT = "folder"
+#: The rosbag2 metadata file of a bag folder.
+METADATA_FILE = "metadata.yaml"
 
 OP_HEADER = 0x01
 OP_FOOTER = 0x02
@@ -147,19 +162,56 @@ def _record(op: int, body: bytes) -> bytes:
 
 
 def _compressor(compression: str, level: int | None) -> Callable[[bytes], bytes]:
-    if compression == "zstd":
-        import zstandard
+    if compression not in COMPRESSIONS:
+        raise BagError(f"compression must be one of {COMPRESSIONS}, got {compression!r}")
+    try:
+        if compression == "zstd":
+            import zstandard
 
-        c = zstandard.ZstdCompressor(level=1 if level is None else level)
-        return c.compress
-    if compression == "lz4":
-        import lz4.frame
+            c = zstandard.ZstdCompressor(level=1 if level is None else level)
+            return c.compress
+        if compression == "lz4":
+            import lz4.frame
 
-        lvl = 0 if level is None else level
-        return lambda data: lz4.frame.compress(data, compression_level=lvl)
-    if compression == "":
-        return bytes
-    raise BagError(f"compression must be one of {COMPRESSIONS}, got {compression!r}")
+            lvl = 0 if level is None else level
+            return lambda data: lz4.frame.compress(data, compression_level=lvl)
+    except ImportError as exc:
+        module = COMPRESSION_MODULES[compression]
+        raise BagError(f"compression {compression!r} needs {module}: {exc}") from None
+    return bytes
+
+
+def compression_available(compression: str) -> bool:
+    """True if the package that ``compression`` needs imports ("" always does)."""
+    module = COMPRESSION_MODULES.get(compression)
+    if module is None:
+        return compression == ""
+    try:
+        importlib.import_module(module)
+    except ImportError:
+        return False
+    return True
+
+
+def choose_compression(wanted: str) -> tuple[str, str | None]:
+    """``wanted``, or the first of the ones after it in :data:`COMPRESSIONS` (zstd, lz4,
+    none) whose package imports; with one warning line if it had to fall back (else None)."""
+    if wanted not in COMPRESSIONS:
+        raise BagError(f"compression must be one of {COMPRESSIONS}, got {wanted!r}")
+    for comp in COMPRESSIONS[COMPRESSIONS.index(wanted) :]:
+        if compression_available(comp):
+            if comp == wanted:
+                return comp, None
+            missing = [
+                COMPRESSION_MODULES[c]
+                for c in COMPRESSIONS[COMPRESSIONS.index(wanted) : COMPRESSIONS.index(comp)]
+            ]
+            what = f"{comp} chunks" if comp else "uncompressed chunks"
+            return comp, (
+                f"compression {wanted!r} needs {' and '.join(missing)}, which does not import:"
+                f" writing {what} instead"
+            )
+    return "", None  # not reached: "" is always available
 
 
 def _decompress(compression: str, data: bytes | memoryview, size: int) -> bytes:
@@ -309,19 +361,57 @@ class BagWriteError(BagError):
 MetadataValues = Mapping[str, str] | Callable[[], Mapping[str, str]]
 
 
+def bag_layout(path: str | os.PathLike[str], layout: str | None = None) -> str:
+    """The layout of a new bag at ``path``: ``layout`` if given, else ``folder``; a name
+    ending in ``.mcap`` is always a bare ``file``."""
+    if Path(path).suffix == ".mcap":
+        return "file"
+    if layout is None:
+        return DEFAULT_LAYOUT
+    if layout not in LAYOUTS:
+        raise BagError(f"layout must be one of {LAYOUTS}, got {layout!r}")
+    return layout
+
+
+def data_file(path: str | os.PathLike[str], layout: str | None = None) -> Path:
+    """The ``.mcap`` file a new bag at ``path`` writes: ``path`` itself (file layout) or
+    ``path/<name>_0.mcap`` (folder layout, rosbag2's first split)."""
+    p = Path(path)
+    return p if bag_layout(p, layout) == "file" else p / f"{p.name}_0.mcap"
+
+
+def bag_size(path: str | os.PathLike[str]) -> int:
+    """Bytes of a bag so far: its file, or every file of its folder (0 if absent)."""
+    p = Path(path)
+    try:
+        if p.is_dir():
+            return sum(f.stat().st_size for f in p.iterdir() if f.is_file())
+        return p.stat().st_size
+    except OSError:
+        return 0
+
+
 class BagWriter:
-    """Write one rosbag2-compatible ``.mcap`` file; refuses to overwrite an existing path.
+    """Write one rosbag2-compatible bag; refuses to overwrite an existing path.
+
+    ``layout`` (:func:`bag_layout`): ``folder`` (default) makes the folder ``path`` with
+    ``path/<name>_0.mcap`` in it and writes ``path/metadata.yaml`` at :meth:`close` (through
+    a temporary file and a rename, so it is either whole or absent); ``file`` writes the
+    bare ``.mcap`` at ``path``. :attr:`path` is the bag, :attr:`file` its ``.mcap``.
 
     ``compression`` "zstd" (default), "lz4" or "" (none); ``chunk_size`` bytes of records
     and ``chunk_duration_ns`` of log time bound each chunk; ``fsync`` also forces each
-    closed chunk to disk (survives power loss, not only a process kill).
+    closed chunk to disk (survives power loss, not only a process kill); metadata.yaml is
+    always forced to disk before it is renamed into place.
     Use as a context manager or call :meth:`close`; the file is finalised on exceptions too.
 
     Write errors: a failure to create or start the file raises :class:`BagError` and
     leaves no file. Any later one (ENOSPC, EIO, EFBIG, ...) raises :class:`BagWriteError`
     once, after finalising the file: it is cut back to the end of its last whole chunk and
     gets its metadata, a :data:`TRUNCATION_METADATA` record, summary and footer, written
-    into space the writer held in reserve (see :class:`Salvage`); the writer is closed.
+    into space the writer held in reserve (see :class:`Salvage`), then metadata.yaml into
+    the space the reserve gave back; the writer is closed. If only metadata.yaml cannot be
+    written, the ``.mcap`` is complete and :class:`BagWriteError` says so (``lost`` 0).
     """
 
     def __init__(
@@ -335,10 +425,13 @@ class BagWriter:
         fsync: bool = False,
         ros_distro: str | None = None,
         custom_data: dict[str, str] | None = None,
+        layout: str | None = None,
     ) -> None:
         if chunk_size <= 0 or chunk_duration_ns <= 0:
             raise BagError("chunk_size and chunk_duration_ns must be > 0")
         self.path = Path(path)
+        self.layout = bag_layout(self.path, layout)
+        self.file = data_file(self.path, self.layout)
         self._compress = _compressor(compression, compression_level)
         self.compression = compression
         self.chunk_size = chunk_size
@@ -349,12 +442,17 @@ class BagWriter:
         self.salvage: Salvage | None = None
         if self.path.exists() or self.path.is_symlink():
             raise BagError(f"refusing to overwrite existing bag {str(self.path)!r}")
+        self._made_dir = False
         flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0)
         try:
-            self._fd = os.open(self.path, flags, 0o666)
+            if self.layout == "folder":
+                os.mkdir(self.path)
+                self._made_dir = True
+            self._fd = os.open(self.file, flags, 0o666)
         except FileExistsError:
             raise BagError(f"refusing to overwrite existing bag {str(self.path)!r}") from None
         except OSError as exc:
+            self._remove_dir()
             raise BagError(f"cannot create bag {str(self.path)!r}: {exc.strerror}") from exc
         self._pos = 0  # bytes in the file
         self._good = 0  # end of the last complete record group (header, topic, chunk)
@@ -374,11 +472,12 @@ class BagWriter:
         self._cmin: int = _MAX_TIME
         self._cmax: int = 0
         self._reserve: _Reserve | None = None
+        self._yaml_text = ""  # the last rosbag2 metadata written into the file's tail
         head = MAGIC + _record(OP_HEADER, _string(PROFILE) + _string(LIBRARY))
         opening = _metadata_record("rosbag2", {"serialized_metadata": self._yaml([], 0, 0)})
         self._open_meta = (len(head), len(opening))
         try:
-            self._reserve = _Reserve(self.path.parent)
+            self._reserve = _Reserve(self.file.parent)
             self._reserve.ensure(RESERVE_MIN)
             self._unit(head + opening)
         except OSError as exc:
@@ -543,11 +642,30 @@ class BagWriter:
         except OSError as exc:
             raise self._fail(exc) from None
         self._finish()
+        try:
+            self._write_metadata_file()
+        except OSError as exc:
+            chunks = len(self._chunks)
+            end = max((c.end_ns for c in self._chunks), default=0)
+            why = exc.strerror or str(exc)
+            self.salvage = Salvage(
+                self.path, why, exc.errno or 0, True, self.message_count, 0, chunks, end
+            )
+            raise BagWriteError(
+                f"cannot write {str(self.path / METADATA_FILE)!r}: {why}; "
+                f"{self.file.name} is complete with {self.message_count} messages (0 lost)",
+                self.salvage,
+            ) from None
 
     @property
     def closed(self) -> bool:
         """True once the file is finalised (:meth:`close`, or a write error)."""
         return self._closed
+
+    @property
+    def pending(self) -> bool:
+        """True if the open chunk holds messages (not yet in the file)."""
+        return bool(self._cbuf)
 
     @property
     def bytes_written(self) -> int:
@@ -662,6 +780,7 @@ class BagWriter:
         if truncation is not None:
             named.append((TRUNCATION_METADATA, truncation))
         yaml = self._yaml([(c, counts.get(c.id, 0)) for c in channels], start, end)
+        self._yaml_text = yaml
         named.append(("rosbag2", {"serialized_metadata": yaml}))
         out = bytearray()
         meta_indexes = [_metadata_index(*self._open_meta, "rosbag2")]
@@ -751,8 +870,14 @@ class BagWriter:
         how = "finalised"
         if not complete:  # not even an empty bag fits: no file rather than a torn one
             with contextlib.suppress(OSError):
-                os.unlink(self.path)
+                os.unlink(self.file)
+            self._remove_dir()
             how = "removed (no room even for an empty bag)"
+        else:
+            try:
+                self._write_metadata_file()
+            except OSError as meta_exc:
+                how += f" (no {METADATA_FILE}: {meta_exc.strerror or meta_exc})"
         return BagWriteError(
             f"cannot write bag {str(self.path)!r}: {exc.strerror or exc}; {how} with "
             f"{self.salvage.messages} messages ({lost} lost)",
@@ -767,17 +892,52 @@ class BagWriter:
             os.close(self._fd)
 
     def _abandon(self) -> None:
-        """The file could not even be started: close it and remove it."""
+        """The file could not even be started: close it and remove it (and its folder)."""
         self._finish()
         with contextlib.suppress(OSError):
-            os.unlink(self.path)
+            os.unlink(self.file)
+        self._remove_dir()
+
+    def _remove_dir(self) -> None:
+        """Remove the bag folder this writer made, if it is empty."""
+        if self._made_dir:
+            with contextlib.suppress(OSError):
+                os.rmdir(self.path)
+
+    def _write_metadata_file(self) -> None:
+        """Folder layout: ``metadata.yaml`` (the tail's rosbag2 metadata under
+        ``rosbag2_bagfile_information``, as rosbag2's MetadataIo writes it), atomically:
+        a hidden temporary file, fsync, rename over, fsync of the folder."""
+        if self.layout != "folder":
+            return
+        text = "rosbag2_bagfile_information:\n"
+        text += "".join(f"  {line}\n" for line in self._yaml_text.splitlines())
+        tmp = self.path / f".{METADATA_FILE}.tmp"
+        flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_CLOEXEC", 0)
+        fd = os.open(tmp, flags, 0o666)
+        try:
+            _put(fd, text.encode("utf-8"), 0)
+            os.fsync(fd)
+        except OSError:
+            os.close(fd)
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            raise
+        os.close(fd)
+        os.replace(tmp, self.path / METADATA_FILE)
+        with contextlib.suppress(OSError):
+            dfd = os.open(self.path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+            try:
+                os.fsync(dfd)
+            finally:
+                os.close(dfd)
 
     def _yaml(self, channels: Sequence[tuple[_Channel, int]], start: int, end: int) -> str:
         """rosbag2 BagMetadata (version 9) YAML, as rosbag2_storage_mcap stores it."""
         total = sum(n for _c, n in channels)
         start_ns = start if total else _MAX_TIME
         duration = end - start if total else 0
-        name = _yaml_str(self.path.name)
+        name = _yaml_str(self.file.name)
         lines = [
             f"version: {METADATA_VERSION}",
             "storage_identifier: mcap",
@@ -973,8 +1133,11 @@ def _iter_records(data: Any, start: int, end: int) -> Iterator[tuple[int, int, i
 
 
 class BagReader:
-    """Read a bag: our ``.mcap`` files, bare ``.mcap`` files from ``ros2 bag record -s mcap``,
-    a rosbag2 bag folder (metadata.yaml + .mcap files), and crash-truncated files.
+    """Read a bag: a bare ``.mcap`` file, a rosbag2 bag folder (ours or ``ros2 bag record -s
+    mcap``'s), and crash-truncated files. A folder's files are the ``.mcap`` files its
+    metadata.yaml lists that exist, else every ``*.mcap`` in it (a crash before close
+    leaves no metadata.yaml); everything else (topics, counts, times) comes from the
+    ``.mcap`` files themselves, so a stale or missing metadata.yaml changes nothing.
 
     Attributes: ``paths`` (the .mcap files), ``topics`` (name -> :class:`TopicInfo`),
     ``message_count``, ``start_ns``/``end_ns`` (log times of the first and last message),
@@ -1518,15 +1681,27 @@ class Recovery:
 
 
 def recover(
-    src: str | os.PathLike[str], dst: str | os.PathLike[str], *, compression: str = "zstd"
+    src: str | os.PathLike[str],
+    dst: str | os.PathLike[str],
+    *,
+    compression: str = "zstd",
+    layout: str | None = None,
 ) -> Recovery:
-    """Rewrite the MCAP file ``src`` (torn by a crash, or whole) into a complete, indexed
-    bag ``dst`` (like ``mcap recover``): every schema, channel and message record that can
-    be read in file order, chunks re-made, then metadata, summary and footer. Metadata
-    records other than rosbag2's are copied; a torn input adds a :data:`TRUNCATION_METADATA`
-    record. Raises :class:`BagError` (and leaves no ``dst``) if ``src`` is not an MCAP file,
-    a channel is not ros2msg/cdr, or ``dst`` exists."""
+    """Rewrite the MCAP file ``src`` (torn by a crash, or whole; or a bag folder holding one
+    ``.mcap``, with or without its metadata.yaml) into a complete, indexed bag ``dst``
+    (like ``mcap recover``; ``layout`` as :class:`BagWriter`'s): every schema, channel and
+    message record that can be read in file order, chunks re-made, then metadata, summary
+    and footer. Metadata records other than rosbag2's are copied; a torn input adds a
+    :data:`TRUNCATION_METADATA` record. Raises :class:`BagError` (and leaves no ``dst``) if
+    ``src`` is not an MCAP file, a channel is not ros2msg/cdr, or ``dst`` exists."""
     src_path = Path(src)
+    if src_path.is_dir():
+        files = _resolve_paths(src_path)
+        if len(files) != 1:
+            names = ", ".join(f.name for f in files)
+            raise BagError(f"{str(src_path)!r} holds {len(files)} .mcap files ({names}): "
+                           "recover one at a time")  # fmt: skip
+        src_path = files[0]
     if not src_path.is_file():
         raise BagError(f"no such bag file: {str(src_path)!r}")
     try:
@@ -1556,7 +1731,10 @@ def recover(
                 break
         distro = re.search(r"^ros_distro: *\"?([^\"\n]*)\"?$", yaml, re.MULTILINE)
         writer = BagWriter(
-            dst, compression=compression, ros_distro=distro.group(1) if distro else None
+            dst,
+            compression=compression,
+            ros_distro=distro.group(1) if distro else None,
+            layout=layout,
         )
         state = _RecoverState(writer)
         pos, complete = data_start, False
