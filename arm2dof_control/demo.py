@@ -3,7 +3,9 @@
 Modes: ``lockstep`` (default; real ROS 2 processes: sim_node in lockstep + controller_node +
 recorder_node, deterministic and faster than real time), ``realtime`` (the same processes on
 the wall clock) and ``offline`` (the offline engine, no ROS). Each run gets a fresh
-directory ``OUT/<timestamp>/`` with ``bags/<law>.mcap``, ``report/`` and ``logs/``;
+directory ``OUT/<timestamp>/`` with ``bags/<law>/`` (a rosbag2 bag folder: metadata.yaml +
+``<law>_0.mcap``; log times and stamps in sim time except in realtime), ``report/`` and
+``logs/``;
 ``OUT/latest`` points at it. Nothing is overwritten.
 
 Safety: children run with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless the user set
@@ -151,6 +153,7 @@ def _ros_run(
     progress: Progress,
 ) -> None:
     """One law as ROS processes: recorder + controller + sim; returns when the bag is closed."""
+    from arm2dof_control.bag import bag_size
     from arm2dof_control.paths import config_path
 
     lockstep = args.mode == "lockstep"
@@ -158,7 +161,14 @@ def _ros_run(
     sim_cfg = config_path("sim_default")
     rec = children.start(
         f"{law}-recorder",
-        module_argv("arm2dof_control.recorder_node", "--ros-args", "-p", f"output:={bag}"),
+        module_argv(
+            "arm2dof_control.recorder_node",
+            "--ros-args",
+            "-p",
+            f"output:={bag}",
+            "-p",
+            f"use_sim_time:={str(lockstep).lower()}",  # log time = header stamp time base
+        ),
     )
     ctrl = children.start(
         f"{law}-controller",
@@ -204,7 +214,7 @@ def _ros_run(
                     raise DemoError(
                         f"{law}: {name} exited early with code {code} (see {proc.log_path})"
                     )
-            size = bag.stat().st_size / 1e6 if bag.exists() else 0.0
+            size = bag_size(bag) / 1e6
             progress.show(f"  {law:<7} {args.mode}: {elapsed:5.1f} s wall, bag {size:5.1f} MB")
             time.sleep(0.2)
         if sim.poll() != 0:
@@ -282,7 +292,7 @@ def run_demo(args: argparse.Namespace) -> Path:
     children = ProcessGroup(run_dir / "logs", env=child_env(run_dir, domain))
     with sigterm_as_interrupt(), children:
         for law in laws:
-            bag = bags_dir / f"{law}.mcap"
+            bag = bags_dir / law
             if args.mode == "offline":
                 _offline_run(law, args, bag, progress)
             else:

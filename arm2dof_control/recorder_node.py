@@ -1,4 +1,7 @@
-"""ROS 2 node ``arm2dof_recorder``: records topics to one rosbag2-compatible ``.mcap`` per run.
+"""ROS 2 node ``arm2dof_recorder``: records topics to one rosbag2-compatible bag per run.
+
+The bag is a rosbag2 folder (``metadata.yaml`` + ``<bag>_0.mcap``, ``layout: folder``, the
+default) or a bare ``.mcap`` (``layout: file``, or an ``output`` ending in ``.mcap``).
 
 Topics are found in the graph every ``discovery_period`` s (``topics`` list, ``regex``
 search, or ``all`` non-hidden topics) and subscribed with ``raw=True``, so the file holds the
@@ -6,9 +9,13 @@ exact CDR bytes that were sent (trailing padding, if a publisher added any, is s
 the types :mod:`cdr` knows, after checking that the message decodes). The subscription QoS
 is depth 1000, reliable and volatile unless some publisher offers best effort (then best
 effort) or all offer transient local (then transient local), as rosbag2 adapts it; the
-channel records the publishers' offered profiles. Log time = receive time on the node clock,
-publish time = the DDS source timestamp, message sequence = the publisher's sequence number.
-File format and crash behaviour: :mod:`bag`.
+channel records the publishers' offered profiles. Publish time = the DDS source timestamp,
+message sequence = the publisher's sequence number. Log time = receive time on the wall
+clock; with ``use_sim_time`` (a lockstep run) it is sim time instead: the value of the
+latest ``/clock`` published before the message (:class:`record_config.ClockMap`; /clock is
+then always recorded), so a message's log time is the sim time of the tick it belongs to
+and ``ros2 bag play --clock`` replays the run on its own time line. The recorder's timers
+run on the steady clock either way. File format and crash behaviour: :mod:`bag`.
 
 Readiness: the latched ``~/status`` (:mod:`arm2dof_control.start_barrier`) says whether
 every subscribed topic has matched every publisher in the graph, and a log line ``ready:``
@@ -38,13 +45,19 @@ from pathlib import Path
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from arm2dof_control import bag, cdr, msgdefs, record_config, rosnode, sequence
 from arm2dof_control import interface as ifc
-from arm2dof_control.record_config import RecorderConfig, recorder_config, recorder_params
+from arm2dof_control.record_config import (
+    ClockMap,
+    RecorderConfig,
+    recorder_config,
+    recorder_params,
+)
 from arm2dof_control.start_barrier import STATUS_QOS, RecorderStatus
 
 DEPTH = 1000
@@ -88,16 +101,20 @@ def subscription_qos(offers: Sequence[bag.Qos]) -> QoSProfile:
     )
 
 
-def resolve_output(output: str, now: datetime.datetime | None = None) -> Path:
-    """The bag file for ``output``: a directory (existing, or ending in '/') gets
-    ``arm2dof_<YYYYmmdd-HHMMSS>.mcap`` (first free name); anything else is the file."""
+def resolve_output(
+    output: str, now: datetime.datetime | None = None, layout: str = bag.DEFAULT_LAYOUT
+) -> Path:
+    """The bag for ``output``: a directory (existing, or ending in '/') gets a new
+    ``arm2dof_<YYYYmmdd-HHMMSS>`` bag in it (first free name; a folder, or a ``.mcap``
+    file for ``layout`` file); anything else is the bag itself."""
     path = Path(output or ".")
     if output.endswith(("/", os.sep)) or path.is_dir():
         stamp = (now or datetime.datetime.now()).strftime("%Y%m%d-%H%M%S")
-        candidate = path / f"arm2dof_{stamp}.mcap"
+        ext = ".mcap" if layout == "file" else ""
+        candidate = path / f"arm2dof_{stamp}{ext}"
         k = 1
-        while candidate.exists():
-            candidate = path / f"arm2dof_{stamp}_{k}.mcap"
+        while candidate.exists() or candidate.is_symlink():
+            candidate = path / f"arm2dof_{stamp}_{k}{ext}"
             k += 1
         return candidate
     return path
@@ -145,14 +162,25 @@ class Recorder(Node):
         self.record_all = cfg.all
         self.verify = cfg.verify_cdr
         period = cfg.discovery_period
-        self.path = resolve_output(cfg.output)
+        #: use_sim_time: log times from /clock (:class:`ClockMap`), and /clock is recorded.
+        self.sim_time = bool(self.get_parameter("use_sim_time").value)
+        self.clock_map = ClockMap()
+        if self.sim_time:
+            self.wanted.add(ifc.CLOCK.path)
+        self._clock_topic: _Topic | None = None
+        self._open_since: float | None = None  # steady time the open chunk got a message
+        self.path = resolve_output(cfg.output, layout=cfg.layout)
+        compression, warning = bag.choose_compression(cfg.compression)
+        if warning is not None:
+            self.get_logger().warning(warning)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self.writer = bag.BagWriter(
                 self.path,
-                compression=cfg.compression,
+                compression=compression,
                 chunk_size=cfg.chunk_size,
                 chunk_duration_ns=int(cfg.chunk_duration * 1e9),
+                layout=cfg.layout,
             )
         except bag.BagError as exc:
             raise RecorderError(str(exc)) from None
@@ -169,10 +197,12 @@ class Recorder(Node):
             DiagnosticStatus, ifc.RECORDER_STATUS.private, STATUS_QOS
         )
         self._status_sent: RecorderStatus | None = None
-        self.get_logger().info(f"recording to {self.path}")
+        clock = "sim time (/clock)" if self.sim_time else "wall clock"
+        self.get_logger().info(f"recording to {self.path} (log time: {clock})")
         self.discover()
-        self._discovery = self.create_timer(period, self.discover)
-        self._flusher = self.create_timer(FLUSH_PERIOD, self._flush_due)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._discovery = self.create_timer(period, self.discover, clock=steady)
+        self._flusher = self.create_timer(FLUSH_PERIOD, self._flush_due, clock=steady)
 
     # -- discovery
     def selected(self, topic: str) -> bool:
@@ -211,6 +241,8 @@ class Recorder(Node):
             if offers:
                 self._add_channel(topic)
             self.topics[name] = topic
+            if name == ifc.CLOCK.path:
+                self._clock_topic = topic
             events = SubscriptionEventCallbacks(matched=self._matched_callback(topic))
             sub = self.create_subscription(
                 cls,
@@ -305,14 +337,46 @@ class Recorder(Node):
         )
 
     # -- messages
+    def _log_time(self, topic: _Topic, raw: bytes, pub: int) -> int:
+        """The log time of a message published at ``pub`` (0: unknown): the wall clock
+        now, or with ``use_sim_time`` the sim time of its tick (:class:`ClockMap`)."""
+        if not self.sim_time:
+            return time.time_ns()
+        if topic is self._clock_topic:
+            try:
+                msg = cdr.deserialize(topic.type_name, raw)
+            except cdr.CdrError:
+                return self.clock_map.now
+            sim = int(msg.clock.sec) * 1_000_000_000 + int(msg.clock.nanosec)
+            self.clock_map.add(pub if pub > 0 else time.time_ns(), sim)
+            return sim
+        if pub <= 0:
+            return self.clock_map.now
+        if pub > self.clock_map.latest_source:
+            self._take_clock()  # its tick's /clock may wait in the queue still
+        return self.clock_map.at(pub)
+
+    def _take_clock(self) -> None:
+        """Record the /clock messages already queued (they set the sim-time log times)."""
+        topic = self._clock_topic
+        if topic is None or topic.sub is None:
+            return
+        sub = topic.sub
+        for _ in range(DEPTH):
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, True)
+            if taken is None:
+                return
+            self._on_message(topic, taken[0], taken[1])
+
     def _on_message(self, topic: _Topic, raw: bytes, info: Any) -> None:
         if self.writer.closed:
             return
         self.received += 1
-        log = self.get_clock().now().nanoseconds
         info = info if isinstance(info, dict) else {}
         pub = int(info.get("source_timestamp") or 0)
         seq = int(info.get("publication_sequence_number") or 0)
+        log = self._log_time(topic, raw, pub)
         topic.sequence.add(seq)
         data = raw
         if topic.known and self.verify:
@@ -327,6 +391,8 @@ class Recorder(Node):
             if topic.channel is None:
                 self._add_channel(topic)
             assert topic.channel is not None
+            if not self.writer.pending:
+                self._open_since = time.monotonic()
             self.writer.write(topic.channel, data, log, pub if pub > 0 else log, seq & 0xFFFFFFFF)
         except bag.BagError as exc:
             self._failed(exc)
@@ -365,8 +431,18 @@ class Recorder(Node):
                 last, seen = now, self.received
 
     def _flush_due(self) -> None:
+        """Close a chunk that is ``chunk_duration`` old in log time, and (sim time, which
+        may stand still) one that has been open that long on the steady clock."""
         try:
-            self.writer.flush_due(self.get_clock().now().nanoseconds)
+            if not self.sim_time:
+                self.writer.flush_due(time.time_ns())
+                return
+            if self.writer.flush_due(self.clock_map.now):
+                return
+            since = self._open_since
+            age = time.monotonic() - since if since is not None else 0.0
+            if self.writer.pending and age >= self.config.chunk_duration:
+                self.writer.flush()
         except bag.BagError as exc:
             self._failed(exc)
 
@@ -437,10 +513,23 @@ def record_main(argv: Sequence[str]) -> int:
         argv, ros_args = argv[:i], argv[i + 1 :]
     ap = argparse.ArgumentParser(
         prog="arm2dof record",
-        description="Record topics to a rosbag2-compatible MCAP file (Ctrl-C to stop).",
+        description="Record topics to a rosbag2-compatible MCAP bag (Ctrl-C to stop).",
     )
     ap.add_argument("topics", nargs="*", help="topics to record (default: the arm2dof topics)")
-    ap.add_argument("-o", "--output", default="runs/", help="file, or directory for auto names")
+    ap.add_argument(
+        "-o", "--output", default="runs/", help="bag, or directory for a time-stamped bag"
+    )
+    ap.add_argument(
+        "--layout",
+        choices=bag.LAYOUTS,
+        default=bag.DEFAULT_LAYOUT,
+        help="folder: metadata.yaml + <bag>_0.mcap (default); file: a bare .mcap",
+    )
+    ap.add_argument(
+        "--use-sim-time",
+        action="store_true",
+        help="log times in sim time from /clock (a lockstep run), as ros2 bag record's option",
+    )
     ap.add_argument("-e", "--regex", default="", help="also record topics matching REGEX")
     ap.add_argument("-a", "--all", action="store_true", help="record every non-hidden topic")
     ap.add_argument("--compression", choices=bag.COMPRESSIONS, default="zstd")
@@ -449,6 +538,9 @@ def record_main(argv: Sequence[str]) -> int:
         print(f"{ap.prog}: error: -o/--output: empty path", file=sys.stderr)
         return 2
     params = ["-p", f"output:={json.dumps(ns.output)}", "-p", f"compression:={ns.compression!r}"]
+    params += ["-p", f"layout:={ns.layout}"]
+    if ns.use_sim_time:
+        params += ["-p", "use_sim_time:=true"]
     if ns.topics:
         params += ["-p", f"topics:={list(ns.topics)!r}"]
     elif ns.regex or ns.all:

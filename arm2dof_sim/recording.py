@@ -6,6 +6,10 @@ time of the tick, ``t_j``), in the order a lockstep ROS run produces them: ``/cl
 then the controller's ``/arm2dof_controller/command`` (JointState, effort = tau, stamp =
 the answered sample), ``/effort_controller/commands``, ``/arm2dof_controller/
 current_commands``, ``/arm2dof_controller/reference`` and ``/arm2dof_controller/state``.
+Time base: sim time from 0 for both log times and header stamps, as a lockstep ROS run
+recorded with ``use_sim_time`` (a stamp is the sample's, at most one sensor period before
+its tick's log time). The bag is a rosbag2 folder unless ``layout`` or a ``.mcap`` name
+says file (:func:`arm2dof_control.bag.bag_layout`).
 """
 
 from __future__ import annotations
@@ -66,14 +70,15 @@ def _array(values: npt.ArrayLike, label: str = "") -> Any:
     return cdr.Float64MultiArray(layout=cdr.MultiArrayLayout(dim=dims, data_offset=0), data=data)
 
 
-def write_run(result: RunResult, path: str | Path) -> Path:
-    """Write ``result`` to a new MCAP bag at ``path`` (refuses to overwrite); return it."""
+def write_run(result: RunResult, path: str | Path, layout: str | None = None) -> Path:
+    """Write ``result`` to a new bag at ``path`` (refuses to overwrite; ``layout`` as
+    :class:`~arm2dof_control.bag.BagWriter`'s); return ``path``."""
     path = Path(path)
     sc = result.scenario
     tpa = [d.constants.torque_per_amp for d in sc.sim.drives]
     state_label = ifc.layout_label(ifc.STATE_LABELS)
     joints_label = ifc.layout_label(ifc.DEFAULT_JOINTS)
-    with BagWriter(path) as bag:
+    with BagWriter(path, layout=layout) as bag:
         for topic, type_name in TOPICS.items():
             bag.add_topic(topic, type_name)
         for j in range(result.t.shape[0]):

@@ -105,7 +105,7 @@ def test_records_exactly_what_was_published_and_finalises_on_sigint(
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray, String
 
-    out = tmp_path / "run.mcap"
+    out = tmp_path / "run"  # the default layout: a rosbag2 folder
     rec = _start_recorder(nodes, out)
     makers = {
         ifc.JOINT_STATES.path: (JointState, _joint_state, 300),
@@ -129,6 +129,7 @@ def test_records_exactly_what_was_published_and_finalises_on_sigint(
     probe.spin_for(1.0)  # let the reliable streams drain
     assert rec.stop(timeout=10.0, sig=signal.SIGINT) == 0, rec.output()
     t_end = time.time_ns()
+    assert sorted(p.name for p in out.iterdir()) == ["metadata.yaml", "run_0.mcap"]
 
     with AnyReader([out]) as ar:
         got: dict[str, list[Any]] = {t: [] for t in makers}
@@ -165,8 +166,8 @@ def test_cli_front_end_and_sigterm(nodes: Nodes, probe: Probe, tmp_path: Path) -
     out_dir = tmp_path / "runs"
     code = "import sys; from arm2dof_control.recorder_node import record_main; "
     code += "sys.exit(record_main(sys.argv[1:]))"
-    argv = [sys.executable, "-c", code, "-o", f"{out_dir}/", "-e", "^/cl[o]ck$", "--ros-args"]
-    argv += ["-p", "discovery_period:=0.1"]
+    argv = [sys.executable, "-c", code, "-o", f"{out_dir}/", "-e", "^/cl[o]ck$"]
+    argv += ["--use-sim-time", "--ros-args", "-p", "discovery_period:=0.1"]
     rec = nodes.start("record_cli", argv)
     clock = probe.publisher(Clock, ifc.CLOCK.path)
     js = probe.publisher(JointState, ifc.JOINT_STATES.path)  # not in the CLI's topic list
@@ -176,15 +177,70 @@ def test_cli_front_end_and_sigterm(nodes: Nodes, probe: Probe, tmp_path: Path) -
         js.publish(_joint_state(k))
     probe.spin_for(0.5)
     assert rec.stop(timeout=10.0, sig=signal.SIGTERM) == 0, rec.output()
-    files = list(out_dir.glob("arm2dof_*.mcap"))
-    assert len(files) == 1, rec.output()
-    with bag.read_bag(files[0]) as r:
+    bags = list(out_dir.glob("arm2dof_*"))
+    assert len(bags) == 1 and (bags[0] / "metadata.yaml").is_file(), rec.output()
+    assert "log time: sim time (/clock)" in rec.output()
+    with bag.read_bag(bags[0]) as r:
         assert r.truncated is None
         assert list(r.topics) == [ifc.CLOCK.path]
-        stamps = [plain("builtin_interfaces/msg/Time", m.message.clock) for m in r.messages()]
+        msgs = list(r.messages())
+    stamps = [plain("builtin_interfaces/msg/Time", m.message.clock) for m in msgs]
     assert stamps == [
         plain("builtin_interfaces/msg/Time", _joint_state(k).header.stamp) for k in range(50)
     ]
+    # --use-sim-time: a /clock message's log time is its own value.
+    assert [m.log_time_ns for m in msgs] == [cdr.time_to_ns(m.message.clock) for m in msgs]
+
+
+def test_use_sim_time_log_time_is_the_tick_of_each_message(
+    nodes: Nodes, probe: Probe, tmp_path: Path
+) -> None:
+    """A lockstep-like stream (/clock t, then a JointState stamped t and a command, per
+    tick): with use_sim_time every log time is the sim time of its tick."""
+    from builtin_interfaces.msg import Time
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    out = tmp_path / "sim"
+    topics = [ifc.JOINT_STATES.path, ifc.EFFORT_COMMANDS.path]
+    rec = _start_recorder(nodes, out, "-p", f"topics:={topics!r}", "-p", "use_sim_time:=true")
+    clock = probe.publisher(_clock_type(), ifc.CLOCK.path, depth=1000)
+    js = probe.publisher(JointState, ifc.JOINT_STATES.path, depth=1000)
+    cmd = probe.publisher(Float64MultiArray, ifc.EFFORT_COMMANDS.path, depth=1000)
+    _wait_subscribed(probe, [clock, js, cmd], rec)
+    period_ns = 1_250_000
+    n = 400
+    for k in range(n):
+        t_ns = 5 * 10**9 + k * period_ns
+        stamp = Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)
+        clock.publish(_clock_type()(clock=stamp))
+        m = _joint_state(k)
+        m.header.stamp = stamp
+        js.publish(m)
+        cmd.publish(_command(k))
+        if k % 20 == 0:
+            probe.spin_for(0.005)
+    probe.spin_for(1.0)
+    assert rec.stop(timeout=10.0) == 0, rec.output()
+    with bag.read_bag(out) as r:
+        assert set(r.topics) == {ifc.CLOCK.path, *topics}  # /clock always, with sim time
+        msgs = list(r.messages())
+    states = [m for m in msgs if m.topic == ifc.JOINT_STATES.path]
+    assert len(states) == n
+    offsets = [cdr.time_to_ns(m.message.header.stamp) - m.log_time_ns for m in states]
+    exact = sum(1 for d in offsets if d == 0)
+    # The /clock of a tick is taken before any message published after it, unless it was
+    # still in transit: then the previous tick's (one period early), never later.
+    assert all(0 <= d <= period_ns for d in offsets), sorted(set(offsets))
+    assert exact >= n // 2, f"{exact} of {n} exact"
+    commands = [m for m in msgs if m.topic == ifc.EFFORT_COMMANDS.path]
+    ticks = [int(m.message.data[0]) for m in commands]
+    assert ticks == list(range(n))
+    assert all(
+        0 <= 5 * 10**9 + k * period_ns - m.log_time_ns <= period_ns
+        for k, m in zip(ticks, commands, strict=True)
+    )
+    print(f"use_sim_time: {exact} of {n} JointState log times equal their stamps")
 
 
 def test_sigkill_mid_run_leaves_a_file_readable_up_to_the_last_chunk(
@@ -240,11 +296,16 @@ def test_output_names_and_qos_adaptation(tmp_path: Path) -> None:
     from arm2dof_control import recorder_node as rn
 
     now = datetime.datetime(2026, 1, 2, 3, 4, 5)
-    assert rn.resolve_output(str(tmp_path), now) == tmp_path / "arm2dof_20260102-030405.mcap"
+    assert rn.resolve_output(str(tmp_path), now) == tmp_path / "arm2dof_20260102-030405"
+    (tmp_path / "arm2dof_20260102-030405").mkdir()
+    assert rn.resolve_output(str(tmp_path), now).name == "arm2dof_20260102-030405_1"
+    file = rn.resolve_output(str(tmp_path), now, layout="file")
+    assert file == tmp_path / "arm2dof_20260102-030405.mcap"
     (tmp_path / "arm2dof_20260102-030405.mcap").touch()
-    assert rn.resolve_output(str(tmp_path), now).name == "arm2dof_20260102-030405_1.mcap"
+    assert rn.resolve_output(str(tmp_path), now, "file").name == "arm2dof_20260102-030405_1.mcap"
     assert rn.resolve_output(f"{tmp_path}/new/", now).parent == tmp_path / "new"
     assert rn.resolve_output(str(tmp_path / "x.mcap"), now) == tmp_path / "x.mcap"
+    assert rn.resolve_output(str(tmp_path / "run"), now) == tmp_path / "run"
     reliable, best = bag.Qos(), bag.Qos(reliability="best_effort")
     latched = bag.Qos(durability="transient_local")
     q = rn.subscription_qos([])
@@ -403,7 +464,8 @@ def _assert_one_error_line(output: str, what: str) -> None:
 
 
 def _assert_complete_prefix(path: Path) -> int:
-    """The salvaged bag opens in ours, rosbags and mcap; it holds messages 0..n-1."""
+    """The salvaged bag (file or folder) opens in ours, rosbags and mcap; it holds messages
+    0..n-1."""
     from mcap.reader import make_reader
     from rosbags.highlevel import AnyReader
 
@@ -416,7 +478,7 @@ def _assert_complete_prefix(path: Path) -> int:
         assert sum(1 for c, _t, _r in ar.messages() if c.topic == ifc.EFFORT_COMMANDS.path) == len(
             got
         )
-    with path.open("rb") as fh:
+    with bag.data_file(path).open("rb") as fh:
         reader = make_reader(fh)
         assert reader.get_summary() is not None
         assert sum(1 for _ in reader.iter_messages(topics=[ifc.EFFORT_COMMANDS.path])) == len(got)
@@ -449,7 +511,7 @@ def test_disk_full_mid_run_and_at_open(
     from std_msgs.msg import Float64MultiArray
 
     disk = small_disk("2m")
-    out = disk / "full.mcap"
+    out = disk / "full"  # a folder: its metadata.yaml goes into the space the reserve frees
     rec = _start_recorder(
         nodes, out, "-p", "compression:=''", "-p", f"topics:=['{ifc.EFFORT_COMMANDS.path}']"
     )
@@ -460,15 +522,16 @@ def test_disk_full_mid_run_and_at_open(
     _assert_one_error_line(rec.output(), "No space left on device")
     kept = _assert_complete_prefix(out)
     assert 0 < kept < sent
+    assert "message_count: " + str(kept) in (out / "metadata.yaml").read_text()
     print(f"ENOSPC on a 2 MB disk: {kept} of {sent} messages kept")
     # Fill what the salvage freed: a new recorder cannot even start its bag.
     with (disk / "filler").open("wb", buffering=0) as fh, contextlib.suppress(OSError):
         while True:
             fh.write(bytes(4096))
-    again = _start_recorder(nodes, disk / "again.mcap")
+    again = _start_recorder(nodes, disk / "again")
     assert again.wait(30.0) == 2, again.output()
     _assert_one_error_line(again.output(), "No space left on device")
-    assert not (disk / "again.mcap").exists()
+    assert not (disk / "again").exists()  # neither the file nor its folder
 
 
 def test_sigkilled_bag_is_recovered_for_rosbags(
@@ -479,7 +542,7 @@ def test_sigkilled_bag_is_recovered_for_rosbags(
 
     from arm2dof_control.cli import main
 
-    out = tmp_path / "killed.mcap"
+    out = tmp_path / "killed"  # a folder: the kill leaves it without metadata.yaml
     rec = _start_recorder(
         nodes, out, "-p", "chunk_duration:=0.2", "-p", f"topics:=['{ifc.JOINT_STATES.path}']"
     )
@@ -491,12 +554,16 @@ def test_sigkilled_bag_is_recovered_for_rosbags(
             probe.spin_for(0.002)
     probe.spin_for(0.5)
     rec.kill()
-    with pytest.raises(AnyReaderError, match="File end magic"), AnyReader([out]):
+    assert [p.name for p in out.iterdir()] == ["killed_0.mcap"]
+    with pytest.raises(FileNotFoundError, match="metadata"), AnyReader([out]):
+        pass  # rosbags 0.11 needs metadata.yaml in a folder
+    with pytest.raises(AnyReaderError, match="File end magic"), AnyReader([out / "killed_0.mcap"]):
         pass
     with bag.read_bag(out) as r:
         intact = [m.message for m in r.messages()]
-    fixed = tmp_path / "fixed.mcap"
+    fixed = tmp_path / "fixed"
     assert main(["bag", "recover", str(out), str(fixed)]) == 0
+    assert (fixed / "metadata.yaml").is_file() and (fixed / "fixed_0.mcap").is_file()
     with AnyReader([fixed]) as ar:
         got = [plain(c.msgtype, ar.deserialize(raw, c.msgtype)) for c, _t, raw in ar.messages()]
     expected = [plain("sensor_msgs/msg/JointState", _joint_state(i)) for i in range(len(got))]
@@ -519,3 +586,39 @@ def test_empty_output_is_one_line_exit_2(nodes: Nodes, tmp_path: Path) -> None:
         capture_output=True, text=True, timeout=60, check=False,
     )  # fmt: skip
     assert (res.returncode, res.stderr) == (2, "arm2dof record: error: -o/--output: empty path\n")
+
+
+_NO_ZSTD = """
+import sys
+sys.modules["zstandard"] = None  # as if it were not installed
+from arm2dof_control.recorder_node import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_without_zstandard_the_recorder_writes_lz4_with_one_warning(
+    nodes: Nodes, probe: Probe, tmp_path: Path
+) -> None:
+    from mcap.reader import make_reader
+    from sensor_msgs.msg import JointState
+
+    out = tmp_path / "nozstd"
+    argv = [sys.executable, "-c", _NO_ZSTD, "--ros-args", "-p", f"output:={out}"]
+    argv += ["-p", "discovery_period:=0.1", "-p", f"topics:=['{ifc.JOINT_STATES.path}']"]
+    rec = nodes.start("recorder_nozstd", argv)
+    pub = probe.publisher(JointState, ifc.JOINT_STATES.path, depth=1000)
+    _wait_subscribed(probe, [pub], rec)
+    for k in range(100):
+        pub.publish(_joint_state(k))
+    probe.spin_for(1.0)
+    assert rec.stop(timeout=10.0) == 0, rec.output()
+    warned = [ln for ln in rec.output().splitlines() if "needs zstandard" in ln]
+    assert len(warned) == 1 and "writing lz4 chunks instead" in warned[0], rec.output()
+    assert "Traceback" not in rec.output()
+    with bag.read_bag(out) as r:
+        got = [plain(m.type_name, m.message) for m in r.messages()]
+    assert got == [plain(ifc.JOINT_STATE_TYPE, _joint_state(k)) for k in range(100)]
+    with bag.data_file(out).open("rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None
+    assert {c.compression for c in summary.chunk_indexes} == {"lz4"}
