@@ -914,17 +914,18 @@ class BagWriter:
         text += "".join(f"  {line}\n" for line in self._yaml_text.splitlines())
         tmp = self.path / f".{METADATA_FILE}.tmp"
         flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_CLOEXEC", 0)
-        fd = os.open(tmp, flags, 0o666)
         try:
-            _put(fd, text.encode("utf-8"), 0)
-            os.fsync(fd)
+            fd = os.open(tmp, flags, 0o666)
+            try:
+                _put(fd, text.encode("utf-8"), 0)
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+            os.replace(tmp, self.path / METADATA_FILE)
         except OSError:
-            os.close(fd)
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
             raise
-        os.close(fd)
-        os.replace(tmp, self.path / METADATA_FILE)
         with contextlib.suppress(OSError):
             dfd = os.open(self.path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
             try:

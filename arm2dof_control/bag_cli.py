@@ -2,9 +2,11 @@
 
 ``info`` prints a ``ros2 bag info``-like summary, what a crash truncated, and what the
 bag's own metadata says is missing (write error, sequence gaps). ``recover`` turns a torn
-``.mcap`` (recorder killed, power lost) into a complete, indexed one that every MCAP
-reader opens (:func:`arm2dof_control.bag.recover`, like ``mcap recover``). Exit codes: 0
-done, 1 the bag cannot be read or written (one line on stderr), 2 bad command line.
+bag (recorder killed, power lost: a ``.mcap`` without footer, or a bag folder without
+metadata.yaml) into a complete, indexed one that every MCAP and rosbag2 reader opens
+(:func:`arm2dof_control.bag.recover`, like ``mcap recover``): a bag folder, or a bare
+``.mcap`` if OUT ends in ``.mcap``. Both take either layout. Exit codes: 0 done, 1 the bag
+cannot be read or written (one line on stderr), 2 bad command line.
 """
 
 from __future__ import annotations
@@ -22,9 +24,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     info = sub.add_parser("info", help="summary, truncation and missing messages of a bag")
     info.add_argument("bag", metavar="BAG", help=".mcap file or rosbag2 folder")
-    rec = sub.add_parser("recover", help="torn .mcap -> complete, indexed .mcap")
-    rec.add_argument("src", metavar="IN", help="the torn (or any) .mcap file")
-    rec.add_argument("dst", metavar="OUT", help="the new .mcap file (must not exist)")
+    rec = sub.add_parser("recover", help="torn bag -> complete, indexed bag")
+    rec.add_argument("src", metavar="IN", help="the torn (or any) .mcap file or bag folder")
+    rec.add_argument(
+        "dst", metavar="OUT", help="the new bag folder, or .mcap file (must not exist)"
+    )
     rec.add_argument(
         "--compression",
         choices=("zstd", "lz4", ""),
