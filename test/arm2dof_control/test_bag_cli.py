@@ -67,3 +67,32 @@ def test_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     with pytest.raises(SystemExit) as exc:
         main(["bag", "fix", str(torn)])
     assert exc.value.code == 2
+
+
+def test_a_folder_left_by_a_crash_is_shown_and_recovered_into_a_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from rosbags.highlevel import AnyReader
+
+    torn, n = _torn_bag(tmp_path)
+    crashed = tmp_path / "crashed"  # what a SIGKILL of a folder recording leaves
+    crashed.mkdir()
+    torn.rename(crashed / "crashed_0.mcap")
+    assert main(["bag", "info", str(crashed)]) == 0
+    info = capsys.readouterr().out
+    assert "Files:             crashed_0.mcap" in info and "Truncated:" in info
+    fixed = tmp_path / "fixed"
+    assert main(["bag", "recover", str(crashed), str(fixed)]) == 0
+    assert str(fixed) in capsys.readouterr().out
+    assert sorted(p.name for p in fixed.iterdir()) == ["fixed_0.mcap", "metadata.yaml"]
+    with AnyReader([fixed]) as ar:  # rosbags needs the metadata.yaml recover wrote
+        stamps = [t for _c, t, _raw in ar.messages()]
+    assert 0 < len(stamps) < n and stamps == [T0 + k * 1_000_000 for k in range(len(stamps))]
+    # A stale metadata.yaml (here: one that claims 5 messages) does not fool `bag info`.
+    meta = fixed / "metadata.yaml"
+    meta.write_text(meta.read_text().replace(f"message_count: {len(stamps)}", "message_count: 5"))
+    assert main(["bag", "info", str(fixed)]) == 0
+    assert f"Messages:          {len(stamps)}" in capsys.readouterr().out
+    # Into a bare file, from the folder: OUT's name says which.
+    assert main(["bag", "recover", str(crashed), str(tmp_path / "fixed.mcap")]) == 0
+    assert (tmp_path / "fixed.mcap").is_file()

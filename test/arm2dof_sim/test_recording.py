@@ -45,6 +45,30 @@ def test_every_topic_has_one_message_per_tick(short_run: engine.RunResult, tmp_p
     np.testing.assert_array_equal(np.array(stamps) * 1e-9, short_run.stamp)
 
 
+def test_a_run_is_a_bag_folder_by_default_with_sim_time_log_times(
+    short_run: engine.RunResult, tmp_path: Path
+) -> None:
+    from rosbags.highlevel import AnyReader
+
+    path = recording.write_run(short_run, tmp_path / "run")
+    assert sorted(p.name for p in path.iterdir()) == ["metadata.yaml", "run_0.mcap"]
+    with AnyReader([path]) as reader:
+        assert {c.topic for c in reader.connections} == set(recording.TOPICS)
+    period = short_run.scenario.control_period_ns
+    sensor_ns = short_run.scenario.sim.sensor_period_ns
+    with read_bag(path) as r:
+        states = list(r.messages([ifc.JOINT_STATES.path]))
+    logs = [m.log_time_ns for m in states]
+    assert logs == [j * period for j in range(short_run.t.shape[0])]  # sim time from 0
+    offsets = [m.log_time_ns - cdr_ns(m.message.header.stamp) for m in states]
+    assert all(0 <= d < sensor_ns for d in offsets)  # the sample's stamp, within its period
+    assert recording.write_run(short_run, tmp_path / "flat", layout="file").is_file()
+
+
+def cdr_ns(stamp: Any) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
 def test_state_topic_round_trips_through_our_reader(
     short_run: engine.RunResult, tmp_path: Path
 ) -> None:

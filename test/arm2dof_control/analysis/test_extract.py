@@ -197,3 +197,21 @@ def test_no_loop_timing_without_a_transport(synth, tmp_path: Path) -> None:
     run = ex.load_run(synth.write_run(tmp_path / "off.mcap", synth.Spec(transport=False)))
     assert run.timing is None
     assert run.tau is not None and run.law == "smc"
+
+
+def test_a_bag_folder_and_a_bare_file_of_one_run_give_the_same_arrays(tmp_path: Path) -> None:
+    import dataclasses
+
+    from arm2dof_sim import engine, recording
+
+    result = engine.run(dataclasses.replace(engine.default_scenario("nismc"), duration=0.2))
+    (tmp_path / "folder").mkdir()
+    folder = recording.write_run(result, tmp_path / "folder" / "nismc")  # the default layout
+    bare = recording.write_run(result, tmp_path / "nismc.mcap")
+    assert (folder / "metadata.yaml").is_file() and bare.is_file()
+    runs = ex.load_runs([folder, bare])
+    assert [r.name for r in runs] == ["nismc", "nismc#2"]
+    a, b = runs
+    assert a.law == b.law == "nismc" and a.counts == b.counts
+    for name in ("t_all", "q_all", "t", "q", "q_d", "e", "t_cmd", "tau", "e_true"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
