@@ -38,8 +38,11 @@ def test_offline_demo_writes_three_bags_and_a_report(tmp_path: Path) -> None:
     res = run_demo(tmp_path)
     assert res.returncode == 0, res.stderr
     run_dir = (tmp_path / "latest").resolve()
-    bags = sorted(p.name for p in (run_dir / "bags").glob("*.mcap"))
-    assert bags == ["hnismc.mcap", "nismc.mcap", "smc.mcap"]
+    bags = sorted(p.name for p in (run_dir / "bags").iterdir())
+    assert bags == ["hnismc", "nismc", "smc"]  # rosbag2 bag folders
+    for law in bags:
+        files = {p.name for p in (run_dir / "bags" / law).iterdir()}
+        assert files == {f"{law}_0.mcap", "metadata.yaml"}
     report = run_dir / "report"
     for name in (
         "metrics.json",
@@ -64,7 +67,7 @@ def test_offline_demo_writes_three_bags_and_a_report(tmp_path: Path) -> None:
 def test_bad_options_fail_with_a_clear_message(tmp_path: Path) -> None:
     res = run_demo(tmp_path, "--laws", "smc,pid")
     assert res.returncode == 1 and "pid" in res.stderr
-    assert not list(tmp_path.glob("*/bags/*.mcap"))
+    assert not list(tmp_path.glob("*/bags/*"))
     with pytest.raises(DemoError):
         _laws("")
 

@@ -78,11 +78,28 @@ def test_lockstep_demo_records_and_reports(tmp_path: Path, ros_env: dict[str, st
     )
     assert res.returncode == 0, res.stdout + res.stderr
     run_dir = (tmp_path / "latest").resolve()
-    assert sorted(p.name for p in (run_dir / "bags").glob("*.mcap")) == ["hnismc.mcap", "smc.mcap"]
+    assert sorted(p.name for p in (run_dir / "bags").iterdir()) == ["hnismc", "smc"]
+    assert (run_dir / "bags" / "smc" / "metadata.yaml").is_file()
     metrics = json.loads((run_dir / "report" / "metrics.json").read_text())
     assert sorted(r["law"] for r in metrics["runs"]) == ["hnismc", "smc"]
     assert (run_dir / "report" / "index.html").is_file()
     assert processes_mentioning(str(tmp_path)) == []
+    # One time base: log times are sim time as the header stamps (the recorder runs with
+    # use_sim_time). A sample is stamped at its sensor time, at most 1 ms before its tick's
+    # /clock; a message whose tick's /clock had not reached the recorder yet gets the
+    # previous tick's (1.25 ms earlier).
+    from arm2dof_control import bag, cdr
+
+    for law in ("smc", "hnismc"):
+        with bag.read_bag(run_dir / "bags" / law) as r:
+            msgs = list(r.messages(["/joint_states", "/arm2dof_controller/command"]))
+        offsets = [m.log_time_ns - cdr.time_to_ns(m.message.header.stamp) for m in msgs]
+        assert len(offsets) > 700 and all(-1_250_000 <= d < 1_000_000 for d in offsets), (
+            law, min(offsets), max(offsets),
+        )  # fmt: skip
+        ticks = [-(-cdr.time_to_ns(m.message.header.stamp) // 1_250_000) * 1_250_000 for m in msgs]
+        exact = sum(m.log_time_ns == t for m, t in zip(msgs, ticks, strict=True))
+        print(f"{law}: {exact} of {len(msgs)} log times are their tick's sim time exactly")
 
 
 def test_interrupted_demo_leaves_no_process(tmp_path: Path, ros_env: dict[str, str]) -> None:
@@ -174,7 +191,7 @@ def test_ten_lockstep_demos_record_every_message_and_equal_the_offline_metrics(
             if topic != "/diagnostics":
                 assert counts.get(topic) == info["count"], (i, law, topic, counts)
         _assert_close(got["segments"], want["segments"], f"demo {i} ({law})")
-        seq = _sequence_counts(run_dir / "bags" / f"{law}.mcap")
+        seq = _sequence_counts(run_dir / "bags" / law)
         for topic, c in seq.items():
             assert c.complete or (topic == "/diagnostics" and not c.checked), (i, topic, c)
     topics = sorted({t for _i, _l, c in rows for t in c})
@@ -191,7 +208,7 @@ def test_a_realtime_demo_loses_nothing_at_its_start(
     res = _demo(out, ros_env, "--mode", "realtime", "--duration", "1.0", "--laws", "smc")
     assert "warning" not in res.stderr, res.stderr
     run_dir = (out / "latest").resolve()
-    seq = _sequence_counts(run_dir / "bags" / "smc.mcap")
+    seq = _sequence_counts(run_dir / "bags" / "smc")
     for topic in (
         "/joint_states",
         "/arm2dof_sim/true_joint_states",
@@ -202,10 +219,14 @@ def test_a_realtime_demo_loses_nothing_at_its_start(
         c = seq[topic]
         assert c.checked and c.first == 1 and c.missed_start == 0, (topic, c)
         assert c.received > 100, (topic, c)  # the run ran (a loaded machine steps less)
-    from arm2dof_control import bag
+    from arm2dof_control import bag, cdr
 
-    with bag.read_bag(run_dir / "bags" / "smc.mcap") as r:
+    with bag.read_bag(run_dir / "bags" / "smc") as r:
         first = next(iter(r.messages(["/joint_states"]))).message
         true_first = next(iter(r.messages(["/arm2dof_sim/true_joint_states"]))).message
+        states = list(r.messages(["/joint_states"]))
     # The first sample of the run is the sim's t = 0 (the recorder had it from the start).
     assert first.header.stamp == true_first.header.stamp
+    # Real time: wall clock for stamps and log times alike (receive after the stamp).
+    offsets = [m.log_time_ns - cdr.time_to_ns(m.message.header.stamp) for m in states]
+    assert all(-1_000_000 <= d < 500_000_000 for d in offsets), (min(offsets), max(offsets))
