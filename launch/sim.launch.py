@@ -103,7 +103,8 @@ def _nodes(context: LaunchContext, *args: Any, **kwargs: Any) -> list[Any]:
                 executable="recorder_node",
                 name=interface.RECORDER_NODE,
                 output="screen",
-                parameters=[{"output": arg("output")}],
+                # Lockstep: log times on sim time, as the stamps (docs/ros_interface.md).
+                parameters=[{"output": arg("output"), "use_sim_time": lockstep}],
             )
         )
     return nodes
