@@ -580,15 +580,27 @@ def _state_stamps(
     s_stamp: IntArray,
     notes: list[str],
 ) -> IntArray | None:
-    """Sample stamp of each ``~/state`` row: ``origin + t`` (None without a usable ``t``)."""
+    """Sample stamp of each ``~/state`` row: ``origin + t`` (None without a usable ``t``).
+
+    A row answers the latest sample logged at or before it, or the one before that: with
+    sim-time log times (a lockstep bag, log time from /clock) the sim may already be at the
+    next tick when the controller publishes the row. The origin is the value of
+    ``sample stamp - t`` that the most rows reach with either candidate.
+    """
     if "t" not in st:
         return None
     t_ns = np.rint(st["t"] * 1e9).astype(np.int64)
-    idx = _latest_before(s_log, s_stamp, state_log)
-    ok = idx >= 0
+    order = np.argsort(s_log, kind="stable")
+    pos = np.searchsorted(s_log[order], state_log, side="right") - 1
+    ok = pos >= 0
     if not np.any(ok):
         return None
-    origin, share = _mode(s_stamp[idx[ok]] - t_ns[ok])
+    latest = s_stamp[order[pos[ok]]] - t_ns[ok]
+    has_prev = pos[ok] >= 1
+    before = s_stamp[order[pos[ok][has_prev] - 1]] - t_ns[ok][has_prev]
+    before = before[before != latest[has_prev]]  # a row counts once per value
+    origin, count = _mode(np.concatenate([latest, before]))
+    share = count * (latest.size + before.size) / latest.size
     if share < 0.5:
         notes.append(f"~/state time origin uncertain ({share:.0%} agreement)")
     return np.asarray(origin + t_ns, dtype=np.int64)

@@ -215,3 +215,39 @@ def test_a_bag_folder_and_a_bare_file_of_one_run_give_the_same_arrays(tmp_path: 
     assert a.law == b.law == "nismc" and a.counts == b.counts
     for name in ("t_all", "q_all", "t", "q", "q_d", "e", "t_cmd", "tau", "e_true"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+def test_state_rows_logged_a_tick_late_on_sim_time_land_on_their_samples(
+    tmp_path: Path,
+) -> None:
+    """A lockstep bag recorded on sim time: the sim may be at the next tick when the
+    controller publishes ~/state, so most rows can carry the next tick's log time; they
+    still land on the samples they answer (as in the offline bag, logged on time)."""
+    import dataclasses
+
+    from arm2dof_control import bag
+    from arm2dof_sim import engine, recording
+
+    result = engine.run(dataclasses.replace(engine.default_scenario("hnismc"), duration=0.3))
+    offline = recording.write_run(result, tmp_path / "hnismc")
+    late = tmp_path / "late" / "hnismc"
+    late.parent.mkdir()
+    period = result.scenario.control_period_ns
+    with bag.read_bag(offline) as r, bag.BagWriter(late) as w:
+        for topic, info in r.topics.items():
+            w.add_topic(topic, info.type_name)
+        k = 0
+        for msg in r.messages(raw=True):
+            log = msg.log_time_ns
+            if msg.topic == ifc.STATE.path:
+                log += period if k % 10 < 7 else 0  # 70% one tick late
+                k += 1
+            w.write(msg.topic, msg.message, log, msg.publish_time_ns)
+    a, b = ex.load_run(offline), ex.load_run(late)
+    assert b.notes == a.notes == []
+    assert a.t_sat is not None and b.t_sat is not None and a.sat is not None
+    np.testing.assert_array_equal(b.t_sat, a.t_sat)
+    np.testing.assert_array_equal(b.sat, a.sat)
+    assert [(s.law, s.t_start, s.t_end) for s in b.segments] == [
+        (s.law, s.t_start, s.t_end) for s in a.segments
+    ]
