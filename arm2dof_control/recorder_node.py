@@ -339,7 +339,8 @@ class Recorder(Node):
     # -- messages
     def _log_time(self, topic: _Topic, raw: bytes, pub: int) -> int:
         """The log time of a message published at ``pub`` (0: unknown): the wall clock
-        now, or with ``use_sim_time`` the sim time of its tick (:class:`ClockMap`)."""
+        now, or with ``use_sim_time`` the sim time when it was published (:class:`ClockMap`;
+        0 before the first /clock, and a /clock message's own value)."""
         if not self.sim_time:
             return time.time_ns()
         if topic is self._clock_topic:
@@ -376,7 +377,6 @@ class Recorder(Node):
         info = info if isinstance(info, dict) else {}
         pub = int(info.get("source_timestamp") or 0)
         seq = int(info.get("publication_sequence_number") or 0)
-        log = self._log_time(topic, raw, pub)
         topic.sequence.add(seq)
         data = raw
         if topic.known and self.verify:
@@ -387,6 +387,7 @@ class Recorder(Node):
                     topic.stripped += 1
             except cdr.CdrError:
                 topic.undecodable += 1
+        log = self._log_time(topic, data, pub)
         try:
             if topic.channel is None:
                 self._add_channel(topic)
