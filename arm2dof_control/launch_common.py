@@ -65,8 +65,9 @@ def recorder_arguments() -> list[Any]:
     ]
 
 
-def recorder(context: Any) -> list[Any]:
-    """The recorder node if ``record`` is true, else nothing."""
+def recorder(context: Any, sim_time: bool = False) -> list[Any]:
+    """The recorder node if ``record`` is true, else nothing; ``sim_time``: log times on
+    ``/clock``, as the stamps of a lockstep run (docs/ros_interface.md)."""
     from launch_ros.actions import Node
 
     if not truthy(arg(context, "record")):
@@ -77,6 +78,6 @@ def recorder(context: Any) -> list[Any]:
             executable="recorder_node",
             name=interface.RECORDER_NODE,
             output="screen",
-            parameters=[{"output": arg(context, "output")}],
+            parameters=[{"output": arg(context, "output"), "use_sim_time": sim_time}],
         )
     ]

@@ -79,7 +79,7 @@ def _nodes(context: LaunchContext, *args: Any, **kwargs: Any) -> list[Any]:
         RegisterEventHandler(
             OnProcessExit(target_action=sim, on_exit=[EmitEvent(event=Shutdown())])
         ),
-        *recorder(context),
+        *recorder(context, sim_time=lockstep),
     ]
 
 

@@ -104,7 +104,7 @@ def test_external_emulated_recorded(monkeypatch) -> None:
     # Nothing commanded until the controller is activated (its default is autostart true).
     assert ctrl[1] == {"rate_hz": 0.0, "autostart": False}
     assert params.ControllerNodeConfig().autostart
-    assert out[4].kwargs["parameters"] == [{"output": "runs/"}]
+    assert out[4].kwargs["parameters"] == [{"output": "runs/", "use_sim_time": False}]
 
 
 def test_sim_launch_shares_the_arguments_and_the_recorder(monkeypatch) -> None:
@@ -122,5 +122,10 @@ def test_sim_launch_shares_the_arguments_and_the_recorder(monkeypatch) -> None:
     ctrl = out[0].kwargs["parameters"]
     assert ctrl[1].endswith("config/nismc_b.yaml")
     assert ctrl[2] == {"rate_hz": 0.0, "use_sim_time": True}  # autostart: its default, true
-    assert out[3].kwargs["parameters"] == [{"output": "x/"}]
-    assert out[3].kwargs == nodes(hw, record="true", output="x/")[-1].kwargs
+    # Lockstep: the recorder's log times on /clock, as the stamps (docs/ros_interface.md).
+    assert out[3].kwargs["parameters"] == [{"output": "x/", "use_sim_time": True}]
+    hw_recorder = nodes(hw, record="true", output="x/")[-1].kwargs
+    assert hw_recorder["parameters"] == [{"output": "x/", "use_sim_time": False}]
+    assert {**out[3].kwargs, "parameters": None} == {**hw_recorder, "parameters": None}
+    realtime = nodes(sim, mode="realtime", record="true", output="x/")[-1]
+    assert realtime.kwargs["parameters"] == [{"output": "x/", "use_sim_time": False}]
