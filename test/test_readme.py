@@ -102,11 +102,12 @@ def test_the_offline_recipe_runs_as_written(
     assert m is not None, "README: the offline make demo example"
     out = tmp_path / "demo"
     assert main(["demo", *shlex.split(m.group(1)), "--duration", "0.3", "--out", str(out)]) == 0
-    bags = sorted(out.rglob("*.mcap"))
+    bags = sorted(p.parent for p in out.rglob("*.mcap"))  # the bag folders
     laws = re.search(r"--laws (\S+)", m.group(1))
     assert laws is not None and len(bags) == len(laws.group(1).split(",")), bags
     analyze = next(c for c in arm2dof_calls() if c[0] == "analyze" and "--out" in c)
-    args = [w for w in analyze[1:] if not w.endswith(".mcap")]
+    first_option = next(i for i, w in enumerate(analyze) if w.startswith("-"))
+    args = analyze[first_option:]  # the README's bag paths replaced by this run's bags
     args[args.index("--out") + 1] = str(tmp_path / "report")
     assert main(["analyze", *map(str, bags), *args]) == 0
     assert (tmp_path / "report" / "index.html").is_file()
