@@ -28,6 +28,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numba</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
   <!-- a pip key: rosdep runs pip (on Ubuntu 24.04 only with PIP_BREAK_SYSTEM_PACKAGES=1) -->
   <exec_depend>python3-rosbags-pip</exec_depend>
   <!-- drive_node / drive_emulator also need canopen, python-can and python-can-remote:
