@@ -2,7 +2,9 @@
 
 Modes: ``lockstep`` (default; real ROS 2 processes: sim_node in lockstep + controller_node +
 recorder_node, deterministic and faster than real time), ``realtime`` (the same processes on
-the wall clock) and ``offline`` (the offline engine, no ROS). Each run gets a fresh
+the wall clock), ``emulated`` (the real arm's path: loopback CAN hub + drive_emulator +
+drive_node with the law in-process at each SYNC + recorder_node, docs/hardware.md) and
+``offline`` (the offline engine, no ROS). Each run gets a fresh
 directory ``OUT/<timestamp>/`` with ``bags/<law>.mcap``, ``report/`` and ``logs/``;
 ``OUT/latest`` points at it. Nothing is overwritten.
 
@@ -31,7 +33,7 @@ from arm2dof_control.laws import READINGS, preset_name
 from arm2dof_control.processes import ProcessGroup, module_argv, sigterm_as_interrupt
 from arm2dof_sim.engine import ScenarioError, add_law_options, parse_laws
 
-MODES = ("lockstep", "realtime", "offline")
+MODES = ("lockstep", "realtime", "emulated", "offline")
 
 
 class DemoError(RuntimeError):
@@ -69,7 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--mode",
         choices=MODES,
         default="lockstep",
-        help="lockstep (ROS, default), realtime (ROS, wall clock) or offline",
+        help="lockstep (ROS, default), realtime (ROS, wall clock), emulated (ROS, drive node "
+        "and emulated drives over CAN, SYNC-driven time) or offline",
     )
     p.add_argument(
         "--out",
@@ -77,7 +80,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=Path("demo_out"),
         help="parent directory of the run directories (default: ./demo_out)",
     )
-    p.add_argument("--duration", type=float, default=10.0, help="seconds per law (default 10)")
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=10.0,
+        help="seconds of simulated time per law (default 10; emulated: SYNC count x period)",
+    )
     add_law_options(p)
     p.add_argument(  # the old name of --reading
         "--variant",
@@ -229,6 +237,161 @@ def _ros_run(
     )
 
 
+def _emulated_topics() -> list[str]:
+    """What the recorder records in ``emulated`` mode: the drive node's outputs (no
+    sim_node, so no true joint states: the emulated arm's simulator is behind the CAN bus)."""
+    from arm2dof_control import interface as ifc
+
+    return [
+        t.path
+        for t in (
+            ifc.JOINT_STATES,
+            ifc.DRIVE_COMMAND,
+            ifc.DRIVE_REFERENCE,
+            ifc.DRIVE_CONTROL_STATE,
+            ifc.DIAGNOSTICS,
+        )
+    ]
+
+
+def _drive_params(law: str, args: argparse.Namespace, path: Path) -> Path:
+    """The drive node's parameter file for ``law``: the default scenario's controller
+    section (nominal model, reference) and the law's preset, as controller_node gets them."""
+    from arm2dof_control import interface as ifc
+    from arm2dof_control import schema
+    from arm2dof_control.params import preset_values
+    from arm2dof_sim.engine import default_scenario
+    from arm2dof_sim.params import scenario_values
+
+    values = {
+        **scenario_values(default_scenario())[ifc.CONTROLLER_NODE],
+        **preset_values(preset_name(law, args.reading)),
+    }
+    path.write_text(schema.yaml_text({ifc.DRIVE_NODE: values}))
+    return path
+
+
+def _lifecycle(children: ProcessGroup, law: str, transition: str, timeout: float) -> None:
+    """``arm2dof lifecycle set /arm2dof_drive TRANSITION`` as a child; DemoError if refused."""
+    from arm2dof_control import interface as ifc
+
+    proc = children.start(
+        f"{law}-{transition}",
+        module_argv(
+            "arm2dof_control.cli",
+            "lifecycle",
+            "--timeout",
+            f"{timeout:g}",
+            "set",
+            "/" + ifc.DRIVE_NODE,
+            transition,
+        ),
+    )
+    code = proc.wait(timeout + 60.0)  # + the CLI's own start on a loaded machine
+    if code != 0:
+        raise DemoError(f"{law}: {transition} of the drive node failed: {proc.tail(2).strip()}")
+
+
+def _emulated_run(
+    law: str,
+    args: argparse.Namespace,
+    bag: Path,
+    children: ProcessGroup,
+    progress: Progress,
+) -> None:
+    """One law through the CAN chain: hub, emulator, drive node (internal control, lockstep
+    with the emulator) and recorder; configure + activate; the run ends itself after
+    ``duration`` of SYNC time (drive node ``duration``); deactivate; the bag is closed."""
+    import re
+
+    from arm2dof_control.paths import config_path
+
+    t0 = time.monotonic()
+    ready = min(60.0, args.timeout)
+    hub = children.start(
+        f"{law}-canbus", module_argv("arm2dof_control.cli", "canbus", "--port", "0")
+    )
+    hub.wait_ready(log_line="serving", timeout=ready, what="the CAN hub")
+    found = re.search(r"serving (ws://\S+)", hub.output())
+    if found is None:
+        raise DemoError(f"{law}: the CAN hub did not say where it serves: {hub.tail(2)}")
+    url = found.group(1)
+    emu = children.start(
+        f"{law}-emulator", module_argv("arm2dof_control.drive.emulator", "--channel", url)
+    )
+    emu.wait_ready(log_line="drive_emulator: ready", timeout=ready, what="the emulator")
+    topics = _emulated_topics()
+    rec = children.start(
+        f"{law}-recorder",
+        module_argv(
+            "arm2dof_control.recorder_node",
+            "--ros-args",
+            "-p",
+            f"output:={bag}",
+            "-p",
+            "topics:=[" + ", ".join(f"'{t}'" for t in topics) + "]",
+        ),
+    )
+    # The recorder first: it sees the drive node's topics (and its first /diagnostics) appear.
+    rec.wait_ready(log_line="ready: 0 topics", timeout=ready, what="the recorder")
+    params = _drive_params(law, args, children.log_dir / f"{law}-drive.yaml")
+    drive = children.start(
+        f"{law}-drive",
+        module_argv(
+            "arm2dof_control.drive_node",
+            "--ros-args",
+            "--params-file",
+            str(config_path("epos4_ec45")),  # the drive profile
+            "--params-file",
+            str(params),
+            "-p",
+            "can.interface:=remote",
+            "-p",
+            f"can.channel:={url}",
+            # Lockstep with the emulator: the next SYNC once a cycle is done, and a TPDO is
+            # waited for (never skipped), so the run is deterministic on a loaded machine.
+            "-p",
+            "pace:=false",
+            "-p",
+            "tpdo_timeout:=2.0",
+            "-p",
+            f"duration:={args.duration!r}",
+        ),
+    )
+    drive.wait_ready(log_line="; unconfigured", timeout=ready, what="the drive node")
+    # Every topic subscribed and matched before the first cycle: nothing lost at the start.
+    rec.wait_ready(log_line=f"ready: {len(topics)} topics", timeout=ready, what="the recorder")
+    _lifecycle(children, law, "configure", 20.0)
+    _lifecycle(children, law, "activate", 20.0)
+    try:
+        while "run done:" not in drive.output():
+            elapsed = time.monotonic() - t0
+            if elapsed > args.timeout:
+                raise DemoError(f"{law}: the run did not finish within {args.timeout:g} s")
+            if "error path" in drive.output():
+                raise DemoError(f"{law}: drive fault: {drive.tail(3).strip()}")
+            for name, proc in (("drive node", drive), ("emulator", emu), ("recorder", rec)):
+                code = proc.poll()
+                if code is not None:
+                    raise DemoError(
+                        f"{law}: {name} exited early with code {code} (see {proc.log_path})"
+                    )
+            size = bag.stat().st_size / 1e6 if bag.exists() else 0.0
+            progress.show(f"  {law:<7} emulated: {elapsed:5.1f} s wall, bag {size:5.1f} MB")
+            time.sleep(0.2)
+        _lifecycle(children, law, "deactivate", 20.0)
+    finally:
+        rc_rec = rec.stop(timeout=10.0)  # the drive node publishes nothing after its run
+        for proc in (drive, emu, hub):
+            proc.stop(timeout=10.0)
+    if rc_rec != 0 or not bag.exists():
+        last = rec.tail(1).strip()
+        raise DemoError(f"{law}: the recorder failed (code {rc_rec}: {last}; see {rec.log_path})")
+    progress.show(
+        f"  {law:<7} emulated: done in {time.monotonic() - t0:.1f} s -> {bag}", final=True
+    )
+
+
 def _offline_run(law: str, args: argparse.Namespace, bag: Path, progress: Progress) -> None:
     from arm2dof_sim import engine, recording
 
@@ -285,6 +448,8 @@ def run_demo(args: argparse.Namespace) -> Path:
             bag = bags_dir / f"{law}.mcap"
             if args.mode == "offline":
                 _offline_run(law, args, bag, progress)
+            elif args.mode == "emulated":
+                _emulated_run(law, args, bag, children, progress)
             else:
                 _ros_run(law, args, bag, children, progress)
             bags.append(bag)

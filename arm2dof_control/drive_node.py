@@ -42,7 +42,7 @@ from arm2dof_control import rosnode
 from arm2dof_control.controller import Controller
 from arm2dof_control.drive.bus import open_bus
 from arm2dof_control.drive.eds import eds_path
-from arm2dof_control.drive.loop import CURRENT, TORQUE, Cycle, DriveLoop
+from arm2dof_control.drive.loop import CURRENT, DONE, TORQUE, Cycle, DriveLoop
 from arm2dof_control.drive.master import Fault, Master, MasterError
 from arm2dof_control.drive.params import DriveNodeConfig, drive_config, drive_params
 from arm2dof_control.rosnode import PUB_QOS, SUB_QOS
@@ -70,6 +70,7 @@ class DriveNode(LifecycleNode):
         self.problem = ""  # the last configure/activate failure
         self.disabled_states: list[str] = []
         self.rejected = 0
+        self._done_logged = False
         self._t0_ns = 0
         self.pub_js = self.create_publisher(JointState, ifc.JOINT_STATES.name, PUB_QOS)
         self._js = JointState(
@@ -175,6 +176,7 @@ class DriveNode(LifecycleNode):
         self.loop = DriveLoop(
             m, cfg.loop_config(), cfg.sensors, self.controller, on_cycle=self._on_cycle
         )
+        self._done_logged = False
         self._t0_ns = int(self.get_clock().now().nanoseconds)
         self._thread = threading.Thread(target=self._run_loop, name="drive-cycle", daemon=True)
         self._thread.start()
@@ -259,8 +261,16 @@ class DriveNode(LifecycleNode):
         return self.fault.describe(self.joints) if self.fault is not None else "no fault"
 
     def _watch(self) -> None:
-        """Executor timer: a fault seen by the cycle takes the lifecycle error path."""
+        """Executor timer: a fault seen by the cycle takes the lifecycle error path; the end
+        of a run of ``duration`` is logged (``run done: ...``)."""
         loop = self.loop
+        if loop is not None and loop.phase == DONE and not self._done_logged:
+            self._done_logged = True
+            t = loop.last.t_ns * 1e-9 if loop.last is not None else 0.0
+            self.get_logger().info(
+                f"run done: {loop.k} cycles, t = {t:.6f} s; target 0, quick stop "
+                "(deactivate disables the drives)"
+            )
         if loop is None or loop.fault is None or self.fault is not None:
             return
         self.fault = loop.fault
@@ -324,6 +334,8 @@ class DriveNode(LifecycleNode):
             return rosnode.ERROR, self.problem, vals
         if loop is not None and loop.phase == "timed_out":
             return rosnode.ERROR, "command timeout: target 0, quick stop", vals
+        if loop is not None and loop.phase == DONE:
+            return rosnode.OK, f"run done after {loop.k} cycles: target 0, quick stop", vals
         if loop is not None and loop.phase == "armed":
             return rosnode.WARN, "active, drives disabled until a fresh command arrives", vals
         if loop is not None and loop.phase == "running":

@@ -275,14 +275,15 @@ class Recorder(Node):
         )
 
     def publish_status(self) -> None:
-        """Publish the status if it changed; log ``ready: ...`` when it becomes ready."""
+        """Publish the status if it changed; log ``ready: ...`` when it becomes ready or,
+        ready, its topic count changes."""
         st = self.status()
         old = self._status_sent
         if st == old:
             return
         self.pub_status.publish(st.to_msg())
         self._status_sent = st
-        if st.ready and not (old is not None and old.ready):
+        if st.ready and not (old is not None and old.ready and old.message == st.message):
             self.get_logger().info(st.message)
 
     def _failed(self, exc: bag.BagError) -> None:

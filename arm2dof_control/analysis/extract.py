@@ -67,6 +67,13 @@ TOPIC_REFERENCE = ifc.REFERENCE.path
 TOPIC_STATE = ifc.STATE.path
 TOPIC_DIAGNOSTICS = ifc.DIAGNOSTICS.path
 TOPIC_TRUE = ifc.TRUE_JOINT_STATES.path
+#: The drive node's twins of ``~/command``, ``~/reference``, ``~/state`` (``control:
+#: internal``), read as the controller's when the bag has those instead.
+DRIVE_TWINS: dict[str, str] = {
+    ifc.DRIVE_COMMAND.path: TOPIC_COMMAND,
+    ifc.DRIVE_REFERENCE.path: TOPIC_REFERENCE,
+    ifc.DRIVE_CONTROL_STATE.path: TOPIC_STATE,
+}
 JOINT_STATE = ifc.JOINT_STATE_TYPE
 MULTI_ARRAY = ifc.FLOAT64_MULTI_ARRAY_TYPE
 
@@ -78,6 +85,9 @@ EXPECTED_TYPES: dict[str, str] = {
     TOPIC_REFERENCE: JOINT_STATE,
     TOPIC_STATE: MULTI_ARRAY,
     TOPIC_TRUE: JOINT_STATE,
+    ifc.DRIVE_COMMAND.path: JOINT_STATE,
+    ifc.DRIVE_REFERENCE.path: JOINT_STATE,
+    ifc.DRIVE_CONTROL_STATE.path: MULTI_ARRAY,
 }
 
 
@@ -706,6 +716,8 @@ def extract_run(
         TOPIC_EFFORT: effort,
         TOPIC_STATE: state,
     }
+    for twin, topic in DRIVE_TWINS.items():  # (a bag has one set: the controller's or these)
+        sinks[twin] = sinks[topic]
     notes: list[str] = []
 
     try:
@@ -822,7 +834,8 @@ def extract_run(
         c_stamp, c_log, c_pub, c_vals = cmd.arrays()
         t_cmd = (c_stamp - t0).astype(np.float64) * 1e-9
         tau = c_vals["effort"]
-        tau_source = TOPIC_COMMAND
+        twin = ifc.DRIVE_COMMAND.path
+        tau_source = twin if counts[twin] and not counts[TOPIC_COMMAND] else TOPIC_COMMAND
         # Only a run that went over a transport (receive time != send time) has timing; an
         # offline-engine bag writes log time = publish time = the tick's sim time.
         if np.any(c_log != c_pub) and c_stamp.size >= 3:

@@ -18,7 +18,10 @@ Per cycle ``k`` (``t_ns = k * period``, the SYNC period):
 5. limits (the controller's torque limit, the drive's current limit as per mille), RPDO1
    (targets) and, on change, RPDO2 (controlwords); ``on_cycle`` gets everything;
 6. with ``pace`` the next SYNC waits for its wall-clock time, else it follows at once
-   (lockstep with the emulator: deterministic, never for a real drive).
+   (lockstep with the emulator: deterministic, never for a real drive);
+7. with ``duration_ns`` > 0 the cycle whose sample time reaches it is the last: target 0
+   and quick stop are sent and the loop ends in phase ``done`` (a run of fixed length, as
+   the offline engine's ``duration``: samples at ``t = 0, period, ..., duration``).
 
 ``external`` enables the drives in the cycle (RPDO2) once a fresh command is there;
 ``internal`` expects them enabled before the first cycle (:meth:`Master.enable_sdo`), so
@@ -44,6 +47,7 @@ Pair = tuple[float, float]
 TORQUE, CURRENT = "torque", "current"
 #: Loop phases (``DriveLoop.phase``).
 ARMED, RUNNING, TIMED_OUT, FAULTED, STOPPED = "armed", "running", "timed_out", "fault", "stopped"
+DONE = "done"
 #: Cycle latencies kept for the percentiles (a ring).
 LATENCY_RING = 4096
 
@@ -60,6 +64,7 @@ class LoopConfig:
     enable_timeout: float = 1.0
     reenable: bool = False
     torque_limit: tuple[float, float] = (math.inf, math.inf)
+    duration_ns: int = 0
 
 
 @dataclass
@@ -141,6 +146,10 @@ class DriveLoop:
             t0 = time.perf_counter()
             if not self._cycle(t0):
                 break
+            last = self.last
+            if cfg.duration_ns > 0 and last is not None and last.t_ns >= cfg.duration_ns:
+                self._finish()
+                break
             if cfg.pace:
                 next_t += period
                 now = time.perf_counter()
@@ -151,8 +160,15 @@ class DriveLoop:
                     time.sleep(max(0.0, next_t - now - 0.0002))
                     while time.perf_counter() < next_t:
                         pass
-        if self.phase != FAULTED:
+        if self.phase not in (FAULTED, DONE):
             self.phase = STOPPED
+
+    def _finish(self) -> None:
+        """The end of a run of ``duration_ns``: target 0 and quick stop, phase ``done``."""
+        self.phase = DONE
+        n = len(self.units)
+        self.master.write_targets([0] * n)
+        self.master.write_controlwords([cia402.QUICK_STOP] * n)
 
     def _fail(self, fault: Fault) -> bool:
         self.fault = fault

@@ -89,6 +89,12 @@ class DriveNodeConfig:
     enable_timeout: float = schema.positive(
         1.0, "a drive not in operation enabled this long after enabling -> fault", "s", high=60.0
     )
+    duration: float = schema.nonnegative(
+        0.0,
+        "end the cycle once the sample time (SYNC count x period) reaches this: target 0 "
+        "and quick stop, phase done (deactivate disables); 0: run until deactivated",
+        "s",
+    )
     sdo_timeout: float = schema.positive(
         1.0, "bound of each SDO state-machine step (enable, disable, fault reset)", "s"
     )
@@ -118,6 +124,7 @@ class DriveNodeConfig:
             command_timeout=self.command_timeout,
             enable_timeout=self.enable_timeout,
             reenable=self.reenable,
+            duration_ns=round(self.duration * 1e9),
             torque_limit=(
                 min(lim[0], self.core.drives[0].max_torque),
                 min(lim[1], self.core.drives[1].max_torque),
