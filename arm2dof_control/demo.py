@@ -239,7 +239,9 @@ def _ros_run(
 
 def _emulated_topics() -> list[str]:
     """What the recorder records in ``emulated`` mode: the drive node's outputs (no
-    sim_node, so no true joint states: the emulated arm's simulator is behind the CAN bus)."""
+    sim_node, so no true joint states: the emulated arm's simulator is behind the CAN bus).
+    Not /diagnostics: its only publisher here (the drive node) sends it from its start,
+    before any run, and a recorder that subscribes later would report those as lost."""
     from arm2dof_control import interface as ifc
 
     return [
@@ -249,7 +251,6 @@ def _emulated_topics() -> list[str]:
             ifc.DRIVE_COMMAND,
             ifc.DRIVE_REFERENCE,
             ifc.DRIVE_CONTROL_STATE,
-            ifc.DIAGNOSTICS,
         )
     ]
 
@@ -332,7 +333,7 @@ def _emulated_run(
             "topics:=[" + ", ".join(f"'{t}'" for t in topics) + "]",
         ),
     )
-    # The recorder first: it sees the drive node's topics (and its first /diagnostics) appear.
+    # The recorder first, then the drive node: its topics appear in the recorder's graph.
     rec.wait_ready(log_line="ready: 0 topics", timeout=ready, what="the recorder")
     params = _drive_params(law, args, children.log_dir / f"{law}-drive.yaml")
     drive = children.start(

@@ -209,3 +209,50 @@ def test_a_realtime_demo_loses_nothing_at_its_start(
         true_first = next(iter(r.messages(["/arm2dof_sim/true_joint_states"]))).message
     # The first sample of the run is the sim's t = 0 (the recorder had it from the start).
     assert first.header.stamp == true_first.header.stamp
+
+
+def test_an_emulated_demo_runs_the_three_laws_through_the_can_chain(
+    tmp_path: Path, ros_env: dict[str, str]
+) -> None:
+    """``--mode emulated``: per law hub + drive_emulator + drive_node (internal control,
+    lockstep with the emulator) + recorder; the run's length is SYNC time (1 ms per SYNC),
+    so 1.5 s is exactly 1501 samples and commands, whatever the wall clock did."""
+    out = tmp_path / "emu"
+    res = _demo(out, ros_env, "--mode", "emulated", "--duration", "1.5")
+    assert "warning" not in res.stderr, res.stderr
+    run_dir = (out / "latest").resolve()
+    assert (run_dir / "report" / "index.html").is_file()
+    runs = _runs(run_dir)
+    assert sorted(runs) == ["hnismc", "nismc", "smc"]
+    for law, r in runs.items():
+        counts = {t: v["count"] for t, v in r["topics"].items()}
+        for topic in (
+            "/joint_states",
+            "/arm2dof_drive/command",
+            "/arm2dof_drive/reference",
+            "/arm2dof_drive/state",
+        ):
+            assert counts.get(topic) == 1501, (law, topic, counts)
+        assert r["tau_source"] == "/arm2dof_drive/command" and r["law_source"] == "state"
+        assert r["duration_s"] == pytest.approx(1.5, abs=1e-9)
+        seg = r["segments"][0]
+        assert seg["law"] == law and len(r["segments"]) == 1
+        after = seg["after"]
+        assert after["t_from"] == pytest.approx(1.0) and after["n_samples"] == 501
+        for joint in ("shoulder", "elbow"):
+            whole, late = seg["joints"][joint], after["joints"][joint]
+            # Converged: after 1 s the measured error's RMSE is below 10 mrad for every law
+            # and joint. The offline engine's own worst on this scenario is 7.9 mrad (HNISMC,
+            # elbow, true error, 800 Hz); the chain adds the drive's per mille torque steps
+            # (at most 4.4 mN m, test_chain) and measures through 1.309 mrad Hall steps, so
+            # 10 mrad is that worst with room, yet well under the 27 mrad start error.
+            assert late["rmse"] < 0.010, (law, joint, late)
+            assert seg["joints"][joint]["true_error"] is None  # no true state on this path
+            if joint == "shoulder":  # the joint that starts 27 mrad off the reference
+                assert whole["max_abs_error"] > 0.02, (law, whole)
+                assert late["max_abs_error"] < 0.5 * whole["max_abs_error"], (law, late)
+    seq = _sequence_counts(run_dir / "bags" / "smc.mcap")
+    for topic in ("/joint_states", "/arm2dof_drive/command", "/arm2dof_drive/state"):
+        c = seq[topic]
+        assert c.complete and c.first == 1, (topic, c)
+    assert processes_mentioning(str(tmp_path)) == []

@@ -278,3 +278,20 @@ def test_a_joint_beyond_its_limit_is_a_fault(chain_factory) -> None:
     loop, _ = run_loop(c, 100, Controller(default_scenario().controller))
     assert loop.fault is not None and (loop.fault.kind, loop.fault.joint) == ("limit", 0)
     assert math.isclose(c.emu.drives[0].target, 0.0)
+
+
+def test_a_run_of_duration_ends_with_target_zero_and_quick_stop(chain_factory) -> None:
+    """duration_ns: samples t = 0 .. duration (the engine's count), then target 0 and quick
+    stop in the same cycle; the loop ends in phase done, without a fault."""
+    c = started(chain_factory())
+    loop, cycles = run_loop(
+        c, 10_000, Controller(default_scenario().controller), duration_ns=200 * PERIOD
+    )
+    assert loop.fault is None and loop.phase == "done"
+    assert [cy.t_ns for cy in cycles] == [k * PERIOD for k in range(201)]
+    assert any(cy.targets != (0, 0) for cy in cycles)
+    deadline = time.monotonic() + 2.0
+    while c.emu.drives[1].state is State.OPERATION_ENABLED and time.monotonic() < deadline:
+        time.sleep(0.005)
+    assert [d.target for d in c.emu.drives] == [0, 0]
+    assert [d.state for d in c.emu.drives] == [State.QUICK_STOP_ACTIVE] * 2
