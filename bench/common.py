@@ -325,13 +325,15 @@ def percentile(xs: Sequence[float], p: float) -> float:
 #: Full runs: lockstep 100-104, realtime 105-110, recorder 111-112; quick: 113-119. The
 #: range is full, so flood (full 113-116, quick 118-119) and soak (117, full and quick)
 #: share ids with the other quick runs: they run one at a time (run_all, the smoke test),
-#: and never beside a quick run of another bench.
+#: and never beside a quick run of another bench. drive (internal, external; its baseline
+#: uses no ROS) shares too: full 117-118, quick 100-101 (lockstep's full-run ids).
 DOMAINS: dict[str, int] = {
     "lockstep": 100,
     "realtime": 105,
     "recorder": 111,
     "flood": 113,
     "soak": 117,
+    "drive": 117,
 }
 QUICK_DOMAINS: dict[str, int] = {
     "lockstep": 113,
@@ -339,6 +341,7 @@ QUICK_DOMAINS: dict[str, int] = {
     "recorder": 118,
     "flood": 118,
     "soak": 117,
+    "drive": 100,
 }
 
 

@@ -28,6 +28,7 @@ BENCHES: tuple[tuple[str, str, float], ...] = (
     ("recorder", "bench_recorder.py", 900.0),
     ("flood", "bench_flood.py", 900.0),
     ("soak", "bench_soak.py", 1200.0),
+    ("drive", "bench_drive.py", 900.0),
     ("analysis", "bench_analysis.py", 3600.0),
 )
 

@@ -18,6 +18,12 @@ mapping breaks the chain as it would on a drive. Behind the drives is
 - quick stop: the current goes to 0 and, one cycle later, the drive is *switch on
   disabled* (quick stop option code 2).
 
+Timing (``--timing FILE.npz``, written at exit; bench/bench_drive.py): the monotonic time
+(``time.perf_counter``, CLOCK_MONOTONIC, the same clock in every process) at which each
+SYNC and each target torque (RPDO1) reached the emulator, with the SYNC count it followed,
+and every frame the drives received and sent, with its bits on the wire
+(:func:`pdo.frame_bits`).
+
 Fault injection (``--inject KIND[:JOINT]@SECONDS`` of simulated time, joint 1 or 2, both if
 omitted): ``overcurrent`` (EMCY 0x2310), ``hall`` (EMCY 0x7305), ``following_error``
 (EMCY 0x8611): the drive sends the EMCY and goes to *Fault*; ``heartbeat_loss`` stops the
@@ -33,6 +39,7 @@ import signal
 import struct
 import sys
 import threading
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
@@ -91,7 +98,7 @@ class _Periodic:
     def _run(self) -> None:
         while not self._stop.wait(self._period):
             try:
-                canopen.Network.send_message(self._net, self._id, self._data)
+                self._net.send_message(self._id, self._data)
             except Exception:  # the bus went away: the emulator is ending
                 return
 
@@ -107,7 +114,24 @@ class _Periodic:
 class EmulatorNetwork(canopen.Network):
     """A :class:`canopen.Network` whose periodic frames (the heartbeat) come from a thread
     of this process, not from the bus: the hub's remote periodic tasks cannot change their
-    data (python-can-remote 0.3.0), and a killed emulator must fall silent at once."""
+    data (python-can-remote 0.3.0), and a killed emulator must fall silent at once. Counts
+    the frames (and their bits on the wire) it receives and sends."""
+
+    frames_rx = 0
+    frames_tx = 0
+    bits = 0
+
+    def notify(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        """Count the frame, then dispatch it as :class:`canopen.Network` does."""
+        self.frames_rx += 1
+        self.bits += pdo.frame_bits(len(data))
+        super().notify(can_id, data, timestamp)
+
+    def send_message(self, can_id: int, data: bytes, remote: bool = False) -> None:
+        """Count the frame, then send it."""
+        self.frames_tx += 1
+        self.bits += pdo.frame_bits(len(data))
+        super().send_message(can_id, data, remote)
 
     def send_periodic(  # type: ignore[override]
         self, can_id: int, data: bytes, period: float, remote: bool = False
@@ -233,6 +257,8 @@ class EmulatedDrive:
             elif name == "target_torque":
                 self.target = value
                 self.emu.apply_currents()
+                if self.emu.timing is not None:
+                    self.emu.timing.rpdo.append((self.emu.syncs, self.j, time.perf_counter()))
 
     # -------------------------------------------------------------- SYNC output
     def values(self) -> dict[str, int]:
@@ -262,6 +288,30 @@ class EmulatedDrive:
                 send(cob, layout.pack(*(vals[n] for n in names)))
 
 
+@dataclass
+class Timing:
+    """Arrival times (s, CLOCK_MONOTONIC) of SYNCs and of target torques (RPDO1)."""
+
+    sync: list[float]
+    rpdo: list[tuple[int, int, float]]  # (SYNC count it followed, joint, time)
+    #: The frame counters (received, sent, bits) at the first and at the latest SYNC.
+    first: tuple[int, int, int] = (0, 0, 0)
+    last: tuple[int, int, int] = (0, 0, 0)
+
+    def save(self, path: str, period_ns: int) -> None:
+        """Write ``path`` (.npz): ``sync``, ``rpdo`` (n x 3), ``counters`` (2 x 3: frames
+        received, sent and their bits at the first and the latest SYNC), ``period_ns``."""
+        import numpy as np
+
+        np.savez(
+            path,
+            sync=np.array(self.sync, dtype=np.float64),
+            rpdo=np.array(self.rpdo, dtype=np.float64).reshape(-1, 3),
+            counters=np.array([self.first, self.last], dtype=np.int64),
+            period_ns=period_ns,
+        )
+
+
 class DriveEmulator:
     """Two emulated drives with the simulated arm (see the module docstring)."""
 
@@ -272,8 +322,10 @@ class DriveEmulator:
         sim_config: SimConfig,
         injections: Sequence[Injection] = (),
         identity: tuple[int, int] | None = None,
+        timing: bool = False,
     ) -> None:
         self.network = network
+        self.timing = Timing([], []) if timing else None
         self.profile = profile
         self.sim = Simulator(sim_config)
         self.period_ns = 1_000_000
@@ -346,6 +398,17 @@ class DriveEmulator:
         active = [d for d in self.drives if not d.silent and self.operational(d) and d.mapped]
         if not active:
             return
+        if self.timing is not None:
+            self.timing.sync.append(time.perf_counter())
+            net = self.network
+            counters = (
+                getattr(net, "frames_rx", 0),
+                getattr(net, "frames_tx", 0),
+                getattr(net, "bits", 0),
+            )
+            if len(self.timing.sync) == 1:
+                self.timing.first = counters
+            self.timing.last = counters
         if self.started:
             self.sim.advance_to(self.sim.t_ns + self.period_ns)
         self.started = True
@@ -385,6 +448,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--product-code", type=lambda s: int(s, 0), default=0)
     ap.add_argument("--q0", type=float, nargs=2, default=None, help="initial joint angles (rad)")
     ap.add_argument("--no-disturbance", action="store_true", help="no external disturbance")
+    ap.add_argument("--timing", metavar="FILE.npz", help="write SYNC/RPDO timing at exit")
     ap.add_argument(
         "--inject", action="append", default=[], metavar="KIND[:JOINT]@S", type=Injection.parse
     )
@@ -414,7 +478,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     network.connect()
     vendor = profile.vendor_id if args.vendor_id is None else args.vendor_id
     emu = DriveEmulator(
-        network, profile, _sim_config(args), args.inject, (vendor, args.product_code)
+        network,
+        profile,
+        _sim_config(args),
+        args.inject,
+        (vendor, args.product_code),
+        timing=args.timing is not None,
     )
     print(f"drive_emulator: ready, nodes {list(profile.node_ids)} on {channel}", flush=True)
     try:
@@ -427,6 +496,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         with contextlib.suppress(Exception):  # the hub may be gone already
             network.disconnect()
+        if emu.timing is not None:
+            emu.timing.save(args.timing, emu.period_ns)
         if hub is not None:
             hub.close()
     return 0

@@ -32,6 +32,7 @@ SCRIPTS = {
     "recorder": ("bench_recorder.py", True),
     "flood": ("bench_flood.py", True),
     "soak": ("bench_soak.py", True),
+    "drive": ("bench_drive.py", True),
 }
 MACHINE_KEYS = {"cpu", "cores", "python", "numpy", "date", "commit", "platform"}
 

@@ -1,0 +1,467 @@
+"""The drive cycle at 1 kHz SYNC through the loopback CAN hub: timeliness, latency, bus load.
+
+Processes, as on the rig but with the emulated drives: ``arm2dof canbus`` (the hub),
+``drive_emulator --timing`` and ``drive_node`` (``pace: true``, 1 kHz SYNC on the wall
+clock), configured and activated through its lifecycle services. Set-ups:
+
+- ``internal``: ``control: internal``, the law (SMC) in the drive node at each SYNC;
+- ``external``: ``control: external``, ``controller_node`` (``rate_hz: 0``: a step on each
+  ``/joint_states`` sample) commanding over DDS (``/effort_controller/commands``);
+- baseline ``bare``: ``bench/can_echo.py``, the same frames per cycle through the same hub
+  between two processes, without CANopen, control or ROS.
+
+Definitions (per SYNC, over the measurement window):
+
+- *answered within the period*: both drives' target torques (RPDO1) reached the drive
+  (the emulator) less than one SYNC period after the SYNC did. Measured in the emulator's
+  receive thread on CLOCK_MONOTONIC (:class:`arm2dof_control.drive.emulator.Timing`);
+- *cycle latency at the drive*: SYNC arrival to the arrival of the second target torque,
+  there (what a drive latching its target at the next SYNC sees); p50 and p99;
+- *master: late cycles*: cycles whose next SYNC went out after its time (the drive node's
+  ``late_cycles`` on /diagnostics); *master latency*: SYNC handed to the bus to both
+  RPDO1 handed to the bus, on the drive node's clock (its ``latency_p50/p99_us``, the last
+  4096 cycles); *missed*: cycles without both TPDO1 within ``tpdo_timeout`` (10 ms);
+- *CAN frames per cycle*: every frame the drives received or sent between the first and
+  the last SYNC, per cycle; *bus load*: their bits on the wire (:func:`pdo.frame_bits`, no
+  stuffing) per cycle over 1 Mbit/s x 1 ms; baseline: the mapping's model
+  (:func:`pdo.cycle_load`);
+- CPU of each process over the window, % of one core (``/proc/<pid>/stat``).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import common
+import numpy as np
+
+from arm2dof_control import interface as ifc
+from arm2dof_control import schema
+from arm2dof_control.drive import pdo
+from arm2dof_control.params import preset_values
+from arm2dof_control.processes import ProcessGroup
+from arm2dof_sim.engine import default_scenario
+from arm2dof_sim.params import scenario_values
+
+BENCH = "drive"
+PERIOD = 1e-3
+DRIVE = "/" + ifc.DRIVE_NODE
+
+
+@dataclass
+class CycleRun:
+    """What one set-up measured (s, %, counts)."""
+
+    name: str
+    cycles: int = 0
+    answered: float = math.nan  # fraction
+    latency_p50: float = math.nan
+    latency_p99: float = math.nan
+    sync_interval_p99: float = math.nan
+    master_late: float = math.nan  # fraction
+    master_p50: float = math.nan
+    master_p99: float = math.nan
+    missed: float = math.nan
+    frames_per_cycle: float = math.nan
+    bus_load: float = math.nan  # fraction
+    cpu: dict[str, float] = field(default_factory=dict)
+    diagnostics: list[dict[str, str]] = field(default_factory=list)
+    load_avg: tuple[float, float] = (math.nan, math.nan)
+
+
+def drive_side(path: Path, t0: float, t1: float) -> dict[str, float]:
+    """The drive-side figures of a ``--timing`` file over SYNCs in ``[t0, t1]``."""
+    d = np.load(path)
+    sync, rpdo, counters = d["sync"], d["rpdo"], d["counters"]
+    n = sync.size
+    if n < 10:
+        raise RuntimeError(f"{path}: only {n} SYNCs")
+    arrival = np.full((n, 2), np.inf)
+    for count, j, t in rpdo:  # the first target torque of each drive after SYNC count
+        i, jj = int(count) - 1, int(j)
+        if 0 <= i < n and arrival[i, jj] == np.inf:
+            arrival[i, jj] = t
+    lat = arrival.max(axis=1) - sync
+    keep = (sync >= t0) & (sync <= t1)
+    keep[-1] = False  # the last SYNC's answer may be cut off by the stop
+    if keep.sum() < 10:
+        raise RuntimeError(f"{path}: only {keep.sum()} SYNCs in the window")
+    w = lat[keep]
+    dt = np.diff(sync[keep])
+    (rx0, tx0, b0), (rx1, tx1, b1) = counters
+    per = max(1, n - 1)
+    return {
+        "cycles": int(keep.sum()),
+        "answered": float(np.mean(w < PERIOD)),
+        "latency_p50": float(np.percentile(w[np.isfinite(w)], 50)),
+        "latency_p99": float(np.percentile(w, 99)) if np.isfinite(w).mean() >= 0.99 else math.inf,
+        "sync_interval_p99": float(np.percentile(dt, 99)),
+        "frames_per_cycle": float((rx1 - rx0 + tx1 - tx0) / per),
+        "bus_load": float((b1 - b0) / per / (1e6 * PERIOD)),
+    }
+
+
+def start_hub(group: ProcessGroup, d: Path, env: dict[str, str]) -> tuple[common.Proc, str]:
+    """The loopback CAN hub on a free port; (process, its ws:// url)."""
+    hub = group.add(
+        common.Proc(
+            "hub",
+            common.python_argv("arm2dof_control.cli", "canbus", "--port", "0"),
+            env,
+            d / "hub.log",
+        )
+    )
+    hub.wait_ready(log_line="serving", timeout=60.0)
+    found = re.search(r"serving (ws://\S+)", hub.output())
+    if found is None:
+        raise RuntimeError(f"hub: no url in {hub.tail()}")
+    return hub, found.group(1)
+
+
+def measure_cpu(
+    procs: list[common.Proc], settle: float, window: float, wait: Any = time.sleep
+) -> tuple[float, float]:
+    """Wait ``settle``, then sample CPU over ``window`` s; the window's monotonic bounds.
+    ``wait(seconds)`` passes the time (the ROS side spins its node in it)."""
+    end = time.monotonic() + settle
+    while time.monotonic() < end:
+        wait(0.1)
+    for p in procs:
+        p.sample_cpu()
+    t0, w0 = time.monotonic(), time.time_ns()
+    end = t0 + window
+    while time.monotonic() < end:
+        wait(min(0.5, max(0.0, end - time.monotonic())))
+        for p in procs:
+            if not p.running():
+                raise RuntimeError(f"{p.name} exited early\n{p.tail()}")
+            p.sample_cpu()
+    t1, w1 = time.monotonic(), time.time_ns()
+    for p in procs:
+        p.sample_cpu()
+        p.cpu_window = 100.0 * p.cpu_between(w0, w1) / ((w1 - w0) * 1e-9)  # type: ignore[attr-defined]
+    return t0, t1
+
+
+def run_bare(domain: int, settle: float, window: float, tmp: Path) -> CycleRun:
+    """The baseline: can_echo master and drive through the hub."""
+    d = tmp / "bare"
+    env = common.ros_env(domain, d)
+    out = CycleRun("bare")
+    load0 = os.getloadavg()[0]
+    echo = str(common.BENCH_DIR / "can_echo.py")
+    with ProcessGroup(d) as group:
+        hub, url = start_hub(group, d, env)
+        drv = group.add(
+            common.Proc(
+                "drive",
+                common.python_argv(echo, "drive", url, str(d / "drive.npz")),
+                env,
+                d / "drive.log",
+            )
+        )
+        drv.wait_ready(log_line="ready", timeout=60.0)
+        master = group.add(
+            common.Proc(
+                "master",
+                common.python_argv(
+                    echo,
+                    "master",
+                    url,
+                    str(d / "master.npz"),
+                    "--seconds",
+                    f"{settle + window + 1.0:g}",
+                ),
+                env,
+                d / "master.log",
+            )
+        )
+        t0, t1 = measure_cpu([hub, drv, master], settle, window)
+        if master.wait(60.0) != 0:
+            raise RuntimeError(f"can_echo master failed\n{master.tail()}")
+        drv.stop(10.0)
+        out.cpu = {p.name: p.cpu_window for p in (hub, drv, master)}  # type: ignore[attr-defined]
+    vars(out).update(drive_side(d / "drive.npz", t0, t1))
+    m = np.load(d / "master.npz")
+    lat = m["latency"]
+    out.master_late = float(m["late"]) / max(1, int(m["cycles"]))
+    out.master_p50 = float(np.percentile(lat, 50))
+    out.master_p99 = float(np.percentile(lat, 99))
+    out.missed = float(m["missed"])
+    out.load_avg = (round(load0, 2), round(os.getloadavg()[0], 2))
+    return out
+
+
+def params_file(path: Path, node: str) -> Path:
+    """The default scenario's controller section and SMC's preset, for ``node``."""
+    values = {**scenario_values(default_scenario())[ifc.CONTROLLER_NODE], **preset_values("smc")}
+    path.write_text(schema.yaml_text({node: values}))
+    return path
+
+
+class Ros:
+    """The bench's own rclpy node on ``domain``: lifecycle calls, /diagnostics of the drive."""
+
+    def __init__(self, domain: int) -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        self.rclpy = rclpy
+        rclpy.init(domain_id=domain)
+        self.node = rclpy.create_node("bench_drive", start_parameter_services=False)
+        self.diag: list[tuple[float, dict[str, str]]] = []
+        self.node.create_subscription(DiagnosticArray, ifc.DIAGNOSTICS.path, self._on_diag, 10)
+
+    def _on_diag(self, msg: Any) -> None:
+        for st in msg.status:
+            if st.name.startswith(f"{ifc.DRIVE_NODE}: "):
+                self.diag.append((time.monotonic(), {kv.key: kv.value for kv in st.values}))
+
+    def spin_until(self, pred: Any, timeout: float) -> bool:
+        """Spin until ``pred()`` or ``timeout`` s."""
+        deadline = time.monotonic() + timeout
+        while not pred():
+            if time.monotonic() > deadline:
+                return False
+            self.rclpy.spin_once(self.node, timeout_sec=0.05)
+        return True
+
+    def spin_for(self, seconds: float) -> None:
+        """Spin for ``seconds`` (messages are taken as they come: their time is right)."""
+        self.spin_until(lambda: False, seconds)
+
+    def diag_after(self, t: float, timeout: float = 10.0) -> dict[str, str]:
+        """The first drive-node diagnostics with ``cycles`` received after monotonic ``t``."""
+        ok = self.spin_until(lambda: any(ts > t and "cycles" in v for ts, v in self.diag), timeout)
+        if not ok:
+            raise RuntimeError("no /diagnostics from the drive node")
+        return next(v for ts, v in self.diag if ts > t and "cycles" in v)
+
+    def transition(self, label: str) -> None:
+        """A lifecycle transition of the drive node; RuntimeError if refused."""
+        from arm2dof_control.lifecycle_cli import change_state
+
+        if not change_state(self.node, DRIVE, label, 30.0):
+            raise RuntimeError(f"drive node: {label} failed")
+
+    def close(self) -> None:
+        """Destroy the node, shut rclpy down."""
+        self.node.destroy_node()
+        self.rclpy.try_shutdown()
+
+
+def run_chain(
+    name: str, domain: int, settle: float, window: float, tmp: Path, drive_args: list[str]
+) -> CycleRun:
+    """Hub, emulator, drive node (+ controller_node for ``external``); measure a window."""
+    d = tmp / name
+    d.mkdir(parents=True)
+    env = common.ros_env(domain, d)
+    out = CycleRun(name)
+    load0 = os.getloadavg()[0]
+    timing = d / "timing.npz"
+    ros = Ros(domain)
+    try:
+        with ProcessGroup(d) as group:
+            hub, url = start_hub(group, d, env)
+            emu = group.add(
+                common.Proc(
+                    "emulator",
+                    common.python_argv(
+                        "arm2dof_control.drive.emulator", "--channel", url, "--timing", str(timing)
+                    ),
+                    env,
+                    d / "emulator.log",
+                )
+            )
+            emu.wait_ready(log_line="drive_emulator: ready", timeout=60.0)
+            procs = [hub, emu]
+            external = "control:=external" in drive_args
+            if external:
+                ctrl = group.add(
+                    common.Proc(
+                        "controller",
+                        common.python_argv(
+                            "arm2dof_control.controller_node",
+                            "--ros-args",
+                            "--params-file",
+                            str(params_file(d / "ctrl.yaml", ifc.CONTROLLER_NODE)),
+                            "-p",
+                            "rate_hz:=0.0",
+                        ),
+                        env,
+                        d / "controller.log",
+                    )
+                )
+                procs.append(ctrl)
+            drive = group.add(
+                common.Proc(
+                    "drive",
+                    common.python_argv(
+                        "arm2dof_control.drive_node",
+                        "--ros-args",
+                        "--params-file",
+                        str(params_file(d / "drive.yaml", ifc.DRIVE_NODE)),
+                        "-p",
+                        "can.interface:=remote",
+                        "-p",
+                        f"can.channel:={url}",
+                        # A stall of the shared machine is counted, not a fault.
+                        "-p",
+                        "max_missed_cycles:=1000",
+                        *drive_args,
+                    ),
+                    env,
+                    d / "drive.log",
+                )
+            )
+            procs.append(drive)
+            drive.wait_ready(log_line="; unconfigured", timeout=60.0)
+            if external:
+                ok = ros.spin_until(
+                    lambda: ros.node.count_subscribers(ifc.JOINT_STATES.path) >= 1, 60.0
+                )
+                if not ok:
+                    raise RuntimeError("controller_node did not subscribe /joint_states")
+            ros.transition("configure")
+            ros.transition("activate")
+            t0, t1 = measure_cpu(procs, settle, window, ros.spin_for)
+            d0, d1 = ros.diag_after(t0 - 1.0), ros.diag_after(t1)
+            if d1.get("phase") not in ("running",):
+                raise RuntimeError(f"{name}: drive phase {d1.get('phase')}\n{drive.tail()}")
+            ros.transition("deactivate")
+            if emu.stop(10.0) != 0:
+                raise RuntimeError(f"emulator exit\n{emu.tail()}")
+            out.cpu = {p.name: p.cpu_window for p in procs}  # type: ignore[attr-defined]
+    finally:
+        ros.close()
+    vars(out).update(drive_side(timing, t0, t1))
+    out.diagnostics = [d0, d1]
+    dc = int(d1["cycles"]) - int(d0["cycles"])
+    out.master_late = (int(d1["late_cycles"]) - int(d0["late_cycles"])) / max(1, dc)
+    out.missed = float(int(d1["missed_cycles"]) - int(d0["missed_cycles"]))
+    out.master_p50 = float(d1["latency_p50_us"]) * 1e-6
+    out.master_p99 = float(d1["latency_p99_us"]) * 1e-6
+    out.load_avg = (round(load0, 2), round(os.getloadavg()[0], 2))
+    return out
+
+
+def figures_for(run: CycleRun, bare: CycleRun) -> list[common.Figure]:
+    """The figures of one set-up against the bare echo (frames and load: the model)."""
+    us = 1e6
+    tag = f"[{run.name}]"
+    model_frames = sum(n for _, n in pdo.cycle_frames())
+    figs = [
+        common.Figure(
+            f"{tag} cycles answered within the period (at the drive)",
+            run.answered * 100,
+            "%",
+            bare.answered * 100,
+            common.goal("value >= 99"),
+        ),
+        common.Figure(
+            f"{tag} cycle latency at the drive p50",
+            run.latency_p50 * us,
+            "us",
+            bare.latency_p50 * us,
+        ),
+        common.Figure(
+            f"{tag} cycle latency at the drive p99",
+            run.latency_p99 * us,
+            "us",
+            bare.latency_p99 * us,
+        ),
+        common.Figure(
+            f"{tag} SYNC interval p99 (at the drive)",
+            run.sync_interval_p99 * us,
+            "us",
+            bare.sync_interval_p99 * us,
+        ),
+        common.Figure(
+            f"{tag} master: late cycles",
+            run.master_late * 100,
+            "%",
+            bare.master_late * 100,
+            common.goal("value <= 1"),
+        ),
+        common.Figure(
+            f"{tag} master: SYNC -> RPDO written p50",
+            run.master_p50 * us,
+            "us",
+            bare.master_p50 * us,
+        ),
+        common.Figure(
+            f"{tag} master: SYNC -> RPDO written p99",
+            run.master_p99 * us,
+            "us",
+            bare.master_p99 * us,
+        ),
+        common.Figure(f"{tag} missed cycles", run.missed, "", bare.missed),
+        common.Figure(
+            f"{tag} CAN frames per cycle",
+            run.frames_per_cycle,
+            "",
+            model_frames,
+            note="baseline: the PDO mapping's model",
+        ),
+        common.Figure(
+            f"{tag} bus load at 1 Mbit/s",
+            run.bus_load * 100,
+            "%",
+            pdo.cycle_load(PERIOD) * 100,
+            common.goal("value <= 50"),
+            note="no bit stuffing; baseline: the PDO mapping's model",
+        ),
+    ]
+    for proc in ("emulator", "hub", "drive", "controller"):
+        if proc in run.cpu:
+            base = {"emulator": "drive", "drive": "master"}.get(proc, proc)
+            figs.append(
+                common.Figure(f"{tag} {proc} CPU", run.cpu[proc], "% core", bare.cpu.get(base))
+            )
+    return figs
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark; write bench/results/drive.json."""
+    ap = common.parser(__doc__.splitlines()[0])
+    ap.add_argument("--domain", type=int, default=None, help="first ROS domain id to use")
+    ap.add_argument("--seconds", type=float, default=None, help="measurement window per run")
+    ap.add_argument(
+        "--only", default="", help="comma-separated set-ups (internal, external; bare always)"
+    )
+    args = ap.parse_args(argv)
+    base = common.domain_base(BENCH, args.quick, args.domain)
+    window = args.seconds or (3.0 if args.quick else 30.0)
+    settle = 2.0
+    setups = {
+        "internal": ["-p", "control:=internal"],
+        "external": ["-p", "control:=external"],
+    }
+    chosen = [s for s in setups if not args.only or s in args.only.split(",")]
+    runs: dict[str, CycleRun] = {}
+    figures: list[common.Figure] = []
+    with common.temp_dir("bench_drive_") as tmp:
+        runs["bare"] = run_bare(base, settle, window, tmp)
+        for k, name in enumerate(chosen):
+            runs[name] = run_chain(name, base + k, settle, window, tmp, setups[name])
+            figures += figures_for(runs[name], runs["bare"])
+    extra = {
+        "window_s": window,
+        "sync_rate_hz": 1.0 / PERIOD,
+        "runs": {k: vars(v) for k, v in runs.items()},
+    }
+    common.write_results(BENCH, figures, args.out, quick=args.quick, extra=extra)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
