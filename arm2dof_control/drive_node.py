@@ -61,6 +61,8 @@ class DriveNode(LifecycleNode):
         self._binding = rosnode.ParamBinding(self, drive_params(), drive_config, self._reconfigure)
         cfg: DriveNodeConfig = self._binding.config
         self.cfg = cfg
+        # Before the bus and the cycle exist: their threads inherit SCHED_FIFO (Linux).
+        rosnode.apply_realtime(self, cfg.realtime)
         self.joints = cfg.joints
         self.master: Master | None = None
         self.loop: DriveLoop | None = None

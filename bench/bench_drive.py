@@ -108,12 +108,16 @@ def drive_side(path: Path, t0: float, t1: float) -> dict[str, float]:
     }
 
 
-def start_hub(group: ProcessGroup, d: Path, env: dict[str, str]) -> tuple[common.Proc, str]:
+def start_hub(
+    group: ProcessGroup, d: Path, env: dict[str, str], rt: int
+) -> tuple[common.Proc, str]:
     """The loopback CAN hub on a free port; (process, its ws:// url)."""
     hub = group.add(
         common.Proc(
             "hub",
-            common.python_argv("arm2dof_control.cli", "canbus", "--port", "0"),
+            common.python_argv(
+                "arm2dof_control.cli", "canbus", "--port", "0", "--rt-priority", str(rt)
+            ),
             env,
             d / "hub.log",
         )
@@ -127,9 +131,10 @@ def start_hub(group: ProcessGroup, d: Path, env: dict[str, str]) -> tuple[common
 
 def measure_cpu(
     procs: list[common.Proc], settle: float, window: float, wait: Any = time.sleep
-) -> tuple[float, float]:
-    """Wait ``settle``, then sample CPU over ``window`` s; the window's monotonic bounds.
-    ``wait(seconds)`` passes the time (the ROS side spins its node in it)."""
+) -> tuple[float, float, dict[str, float]]:
+    """Wait ``settle``, then sample CPU over ``window`` s; the window's monotonic bounds and
+    each process's CPU in it (% of a core). ``wait(seconds)`` passes the time (the ROS side
+    spins its node in it)."""
     end = time.monotonic() + settle
     while time.monotonic() < end:
         wait(0.1)
@@ -146,23 +151,24 @@ def measure_cpu(
     t1, w1 = time.monotonic(), time.time_ns()
     for p in procs:
         p.sample_cpu()
-        p.cpu_window = 100.0 * p.cpu_between(w0, w1) / ((w1 - w0) * 1e-9)  # type: ignore[attr-defined]
-    return t0, t1
+    span = (w1 - w0) * 1e-9
+    return t0, t1, {p.name: 100.0 * p.cpu_between(w0, w1) / span for p in procs}
 
 
-def run_bare(domain: int, settle: float, window: float, tmp: Path) -> CycleRun:
+def run_bare(domain: int, settle: float, window: float, tmp: Path, rt: int) -> CycleRun:
     """The baseline: can_echo master and drive through the hub."""
-    d = tmp / "bare"
+    d = tmp / f"bare_rt{rt}"
     env = common.ros_env(domain, d)
     out = CycleRun("bare")
+    prio = ("--rt-priority", str(rt))
     load0 = os.getloadavg()[0]
     echo = str(common.BENCH_DIR / "can_echo.py")
     with ProcessGroup(d) as group:
-        hub, url = start_hub(group, d, env)
+        hub, url = start_hub(group, d, env, rt)
         drv = group.add(
             common.Proc(
                 "drive",
-                common.python_argv(echo, "drive", url, str(d / "drive.npz")),
+                common.python_argv(echo, "drive", url, str(d / "drive.npz"), *prio),
                 env,
                 d / "drive.log",
             )
@@ -178,16 +184,16 @@ def run_bare(domain: int, settle: float, window: float, tmp: Path) -> CycleRun:
                     str(d / "master.npz"),
                     "--seconds",
                     f"{settle + window + 1.0:g}",
+                    *prio,
                 ),
                 env,
                 d / "master.log",
             )
         )
-        t0, t1 = measure_cpu([hub, drv, master], settle, window)
+        t0, t1, out.cpu = measure_cpu([hub, drv, master], settle, window)
         if master.wait(60.0) != 0:
             raise RuntimeError(f"can_echo master failed\n{master.tail()}")
         drv.stop(10.0)
-        out.cpu = {p.name: p.cpu_window for p in (hub, drv, master)}  # type: ignore[attr-defined]
     vars(out).update(drive_side(d / "drive.npz", t0, t1))
     m = np.load(d / "master.npz")
     lat = m["latency"]
@@ -259,10 +265,18 @@ class Ros:
 
 
 def run_chain(
-    name: str, domain: int, settle: float, window: float, tmp: Path, drive_args: list[str]
+    name: str,
+    domain: int,
+    settle: float,
+    window: float,
+    tmp: Path,
+    drive_args: list[str],
+    rt: int,
 ) -> CycleRun:
-    """Hub, emulator, drive node (+ controller_node for ``external``); measure a window."""
-    d = tmp / name
+    """Hub, emulator, drive node (+ controller_node for ``external``); measure a window.
+    ``rt`` > 0: SCHED_FIFO at that priority for each process (the drive node's
+    ``rt_priority``)."""
+    d = tmp / f"{name}_rt{rt}"
     d.mkdir(parents=True)
     env = common.ros_env(domain, d)
     out = CycleRun(name)
@@ -271,12 +285,18 @@ def run_chain(
     ros = Ros(domain)
     try:
         with ProcessGroup(d) as group:
-            hub, url = start_hub(group, d, env)
+            hub, url = start_hub(group, d, env, rt)
             emu = group.add(
                 common.Proc(
                     "emulator",
                     common.python_argv(
-                        "arm2dof_control.drive.emulator", "--channel", url, "--timing", str(timing)
+                        "arm2dof_control.drive.emulator",
+                        "--channel",
+                        url,
+                        "--timing",
+                        str(timing),
+                        "--rt-priority",
+                        str(rt),
                     ),
                     env,
                     d / "emulator.log",
@@ -296,6 +316,8 @@ def run_chain(
                             str(params_file(d / "ctrl.yaml", ifc.CONTROLLER_NODE)),
                             "-p",
                             "rate_hz:=0.0",
+                            "-p",
+                            f"rt_priority:={rt}",
                         ),
                         env,
                         d / "controller.log",
@@ -317,6 +339,8 @@ def run_chain(
                         # A stall of the shared machine is counted, not a fault.
                         "-p",
                         "max_missed_cycles:=1000",
+                        "-p",
+                        f"rt_priority:={rt}",
                         *drive_args,
                     ),
                     env,
@@ -333,14 +357,13 @@ def run_chain(
                     raise RuntimeError("controller_node did not subscribe /joint_states")
             ros.transition("configure")
             ros.transition("activate")
-            t0, t1 = measure_cpu(procs, settle, window, ros.spin_for)
+            t0, t1, out.cpu = measure_cpu(procs, settle, window, ros.spin_for)
             d0, d1 = ros.diag_after(t0 - 1.0), ros.diag_after(t1)
             if d1.get("phase") not in ("running",):
                 raise RuntimeError(f"{name}: drive phase {d1.get('phase')}\n{drive.tail()}")
             ros.transition("deactivate")
             if emu.stop(10.0) != 0:
                 raise RuntimeError(f"emulator exit\n{emu.tail()}")
-            out.cpu = {p.name: p.cpu_window for p in procs}  # type: ignore[attr-defined]
     finally:
         ros.close()
     vars(out).update(drive_side(timing, t0, t1))
@@ -438,6 +461,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--only", default="", help="comma-separated set-ups (internal, external; bare always)"
     )
+    ap.add_argument(
+        "--rt-priority",
+        type=int,
+        default=50,
+        help="SCHED_FIFO priority of the second pass of every set-up (0: no second pass)",
+    )
     args = ap.parse_args(argv)
     base = common.domain_base(BENCH, args.quick, args.domain)
     window = args.seconds or (3.0 if args.quick else 30.0)
@@ -447,15 +476,23 @@ def main(argv: list[str] | None = None) -> int:
         "external": ["-p", "control:=external"],
     }
     chosen = [s for s in setups if not args.only or s in args.only.split(",")]
+    passes = [0] if args.quick or args.rt_priority <= 0 else [0, args.rt_priority]
     runs: dict[str, CycleRun] = {}
     figures: list[common.Figure] = []
     with common.temp_dir("bench_drive_") as tmp:
-        runs["bare"] = run_bare(base, settle, window, tmp)
-        for k, name in enumerate(chosen):
-            runs[name] = run_chain(name, base + k, settle, window, tmp, setups[name])
-            figures += figures_for(runs[name], runs["bare"])
+        for rt in passes:
+            sched = "" if rt == 0 else f", SCHED_FIFO {rt}"
+            bare = run_bare(base, settle, window, tmp, rt)
+            bare.name = f"bare{sched}"
+            runs[bare.name] = bare
+            for k, name in enumerate(chosen):
+                run = run_chain(name, base + k, settle, window, tmp, setups[name], rt)
+                run.name = f"{name}{sched}"
+                runs[run.name] = run
+                figures += figures_for(run, bare)
     extra = {
         "window_s": window,
+        "passes_rt_priority": passes,
         "sync_rate_hz": 1.0 / PERIOD,
         "runs": {k: vars(v) for k, v in runs.items()},
     }

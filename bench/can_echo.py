@@ -23,7 +23,7 @@ import common  # noqa: F401 (the repository first on sys.path)
 import numpy as np
 
 from arm2dof_control.drive import pdo
-from arm2dof_control.drive.bus import open_bus
+from arm2dof_control.drive.bus import open_bus, set_fifo
 
 
 def run_drive(url: str, out: Path) -> int:
@@ -106,9 +106,7 @@ def run_master(url: str, out: Path, seconds: float, period: float, timeout: floa
             late += 1
             next_t = now
         else:
-            time.sleep(max(0.0, next_t - now - 0.0002))
-            while time.perf_counter() < next_t:
-                pass
+            time.sleep(next_t - now)
     np.savez(out, latency=np.array(lat), late=late, missed=missed, cycles=len(lat) + missed)
     bus.shutdown()
     print(f"can_echo master: {len(lat) + missed} cycles, {late} late, {missed} missed", flush=True)
@@ -124,7 +122,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=5.0)
     ap.add_argument("--period", type=float, default=1e-3)
     ap.add_argument("--timeout", type=float, default=0.01)
+    ap.add_argument("--rt-priority", type=int, default=0, help="SCHED_FIFO priority (0: none)")
     args = ap.parse_args(argv)
+    warning = set_fifo(args.rt_priority)
+    if warning:
+        print(f"can_echo: {warning}", flush=True)
     if args.role == "drive":
         return run_drive(args.url, args.out)
     return run_master(args.url, args.out, args.seconds, args.period, args.timeout)

@@ -12,6 +12,7 @@ side, which held back small frames for up to tens of milliseconds (measured here
 from __future__ import annotations
 
 import ipaddress
+import os
 import socket
 import threading
 from typing import Any
@@ -70,6 +71,18 @@ def open_bus(interface: str, channel: str, bitrate: int) -> can.BusABC:
         raise
     except Exception as exc:  # python-can raises CanError, OSError, ValueError, ...
         raise BusError(f"cannot open CAN bus {interface}:{channel}: {exc}") from exc
+
+
+def set_fifo(priority: int) -> str:
+    """SCHED_FIFO ``priority`` for this process (call before starting threads: they inherit
+    it on Linux); 0 leaves the scheduler. Returns a warning ('' if applied or not asked)."""
+    if priority <= 0:
+        return ""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:
+        return f"rt priority {priority}: SCHED_FIFO not applied ({exc}); default scheduler"
+    return ""
 
 
 class LoopbackHub:

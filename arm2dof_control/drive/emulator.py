@@ -46,7 +46,7 @@ from dataclasses import dataclass, replace
 import canopen
 
 from arm2dof_control.drive import cia402, pdo
-from arm2dof_control.drive.bus import REMOTE, LoopbackHub, open_bus, remote_url
+from arm2dof_control.drive.bus import REMOTE, LoopbackHub, open_bus, remote_url, set_fifo
 from arm2dof_control.drive.cia402 import OBJECTS, Command, State
 from arm2dof_control.drive.eds import eds_path
 from arm2dof_control.drive.profile import DriveProfile, JointDrive, JointUnits
@@ -450,6 +450,14 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-disturbance", action="store_true", help="no external disturbance")
     ap.add_argument("--timing", metavar="FILE.npz", help="write SYNC/RPDO timing at exit")
     ap.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        metavar="N",
+        help="SCHED_FIFO priority of the process (0: default scheduler), as a drive's own "
+        "deterministic timing",
+    )
+    ap.add_argument(
         "--inject", action="append", default=[], metavar="KIND[:JOINT]@S", type=Injection.parse
     )
     return ap
@@ -467,6 +475,9 @@ def profile_of(args: argparse.Namespace) -> DriveProfile:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``drive_emulator``: run until SIGINT/SIGTERM."""
     args = build_parser().parse_args(argv)
+    warning = set_fifo(args.rt_priority)
+    if warning:
+        print(f"drive_emulator: {warning}", flush=True)
     hub = LoopbackHub(args.serve).start() if args.serve is not None else None
     channel = args.channel or (hub.url if hub is not None else remote_url(54701))
     stop = threading.Event()

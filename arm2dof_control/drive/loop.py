@@ -17,8 +17,10 @@ Per cycle ``k`` (``t_ns = k * period``, the SYNC period):
    quick stop (and, unless ``reenable``, the drives stay stopped);
 5. limits (the controller's torque limit, the drive's current limit as per mille), RPDO1
    (targets) and, on change, RPDO2 (controlwords); ``on_cycle`` gets everything;
-6. with ``pace`` the next SYNC waits for its wall-clock time, else it follows at once
-   (lockstep with the emulator: deterministic, never for a real drive);
+6. with ``pace`` the next SYNC waits for its wall-clock time (a sleep: no busy-wait, which
+   took CPU from the emulated drives and, under SCHED_FIFO, a whole core; a cycle over its
+   time is counted late and the next SYNC goes out at once, without catching up), else it
+   follows at once (lockstep with the emulator: deterministic, never for a real drive);
 7. with ``duration_ns`` > 0 the cycle whose sample time reaches it is the last: target 0
    and quick stop are sent and the loop ends in phase ``done`` (a run of fixed length, as
    the offline engine's ``duration``: samples at ``t = 0, period, ..., duration``).
@@ -157,9 +159,7 @@ class DriveLoop:
                     self.late += 1
                     next_t = now  # no burst of SYNCs to catch up
                 else:
-                    time.sleep(max(0.0, next_t - now - 0.0002))
-                    while time.perf_counter() < next_t:
-                        pass
+                    time.sleep(next_t - now)
         if self.phase not in (FAULTED, DONE):
             self.phase = STOPPED
 

@@ -20,7 +20,7 @@ from arm2dof_control import interface, schema
 from arm2dof_control.controller import ControllerConfig
 from arm2dof_control.drive.loop import LoopConfig
 from arm2dof_control.drive.profile import DriveProfile
-from arm2dof_control.params import executor_param
+from arm2dof_control.params import RealTime, executor_param
 from arm2dof_control.schema import ParamError, ParamSpec, Value
 from arm2dof_sim.sensors import SensorParams
 
@@ -102,6 +102,7 @@ class DriveNodeConfig:
     sensors: SensorParams = schema.group(SensorParams)
     core: ControllerConfig = schema.group(ControllerConfig, name="")
     executor: str = executor_param()
+    realtime: RealTime = schema.group(RealTime, name="")
 
     def __post_init__(self) -> None:
         schema.check(self)
