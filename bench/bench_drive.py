@@ -7,6 +7,10 @@ clock), configured and activated through its lifecycle services. Set-ups:
 - ``internal``: ``control: internal``, the law (SMC) in the drive node at each SYNC;
 - ``external``: ``control: external``, ``controller_node`` (``rate_hz: 0``: a step on each
   ``/joint_states`` sample) commanding over DDS (``/effort_controller/commands``);
+  (``command_timeout`` 0.25 s with ``reenable``, wide position limits: a command gap
+  quick-stops the drives, is counted, and the run goes on);
+- both: ``max_missed_cycles`` 1000 and ``profile.heartbeat_timeout`` 2 s, so a stall of
+  the shared machine is counted instead of ending the run;
 - baseline ``bare``: ``bench/can_echo.py``, the same frames per cycle through the same hub
   between two processes, without CANopen, control or ROS.
 
@@ -69,6 +73,7 @@ class CycleRun:
     master_p50: float = math.nan
     master_p99: float = math.nan
     missed: float = math.nan
+    timeouts: float = math.nan  # external: command timeouts in the window
     frames_per_cycle: float = math.nan
     bus_load: float = math.nan  # fraction
     cpu: dict[str, float] = field(default_factory=dict)
@@ -336,9 +341,13 @@ def run_chain(
                         "can.interface:=remote",
                         "-p",
                         f"can.channel:={url}",
-                        # A stall of the shared machine is counted, not a fault.
+                        # A stall of the shared machine is counted, not a fault: missed
+                        # cycles, and the emulator's heartbeat thread (0.36 s gaps seen
+                        # without SCHED_FIFO, over the 0.35 s timeout).
                         "-p",
                         "max_missed_cycles:=1000",
+                        "-p",
+                        "profile.heartbeat_timeout:=2.0",
                         "-p",
                         f"rt_priority:={rt}",
                         *drive_args,
@@ -359,7 +368,7 @@ def run_chain(
             ros.transition("activate")
             t0, t1, out.cpu = measure_cpu(procs, settle, window, ros.spin_for)
             d0, d1 = ros.diag_after(t0 - 1.0), ros.diag_after(t1)
-            if d1.get("phase") not in ("running",):
+            if d1.get("phase") not in ("running", "armed", "timed_out"):
                 raise RuntimeError(f"{name}: drive phase {d1.get('phase')}\n{drive.tail()}")
             ros.transition("deactivate")
             if emu.stop(10.0) != 0:
@@ -371,6 +380,7 @@ def run_chain(
     dc = int(d1["cycles"]) - int(d0["cycles"])
     out.master_late = (int(d1["late_cycles"]) - int(d0["late_cycles"])) / max(1, dc)
     out.missed = float(int(d1["missed_cycles"]) - int(d0["missed_cycles"]))
+    out.timeouts = float(int(d1["command_timeouts"]) - int(d0["command_timeouts"]))
     out.master_p50 = float(d1["latency_p50_us"]) * 1e-6
     out.master_p99 = float(d1["latency_p99_us"]) * 1e-6
     out.load_avg = (round(load0, 2), round(os.getloadavg()[0], 2))
@@ -444,6 +454,8 @@ def figures_for(run: CycleRun, bare: CycleRun) -> list[common.Figure]:
             note="no bit stuffing; baseline: the PDO mapping's model",
         ),
     ]
+    if run.name.startswith("external"):
+        figs.append(common.Figure(f"{tag} command timeouts", run.timeouts, ""))
     for proc in ("emulator", "hub", "drive", "controller"):
         if proc in run.cpu:
             base = {"emulator": "drive", "drive": "master"}.get(proc, proc)
@@ -473,7 +485,13 @@ def main(argv: list[str] | None = None) -> int:
     settle = 2.0
     setups = {
         "internal": ["-p", "control:=internal"],
-        "external": ["-p", "control:=external"],
+        # A command gap over command_timeout quick-stops the drives; counted, and the
+        # drives re-enabled on the next command (the arm may fall meanwhile: wide limits).
+        "external": [
+            *("-p", "control:=external", "-p", "command_timeout:=0.25", "-p", "reenable:=true"),
+            *("-p", "profile.joint.position_min:=[-20.0, -20.0]"),
+            *("-p", "profile.joint.position_max:=[20.0, 20.0]"),
+        ],
     }
     chosen = [s for s in setups if not args.only or s in args.only.split(",")]
     passes = [0] if args.quick or args.rt_priority <= 0 else [0, args.rt_priority]

@@ -157,7 +157,15 @@ def test_pdo_values_are_the_emulated_arm_in_drive_units(chain_factory) -> None:
 def test_emulated_lockstep_equals_the_offline_loop_with_the_drives_torque_unit(chain_factory):
     """Internal control through the CAN chain, lockstep: every sample and command equals
     an offline loop (Controller + Simulator, 1 ms control period) whose torque goes through
-    the drive's per mille unit; the plain engine differs only by that quantisation."""
+    the drive's per mille unit; the plain engine differs only by that quantisation.
+
+    Where the models coincide they are the same objects: the Simulator (plant, current
+    loops, Hall sensors), the Controller, the velocity estimator, the 1 ms period (the
+    engine's is set to the SYNC period here; its default, 800 Hz, would be a second
+    difference). The one difference: the drive takes target torque in per mille of the
+    motor rated torque, so each command is rounded to a step of 8.9 mN m at the joint (at
+    most half a step off); the tracking difference this leaves is bounded by a quarter of
+    the engine's own tracking error (docs/hardware.md, "Emulated drives")."""
     n = 1500
     scen = default_scenario()
     c = started(chain_factory())
