@@ -197,3 +197,21 @@ def test_no_loop_timing_without_a_transport(synth, tmp_path: Path) -> None:
     run = ex.load_run(synth.write_run(tmp_path / "off.mcap", synth.Spec(transport=False)))
     assert run.timing is None
     assert run.tau is not None and run.law == "smc"
+
+
+def test_the_drive_nodes_outputs_read_as_the_controllers(synth, tmp_path: Path) -> None:
+    """A drive-node bag (``control: internal``: ``/arm2dof_drive/{command,reference,state}``)
+    gives the run the same bag with the controller's names gives; the torque source says
+    which topic it was."""
+    spec = synth.Spec()
+    topics = (ifc.JOINT_STATES.path, ifc.COMMAND.path, ifc.REFERENCE.path, ifc.STATE.path)
+    evts = [e for e in synth.events(spec) if e[2] in topics]
+    rename = {v: k for k, v in ex.DRIVE_TWINS.items()}
+    drive = [(a, b, rename.get(t, t), msg) for a, b, t, msg in evts]
+    want = ex.load_run(synth.write_bag(tmp_path / "ctrl.mcap", evts))
+    got = ex.load_run(synth.write_bag(tmp_path / "drive.mcap", drive))
+    assert got.tau_source == ifc.DRIVE_COMMAND.path and want.tau_source == ex.TOPIC_COMMAND
+    assert got.law == want.law == "smc" and got.law_source == "state"
+    assert [s.law for s in got.segments] == [s.law for s in want.segments]
+    for name in ("t", "e", "t_cmd", "tau"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
