@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 import sys
 import threading
+import time
 from collections.abc import Mapping
 from typing import Any
 
@@ -47,9 +48,10 @@ from arm2dof_control import rosnode
 from arm2dof_control.controller import Controller
 from arm2dof_control.drive.bus import open_bus
 from arm2dof_control.drive.eds import eds_path
-from arm2dof_control.drive.loop import CURRENT, TORQUE, Cycle, DriveLoop
+from arm2dof_control.drive.loop import CURRENT, DONE, TORQUE, Cycle, DriveLoop
 from arm2dof_control.drive.master import Fault, Master, MasterError
 from arm2dof_control.drive.params import DriveNodeConfig, drive_config, drive_params
+from arm2dof_control.progress import sim_time_line
 from arm2dof_control.rosnode import PUB_QOS, SUB_QOS
 from arm2dof_control.step_publisher import StepPublisher
 
@@ -66,6 +68,8 @@ class DriveNode(LifecycleNode):
         self._binding = rosnode.ParamBinding(self, drive_params(), drive_config, self._reconfigure)
         cfg: DriveNodeConfig = self._binding.config
         self.cfg = cfg
+        # Before the bus and the cycle exist: their threads inherit SCHED_FIFO (Linux).
+        rosnode.apply_realtime(self, cfg.realtime)
         self.joints = cfg.joints
         self.master: Master | None = None
         self.loop: DriveLoop | None = None
@@ -75,6 +79,8 @@ class DriveNode(LifecycleNode):
         self.problem = ""  # the last configure/activate failure
         self.disabled_states: list[str] = []
         self.rejected = 0
+        self._done_logged = False
+        self._next_time_log = 0.0
         self._t0_ns = 0
         self.pub_js = self.create_publisher(JointState, ifc.JOINT_STATES.name, PUB_QOS)
         # Latched: the URDF of the controller core's nominal model, at start and again when a
@@ -189,6 +195,7 @@ class DriveNode(LifecycleNode):
         self.loop = DriveLoop(
             m, cfg.loop_config(), cfg.sensors, self.controller, on_cycle=self._on_cycle
         )
+        self._done_logged = False
         self._t0_ns = int(self.get_clock().now().nanoseconds)
         self._thread = threading.Thread(target=self._run_loop, name="drive-cycle", daemon=True)
         self._thread.start()
@@ -273,8 +280,28 @@ class DriveNode(LifecycleNode):
         return self.fault.describe(self.joints) if self.fault is not None else "no fault"
 
     def _watch(self) -> None:
-        """Executor timer: a fault seen by the cycle takes the lifecycle error path."""
+        """Executor timer: a fault seen by the cycle takes the lifecycle error path; the end
+        of a run of ``duration`` is logged (``run done: ...``), its SYNC time every 2 s of wall
+        time before that (:func:`~arm2dof_control.progress.sim_time_line`; the demo follows
+        it)."""
         loop = self.loop
+        now = time.monotonic()
+        if (
+            loop is not None
+            and loop.phase != DONE
+            and self.cfg.duration > 0.0
+            and loop.last is not None
+            and now >= self._next_time_log
+        ):
+            self._next_time_log = now + 2.0
+            self.get_logger().info(sim_time_line(loop.last.t_ns * 1e-9, self.cfg.duration))
+        if loop is not None and loop.phase == DONE and not self._done_logged:
+            self._done_logged = True
+            t = loop.last.t_ns * 1e-9 if loop.last is not None else 0.0
+            self.get_logger().info(
+                f"run done: {loop.k} cycles, t = {t:.6f} s; target 0, quick stop "
+                "(deactivate disables the drives)"
+            )
         if loop is None or loop.fault is None or self.fault is not None:
             return
         self.fault = loop.fault
@@ -338,6 +365,8 @@ class DriveNode(LifecycleNode):
             return rosnode.ERROR, self.problem, vals
         if loop is not None and loop.phase == "timed_out":
             return rosnode.ERROR, "command timeout: target 0, quick stop", vals
+        if loop is not None and loop.phase == DONE:
+            return rosnode.OK, f"run done after {loop.k} cycles: target 0, quick stop", vals
         if loop is not None and loop.phase == "armed":
             return rosnode.WARN, "active, drives disabled until a fresh command arrives", vals
         if loop is not None and loop.phase == "running":

@@ -20,7 +20,7 @@ from arm2dof_control import interface, schema, urdf
 from arm2dof_control.controller import ControllerConfig
 from arm2dof_control.drive.loop import LoopConfig
 from arm2dof_control.drive.profile import DriveProfile
-from arm2dof_control.params import executor_param, frame_id_param
+from arm2dof_control.params import RealTime, executor_param, frame_id_param
 from arm2dof_control.schema import ParamError, ParamSpec, Value
 from arm2dof_sim.sensors import SensorParams
 
@@ -90,6 +90,12 @@ class DriveNodeConfig:
     enable_timeout: float = schema.positive(
         1.0, "a drive not in operation enabled this long after enabling -> fault", "s", high=60.0
     )
+    duration: float = schema.nonnegative(
+        0.0,
+        "end the cycle once the sample time (SYNC count x period) reaches this: target 0 "
+        "and quick stop, phase done (deactivate disables); 0: run until deactivated",
+        "s",
+    )
     sdo_timeout: float = schema.positive(
         1.0, "bound of each SDO state-machine step (enable, disable, fault reset)", "s"
     )
@@ -97,6 +103,7 @@ class DriveNodeConfig:
     sensors: SensorParams = schema.group(SensorParams)
     core: ControllerConfig = schema.group(ControllerConfig, name="")
     executor: str = executor_param()
+    realtime: RealTime = schema.group(RealTime, name="")
 
     def __post_init__(self) -> None:
         schema.check(self)
@@ -125,6 +132,7 @@ class DriveNodeConfig:
             command_timeout=self.command_timeout,
             enable_timeout=self.enable_timeout,
             reenable=self.reenable,
+            duration_ns=round(self.duration * 1e9),
             torque_limit=self.core.torque_limits,
         )
 

@@ -157,7 +157,15 @@ def test_pdo_values_are_the_emulated_arm_in_drive_units(chain_factory) -> None:
 def test_emulated_lockstep_equals_the_offline_loop_with_the_drives_torque_unit(chain_factory):
     """Internal control through the CAN chain, lockstep: every sample and command equals
     an offline loop (Controller + Simulator, 1 ms control period) whose torque goes through
-    the drive's per mille unit; the plain engine differs only by that quantisation."""
+    the drive's per mille unit; the plain engine differs only by that quantisation.
+
+    Where the models coincide they are the same objects: the Simulator (plant, current
+    loops, Hall sensors), the Controller, the velocity estimator, the 1 ms period (the
+    engine's is set to the SYNC period here; its default, 800 Hz, would be a second
+    difference). The one difference: the drive takes target torque in per mille of the
+    motor rated torque, so each command is rounded to a step of 8.9 mN m at the joint (at
+    most half a step off); the tracking difference this leaves is bounded by a quarter of
+    the engine's own tracking error (docs/hardware.md, "Emulated drives")."""
     n = 1500
     scen = default_scenario()
     c = started(chain_factory())
@@ -278,3 +286,20 @@ def test_a_joint_beyond_its_limit_is_a_fault(chain_factory) -> None:
     loop, _ = run_loop(c, 100, Controller(default_scenario().controller))
     assert loop.fault is not None and (loop.fault.kind, loop.fault.joint) == ("limit", 0)
     assert math.isclose(c.emu.drives[0].target, 0.0)
+
+
+def test_a_run_of_duration_ends_with_target_zero_and_quick_stop(chain_factory) -> None:
+    """duration_ns: samples t = 0 .. duration (the engine's count), then target 0 and quick
+    stop in the same cycle; the loop ends in phase done, without a fault."""
+    c = started(chain_factory())
+    loop, cycles = run_loop(
+        c, 10_000, Controller(default_scenario().controller), duration_ns=200 * PERIOD
+    )
+    assert loop.fault is None and loop.phase == "done"
+    assert [cy.t_ns for cy in cycles] == [k * PERIOD for k in range(201)]
+    assert any(cy.targets != (0, 0) for cy in cycles)
+    deadline = time.monotonic() + 2.0
+    while c.emu.drives[1].state is State.OPERATION_ENABLED and time.monotonic() < deadline:
+        time.sleep(0.005)
+    assert [d.target for d in c.emu.drives] == [0, 0]
+    assert [d.state for d in c.emu.drives] == [State.QUICK_STOP_ACTIVE] * 2
