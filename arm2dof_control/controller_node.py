@@ -16,7 +16,10 @@ checks ``/joint_states`` (counted on /diagnostics), takes parameters and serves
 the pending parameters and law time 0 at the next accepted sample; deactivate (and
 shutdown from active): one safe command (``on_timeout``) if this activation commanded
 anything, then silence; configure and cleanup hold no resources (the node has none to
-acquire; cleanup forgets the stamp baseline).
+acquire; cleanup forgets the stamp baseline). SIGINT/SIGTERM end the process through the
+shutdown transition (:meth:`ControllerNode.finish`), so an interrupted active node sends
+that same one safe command before it exits, and waits (at most :data:`FINAL_ACK_S`) until
+its readers have it.
 
 Law time is ``t = (stamp_ns - origin_ns) * 1e-9`` with ``origin_ns`` the stamp of the first
 accepted sample, exactly as in the offline engine (docs/architecture.md, "Time base").
@@ -47,6 +50,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration as RclDuration
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -77,6 +81,8 @@ STEADY_BACKSTOP_S = float(
     params.spec_map(params.controller_params())["input_timeout"].high or 10.0
 )
 OK = TransitionCallbackReturn.SUCCESS
+#: At exit, the longest wait (s) for every matched reader to acknowledge the final command.
+FINAL_ACK_S = 1.0
 
 
 Pair = tuple[float, float]
@@ -650,6 +656,22 @@ class ControllerNode(LifecycleNode):
         self._active = self._commanded = self._fresh = self.stale = self.loop_fault = False
         self.get_logger().info(f"commanding stopped ({msg})")
 
+    def finish(self) -> None:
+        """Process exit (SIGINT, SIGTERM, or spinning ended): the lifecycle shutdown
+        transition, which from active sends the one safe command of :meth:`_stop_commanding`;
+        then wait (at most :data:`FINAL_ACK_S`) until every matched reader acknowledged it,
+        so exiting does not drop it in flight. Nothing if the context is already down or
+        the node already finalized."""
+        if not self.context.ok() or rosnode.lifecycle_state(self) not in _SHUTDOWN_FROM:
+            return
+        pending = self._active and self._commanded and self._latest is not None
+        self.trigger_shutdown()
+        if pending:
+            deadline = time.monotonic() + FINAL_ACK_S
+            for pub in (self.pub_command, self.pub_effort, self.pub_current):
+                left = max(deadline - time.monotonic(), 0.0)
+                pub.wait_for_all_acked(RclDuration(nanoseconds=int(left * 1e9)))
+
     # ---------------------------------------------------------------- fault latch
     def _on_clear(self, request: Trigger.Request, response: Trigger.Response) -> Any:
         """``~/clear_fault``: unlatch the core's output fault (the law restarts from zero)."""
@@ -722,6 +744,10 @@ class ControllerNode(LifecycleNode):
         return rosnode.OK, "running", vals
 
 
+#: Lifecycle states with a shutdown transition.
+_SHUTDOWN_FROM = ("unconfigured", "inactive", "active")
+
+
 def _never_called(data: bytes) -> None:
     """Callback of the polled reader, which no executor serves."""
 
@@ -733,7 +759,9 @@ def _spin(node: ControllerNode, stop: rosnode.StopFlag) -> int:
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``controller_node`` (accepts ``--ros-args``)."""
-    return rosnode.run_node(ifc.CONTROLLER_NODE, args, ControllerNode, _spin)
+    return rosnode.run_node(
+        ifc.CONTROLLER_NODE, args, ControllerNode, _spin, finish=ControllerNode.finish
+    )
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import os
 import random
+import signal
 import sys
 from pathlib import Path
 from typing import Any
@@ -395,6 +396,46 @@ def test_autostart_false_commands_only_while_active(
     assert counts() == [14, 14, 14, 12, 12]
     assert list(sim.eff[-1].data) == [0.0, 0.0]
     assert not probe.change_state(NODE, "activate")  # finalized is final
+
+
+@pytest.mark.parametrize(
+    ("sig", "executor"), [(signal.SIGINT, "events"), (signal.SIGTERM, "single")]
+)
+def test_an_interrupt_sends_one_safe_command_before_exit(
+    nodes: Nodes, probe: Probe, sig: signal.Signals, executor: str
+) -> None:
+    # Active and commanding, then SIGINT/SIGTERM: the shutdown transition's one zero command
+    # (on_timeout: zero) on the three command topics, received here before the exit.
+    ctrl = start(nodes, "-p", f"executor:={executor}")
+    sim = FakeSim(probe)
+    sim.connect()
+    for k in range(5):
+        sim.step(k)
+    sim.settle()
+    assert [len(m) for m in (sim.cmd, sim.eff, sim.cur)] == [5, 5, 5]
+    assert all(any(x != 0.0 for x in m.effort) for m in sim.cmd)  # gravity: never zero
+    ctrl.send(sig)
+    assert probe.spin_until(lambda: min(len(sim.cmd), len(sim.eff), len(sim.cur)) >= 6, 10.0), (
+        ctrl.output()
+    )
+    assert ctrl.wait(10.0) == 0, ctrl.output()
+    probe.spin_for(0.2)  # nothing more comes
+    assert [len(m) for m in (sim.cmd, sim.eff, sim.cur)] == [6, 6, 6]
+    assert list(sim.cmd[-1].effort) == [0.0, 0.0] and list(sim.cmd[-1].name) == [J1, J2]
+    assert list(sim.eff[-1].data) == [0.0, 0.0] and list(sim.cur[-1].data) == [0.0, 0.0]
+    assert len(sim.ref) == len(sim.state) == 5  # not a step: no reference, no state
+    assert "commanding stopped (one zero command sent)" in ctrl.output()
+
+
+def test_an_interrupt_before_any_command_sends_nothing(nodes: Nodes, probe: Probe) -> None:
+    ctrl = start(nodes)
+    sim = FakeSim(probe)
+    sim.connect()
+    ctrl.send(signal.SIGINT)
+    assert ctrl.wait(10.0) == 0, ctrl.output()
+    probe.spin_for(0.3)
+    assert [len(m) for m in (sim.cmd, sim.eff, sim.cur)] == [0, 0, 0]
+    assert "commanding stopped (nothing had been commanded)" in ctrl.output()
 
 
 def test_the_direct_reader_agrees_with_the_full_decoder() -> None:

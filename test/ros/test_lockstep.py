@@ -40,6 +40,8 @@ class Streams:
         self.true = probe.collect(JointState, ifc.TRUE_JOINT_STATES.path, depth=5000)
         self.cmd = probe.collect(JointState, ifc.COMMAND.path, depth=5000)
         self.ref = probe.collect(JointState, ifc.REFERENCE.path, depth=5000)
+        self.state = probe.collect(Float64MultiArray, ifc.STATE.path, depth=5000)
+        self.cur = probe.collect(Float64MultiArray, ifc.CURRENT_COMMANDS.path, depth=5000)
 
     @staticmethod
     def wait_controller(probe: Probe, log: Callable[[], str] = str) -> None:
@@ -69,31 +71,50 @@ def run_lockstep(
     probe.spin_until(lambda: sim.poll() is not None, 120.0)
     assert sim.poll() == 0, sim.output()
     n = round(duration * 800) + 1
-    probe.spin_until(lambda: min(len(streams.js), len(streams.cmd), len(streams.true)) >= n, 10)
+    every = (streams.js, streams.cmd, streams.true, streams.ref, streams.state, streams.cur)
+    probe.spin_until(lambda: min(len(x) for x in every) >= n, 10)
     assert "timeouts" in sim.output() and " 0 timeouts" in sim.output(), sim.output()
     return streams
 
 
 def assert_equal_to_engine(s: Streams, r: RunResult) -> None:
-    """Every sample, true state, command and reference equals the engine's to 1e-9."""
+    """Every sample, true state, command, current, reference and ~/state row equals the
+    engine's exactly: both sides run the same float operations in the same order (the
+    sim's kernel and the controller's law; the engine's compiled tick is bit-identical to
+    its Python path), so any difference, even of one ulp, is a divergence (a dropped or
+    extra step, a different law time, dt or integral state)."""
     n = len(r.t)
-    got = (len(s.js), len(s.cmd), len(s.true), len(s.ref))
-    assert got == (n, n, n, n), f"samples, commands, true states, references: {got} != {n}"
+    got = (len(s.js), len(s.cmd), len(s.true), len(s.ref), len(s.state), len(s.cur))
+    assert got == (n,) * 6, f"samples, commands, true, references, states, currents: {got} != {n}"
     stamps = np.array([stamp(m) for m in s.js])
     assert np.array_equal(stamps * 1e-9, r.stamp)  # sample time from 0, every tick a sample
     assert [stamp(m) for m in s.cmd] == list(stamps)
-    np.testing.assert_allclose(Streams.arr(s.js, "position"), r.q, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(Streams.arr(s.js, "velocity"), r.qd, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(Streams.arr(s.true, "position"), r.q_true, rtol=0, atol=1e-9)
+    assert [stamp(m) for m in s.ref] == list(stamps)
+
+    def same(got: np.ndarray, want: np.ndarray, what: str) -> None:
+        bad = np.flatnonzero(np.any(got != want, axis=1))
+        assert bad.size == 0, (
+            f"{what}: first differs at tick {bad[0]} (t = {r.t[bad[0]]:.5f} s): "
+            f"{got[bad[0]]} != {want[bad[0]]}; {bad.size} of {n} ticks differ"
+        )
+
+    same(Streams.arr(s.js, "position"), r.q, "measured position")
+    same(Streams.arr(s.js, "velocity"), r.qd, "measured velocity")
+    same(Streams.arr(s.true, "position"), r.q_true, "true position")
+    same(Streams.arr(s.true, "velocity"), r.qd_true, "true velocity")
     # effort = the measured joint torque, as the offline recording writes it.
     tpa = np.array([d.constants.torque_per_amp for d in r.scenario.sim.drives])
-    np.testing.assert_allclose(Streams.arr(s.js, "effort"), r.motor_current * tpa, atol=1e-9)
-    np.testing.assert_allclose(Streams.arr(s.cmd, "effort"), r.tau, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(Streams.arr(s.ref, "position"), r.q_d, rtol=0, atol=1e-9)
+    same(Streams.arr(s.js, "effort"), r.motor_current * tpa, "measured effort")
+    same(Streams.arr(s.cmd, "effort"), r.tau, "torque command")
+    same(np.array([list(m.data) for m in s.cur]), r.current, "current command")
+    same(Streams.arr(s.ref, "position"), r.q_d, "reference position")
+    same(Streams.arr(s.ref, "velocity"), r.qd_d, "reference velocity")
+    # ~/state: e, e', sigma (the NISMC integral), u_eq, ..., law id, switch count.
+    same(np.array([list(m.data) for m in s.state]), r.state, "~/state")
 
 
-# smc and reading (b) are compared with the engine in the convergence test below.
-@pytest.mark.parametrize("preset", ["nismc_a", "hnismc_a"])
+# Reading (b) is compared with the engine in the convergence test below (from an offset).
+@pytest.mark.parametrize("preset", ["smc", "nismc_a", "hnismc_a"])
 def test_lockstep_equals_the_offline_engine(nodes: Nodes, probe: Probe, preset: str) -> None:
     s = run_lockstep(nodes, probe, preset, 0.5)  # torque via /effort_controller/commands
     assert_equal_to_engine(s, run(default_scenario(*PRESETS[preset], duration=0.5)))
