@@ -90,27 +90,34 @@ def assert_equal_to_engine(s: Streams, r: RunResult) -> None:
     assert np.array_equal(stamps * 1e-9, r.stamp)  # sample time from 0, every tick a sample
     assert [stamp(m) for m in s.cmd] == list(stamps)
     assert [stamp(m) for m in s.ref] == list(stamps)
-
-    def same(got: np.ndarray, want: np.ndarray, what: str) -> None:
-        bad = np.flatnonzero(np.any(got != want, axis=1))
-        assert bad.size == 0, (
-            f"{what}: first differs at tick {bad[0]} (t = {r.t[bad[0]]:.5f} s): "
-            f"{got[bad[0]]} != {want[bad[0]]}; {bad.size} of {n} ticks differ"
-        )
-
-    same(Streams.arr(s.js, "position"), r.q, "measured position")
-    same(Streams.arr(s.js, "velocity"), r.qd, "measured velocity")
-    same(Streams.arr(s.true, "position"), r.q_true, "true position")
-    same(Streams.arr(s.true, "velocity"), r.qd_true, "true velocity")
-    # effort = the measured joint torque, as the offline recording writes it.
     tpa = np.array([d.constants.torque_per_amp for d in r.scenario.sim.drives])
-    same(Streams.arr(s.js, "effort"), r.motor_current * tpa, "measured effort")
-    same(Streams.arr(s.cmd, "effort"), r.tau, "torque command")
-    same(np.array([list(m.data) for m in s.cur]), r.current, "current command")
-    same(Streams.arr(s.ref, "position"), r.q_d, "reference position")
-    same(Streams.arr(s.ref, "velocity"), r.qd_d, "reference velocity")
-    # ~/state: e, e', sigma (the NISMC integral), u_eq, ..., law id, switch count.
-    same(np.array([list(m.data) for m in s.state]), r.state, "~/state")
+    pairs = {  # signal: (lockstep, engine); effort = the measured joint torque
+        "measured position": (Streams.arr(s.js, "position"), r.q),
+        "measured velocity": (Streams.arr(s.js, "velocity"), r.qd),
+        "measured effort": (Streams.arr(s.js, "effort"), r.motor_current * tpa),
+        "true position": (Streams.arr(s.true, "position"), r.q_true),
+        "true velocity": (Streams.arr(s.true, "velocity"), r.qd_true),
+        "torque command": (Streams.arr(s.cmd, "effort"), r.tau),
+        "current command": (np.array([list(m.data) for m in s.cur]), r.current),
+        "reference position": (Streams.arr(s.ref, "position"), r.q_d),
+        "reference velocity": (Streams.arr(s.ref, "velocity"), r.qd_d),
+        # e, e', sigma (the NISMC integral), u_eq, ..., law id, switch count
+        "~/state": (np.array([list(m.data) for m in s.state]), r.state),
+    }
+    first = {k: np.flatnonzero(np.any(a != b, axis=1)) for k, (a, b) in pairs.items()}
+    bad = {k: int(v[0]) for k, v in first.items() if v.size}
+    if bad:
+        j = min(bad.values())
+        at = [k for k, v in bad.items() if v == j]
+        detail = "; ".join(
+            f"{k}[{i}]: {float(pairs[k][0][j, i])!r} != {float(pairs[k][1][j, i])!r}"
+            for k in at
+            for i in np.flatnonzero(pairs[k][0][j] != pairs[k][1][j])
+        )
+        raise AssertionError(
+            f"first divergence at tick {j} (t = {r.t[j]:.5f} s) in {', '.join(at)} ({detail}); "
+            f"ticks differing: { {k: int(first[k].size) for k in bad} }"
+        )
 
 
 # Reading (b) is compared with the engine in the convergence test below (from an offset).
