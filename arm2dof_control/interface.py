@@ -82,6 +82,9 @@ DRIVE_REFERENCE = _private(DRIVE_NODE, "reference", JOINT_STATE_TYPE)
 DRIVE_CONTROL_STATE = _private(DRIVE_NODE, "state", FLOAT64_MULTI_ARRAY_TYPE)
 #: The recorder's latched readiness status (arm2dof_control.start_barrier).
 RECORDER_STATUS = _private(RECORDER_NODE, "status", DIAGNOSTIC_STATUS_TYPE)
+#: With ``use_sim_time``: the sim time (log time) of the latest ``joint_states`` sample the
+#: recorder has written; the lockstep sim does not run further ahead of it than a bound.
+RECORDER_PROGRESS = _private(RECORDER_NODE, "progress", CLOCK_TYPE)
 #: The URDF of the arm (arm2dof_control.urdf), latched, as robot_state_publisher's topic.
 ROBOT_DESCRIPTION = Topic("robot_description", STRING_TYPE)
 #: A service, not a topic (same naming rules): unlatch the controller's output fault.
@@ -103,6 +106,7 @@ ALL_TOPICS: tuple[Topic, ...] = (
     DRIVE_REFERENCE,
     DRIVE_CONTROL_STATE,
     RECORDER_STATUS,
+    RECORDER_PROGRESS,
     ROBOT_DESCRIPTION,
 )
 

@@ -21,7 +21,10 @@ Readiness: the latched ``~/status`` (:mod:`arm2dof_control.start_barrier`) says 
 every subscribed topic has matched every publisher in the graph, and a log line ``ready:``
 marks each time it becomes so. Per topic the recorder counts what it received against the
 publisher's sequence numbers (:mod:`arm2dof_control.sequence`) and writes the counts into
-the bag's ``arm2dof.sequence`` metadata record.
+the bag's ``arm2dof.sequence`` metadata record. With ``use_sim_time`` it also publishes
+``~/progress`` (:data:`interface.RECORDER_PROGRESS`): the log time of the latest
+``joint_states`` sample written, every :data:`PROGRESS_EVERY` samples, on which the
+lockstep sim paces itself (``arm2dof_sim.sim_node.RECORDER_LEAD_NS``).
 
 SIGINT and SIGTERM stop the spin loop at a message boundary once no message came for
 ``stop_quiet`` s (at most ``stop_max`` s: what is still in flight gets in), and the file is
@@ -49,6 +52,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
 
 from arm2dof_control import bag, cdr, msgdefs, record_config, rosnode, sequence
 from arm2dof_control import interface as ifc
@@ -58,9 +62,11 @@ from arm2dof_control.record_config import (
     recorder_config,
     recorder_params,
 )
-from arm2dof_control.start_barrier import STATUS_QOS, RecorderStatus
+from arm2dof_control.start_barrier import PROGRESS_QOS, STATUS_QOS, RecorderStatus
 
 DEPTH = 1000
+#: ``~/progress`` after every this many samples written (use_sim_time).
+PROGRESS_EVERY = 50
 #: How often a chunk older than ``chunk_duration`` is closed when messages stop, s.
 FLUSH_PERIOD = 0.25
 
@@ -197,6 +203,14 @@ class Recorder(Node):
             DiagnosticStatus, ifc.RECORDER_STATUS.private, STATUS_QOS
         )
         self._status_sent: RecorderStatus | None = None
+        # use_sim_time (a lockstep run): ~/progress, what the lockstep sim paces itself on.
+        self.pub_progress = (
+            self.create_publisher(ClockMsg, ifc.RECORDER_PROGRESS.private, PROGRESS_QOS)
+            if self.sim_time
+            else None
+        )
+        self._sample_topic = self.resolve_topic_name(ifc.JOINT_STATES.name)
+        self._progress = ClockMsg()
         clock = "sim time (/clock)" if self.sim_time else "wall clock"
         self.get_logger().info(f"recording to {self.path} (log time: {clock})")
         self.discover()
@@ -399,6 +413,16 @@ class Recorder(Node):
             self._failed(exc)
             return
         topic.count += 1
+        if topic.name == self._sample_topic and topic.count % PROGRESS_EVERY == 0:
+            self.publish_progress(log)
+
+    def publish_progress(self, sim_ns: int) -> None:
+        """With ``use_sim_time``: ``~/progress`` = ``sim_ns``, the log time of the latest
+        sample written (:data:`interface.RECORDER_PROGRESS`)."""
+        if self.pub_progress is not None:
+            c = self._progress.clock
+            c.sec, c.nanosec = divmod(sim_ns, 1_000_000_000)
+            self.pub_progress.publish(self._progress)
 
     def drain(self, limit: int = 1000) -> int:
         """Take every message already queued on the subscriptions (up to ``limit`` per

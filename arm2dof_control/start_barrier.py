@@ -46,6 +46,8 @@ STATUS_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
+#: QoS of the recorder's ``~/progress`` (only the latest value matters).
+PROGRESS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 #: Nodes of a run whose subscriptions the sim's writers must have matched.
 RUN_NODES = frozenset({ifc.RECORDER_NODE, ifc.CONTROLLER_NODE})
 #: Topics the barrier leaves out (published periodically from each node's start).

@@ -29,6 +29,9 @@ Modes (parameter ``mode``):
   publish it (stamp = sim time from 0) and wait (bounded) for the ``~/command`` whose stamp
   equals it; ``sim.set_torque_command(tau, t_ns)``. This is arm2dof_sim.engine.run's loop,
   so a lockstep run reproduces the offline engine. It ends itself after ``duration``.
+  With ``start_recorder`` it also stays within :data:`RECORDER_LEAD_NS` of the recorder's
+  ``~/progress`` (waiting at most ``lockstep_timeout`` each time), so a slow recorder slows
+  the run instead of losing messages.
 
 The drive watchdog (no command for ``command_timeout`` of sim time -> current 0) is the
 simulator's own.
@@ -54,13 +57,18 @@ from arm2dof_control import interface as ifc
 from arm2dof_control import rosnode
 from arm2dof_control.progress import sim_time_line
 from arm2dof_control.rosnode import PUB_QOS, SUB_QOS, spin_once
-from arm2dof_control.start_barrier import StartBarrier
+from arm2dof_control.start_barrier import PROGRESS_QOS, StartBarrier
 from arm2dof_sim import params
 from arm2dof_sim.engine import Scenario
 from arm2dof_sim.simulator import Sample, SimError, Simulator
 
 _SETTLE_S = 0.3  # let both discovery directions settle once the counts are met
 _BARRIER_CHECK_S = 0.02  # realtime: how often the timer looks at the start barrier
+#: Lockstep with ``start_recorder``: the sim runs at most this far (sim ns) ahead of the
+#: recorder's ``~/progress`` (the latest sample it wrote), far below what the writers' and
+#: the recorder's histories hold (1000 messages, ``rosnode.PUB_QOS``), so a recorder that
+#: falls behind (starved of CPU) slows the run down instead of losing messages.
+RECORDER_LEAD_NS = 250_000_000
 _SIM_TIME_LOG_S = 2.0  # a "sim time" log line at most this often (wall s; 30 s if endless)
 
 
@@ -130,6 +138,11 @@ class SimNode(Node):
         settle = _SETTLE_S if self.lockstep or cfg.start_recorder else 0.0
         self._streams = own
         self.barrier = StartBarrier(self, own, recorder=cfg.start_recorder, settle=settle)
+        self._recorder_ns: int | None = None  # the recorder's ~/progress (lockstep)
+        if self.lockstep and cfg.start_recorder:
+            self.create_subscription(
+                ClockMsg, ifc.RECORDER_PROGRESS.name, self._on_progress, PROGRESS_QOS
+            )
         self.exit_code = 0
         self._next_check = 0.0
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -398,6 +411,9 @@ class SimNode(Node):
         j = 0
         while ok() and (n_ticks is None or j < n_ticks):
             t_ns = j * period
+            rec = self._recorder_ns
+            if rec is not None and t_ns - rec > RECORDER_LEAD_NS:
+                self._wait_for_recorder(executor, t_ns)
             advance_to(t_ns)
             s = latest_sample()
             clock_t.sec, clock_t.nanosec = divmod(t_ns, 1_000_000_000)
@@ -420,6 +436,26 @@ class SimNode(Node):
             "ticks/s)"
         )
         return 0
+
+    def _on_progress(self, msg: ClockMsg) -> None:
+        self._recorder_ns = int(msg.clock.sec) * 1_000_000_000 + int(msg.clock.nanosec)
+
+    def _wait_for_recorder(self, executor: Any, t_ns: int) -> None:
+        """Spin until the recorder's progress is within :data:`RECORDER_LEAD_NS` of
+        ``t_ns``, at most ``lockstep_timeout``; then stop waiting for it (until its next
+        progress message), with a warning."""
+        deadline = time.monotonic() + self.cfg.lockstep_timeout
+        while (rec := self._recorder_ns) is not None and t_ns - rec > RECORDER_LEAD_NS:
+            if time.monotonic() > deadline:
+                self.get_logger().warning(
+                    f"recorder {(t_ns - rec) * 1e-9:.3f} s of sim time behind after "
+                    f"{self.cfg.lockstep_timeout:g} s: running on without it",
+                    throttle_duration_sec=1.0,
+                )
+                self._recorder_ns = None
+                return
+            if not spin_once(executor, 0.05):
+                return
 
     def _exchange(self, executor: Any, s: Sample) -> tuple[float, float] | None:
         """Publish sample ``s`` and wait (bounded) for the command answering its stamp."""

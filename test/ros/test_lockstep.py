@@ -6,6 +6,7 @@ default scenario) plus a law preset; this test process records the streams.
 
 from __future__ import annotations
 
+import signal
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -206,3 +207,43 @@ def test_lockstep_with_current_commands_closes_the_loop(nodes: Nodes, probe: Pro
     for d in drive:
         j = round(d.data[DRIVE_T] / 1.25e-3)
         assert list(d.data[:2]) == pytest.approx(list(cur[j].data), abs=1e-12)
+
+
+def test_a_stalled_recorder_slows_lockstep_down_and_loses_nothing(
+    nodes: Nodes, probe: Probe, tmp_path: Path
+) -> None:
+    # The recorder stopped (SIGSTOP) for 3 s mid-run: without pacing the run goes on and
+    # the writers' 1000-message histories overwrite what it has not acknowledged (measured:
+    # about 1100 of 3201 messages lost per topic). The sim keeps within RECORDER_LEAD_NS of
+    # the recorder's ~/progress, so the bag holds every message of every stream.
+    from arm2dof_control import bag, sequence
+
+    out = tmp_path / "run"
+    rec = nodes.node(
+        "arm2dof_control.recorder_node", "-p", f"output:={out}", "-p", "use_sim_time:=true"
+    )
+    rec.wait_ready(log_line="recording to", timeout=30.0)
+    nodes.controller(
+        "--params-file", SCENARIO, "--params-file", str(CONFIG / "smc.yaml"),
+        "-p", "rate_hz:=0.0", "-p", "use_sim_time:=true",
+    )  # fmt: skip
+    duration = 2.5
+    sim = nodes.sim(
+        "--params-file", SCENARIO, "-p", "mode:=lockstep", "-p", f"duration:={duration}",
+        "-p", "start_subscribers:=2", "-p", "start_recorder:=true",
+    )  # fmt: skip
+    sim.wait_ready(log_line="start barrier passed", timeout=60.0)
+    rec.send(signal.SIGSTOP)
+    try:
+        probe.spin_for(3.0)
+    finally:
+        rec.send(signal.SIGCONT)
+    assert sim.wait(120.0) == 0, sim.output()
+    assert " 0 timeouts" in sim.output() and "running on without it" not in sim.output()
+    assert rec.stop(timeout=20.0) == 0, rec.output()
+    n = round(duration * 800) + 1
+    with bag.read_bag(out) as r:
+        counts = sequence.decode(r.metadata[sequence.METADATA])
+    streams = [t.path for t in ifc.RECORDED_TOPICS if t is not ifc.DIAGNOSTICS]
+    got = {t: (counts[t].received, counts[t].lost, counts[t].complete) for t in streams}
+    assert got == dict.fromkeys(streams, (n, 0, True)), rec.output()[-3000:]
