@@ -30,7 +30,7 @@ Modes (parameter ``mode``):
   equals it; ``sim.set_torque_command(tau, t_ns)``. This is arm2dof_sim.engine.run's loop,
   so a lockstep run reproduces the offline engine. It ends itself after ``duration``.
   With ``start_recorder`` it also stays within :data:`RECORDER_LEAD_NS` of the recorder's
-  ``~/progress`` (waiting at most ``lockstep_timeout`` each time), so a slow recorder slows
+  ``~/progress`` (waiting at most :data:`RECORDER_TIMEOUT_S` each time), so a slow recorder slows
   the run instead of losing messages.
 
 The drive watchdog (no command for ``command_timeout`` of sim time -> current 0) is the
@@ -69,6 +69,9 @@ _BARRIER_CHECK_S = 0.02  # realtime: how often the timer looks at the start barr
 #: the recorder's histories hold (1000 messages, ``rosnode.PUB_QOS``), so a recorder that
 #: falls behind (starved of CPU) slows the run down instead of losing messages.
 RECORDER_LEAD_NS = 250_000_000
+#: The longest wait (wall s) for the recorder's progress: a stalled reader gets data again
+#: only at the writer's next heartbeat (up to 3 s with Fast DDS) after it resumes.
+RECORDER_TIMEOUT_S = 10.0
 _SIM_TIME_LOG_S = 2.0  # a "sim time" log line at most this often (wall s; 30 s if endless)
 
 
@@ -139,8 +142,9 @@ class SimNode(Node):
         self._streams = own
         self.barrier = StartBarrier(self, own, recorder=cfg.start_recorder, settle=settle)
         self._recorder_ns: int | None = None  # the recorder's ~/progress (lockstep)
+        self._sub_progress = None
         if self.lockstep and cfg.start_recorder:
-            self.create_subscription(
+            self._sub_progress = self.create_subscription(
                 ClockMsg, ifc.RECORDER_PROGRESS.name, self._on_progress, PROGRESS_QOS
             )
         self.exit_code = 0
@@ -391,6 +395,8 @@ class SimNode(Node):
                 return 0  # interrupted while waiting
             self._give_up("lockstep")
             return 1
+        if self._sub_progress is not None and self._sub_progress.get_publisher_count():
+            self._recorder_ns = 0  # a recorder that reports progress: paced from the start
         period = cfg.control_period_ns
         n_ticks = (
             Scenario(duration=cfg.duration, sim=cfg.sim, control_period_ns=period).n_ticks
@@ -442,14 +448,14 @@ class SimNode(Node):
 
     def _wait_for_recorder(self, executor: Any, t_ns: int) -> None:
         """Spin until the recorder's progress is within :data:`RECORDER_LEAD_NS` of
-        ``t_ns``, at most ``lockstep_timeout``; then stop waiting for it (until its next
-        progress message), with a warning."""
-        deadline = time.monotonic() + self.cfg.lockstep_timeout
+        ``t_ns``, at most :data:`RECORDER_TIMEOUT_S`; then stop waiting for it (until its
+        next progress message), with a warning."""
+        deadline = time.monotonic() + RECORDER_TIMEOUT_S
         while (rec := self._recorder_ns) is not None and t_ns - rec > RECORDER_LEAD_NS:
             if time.monotonic() > deadline:
                 self.get_logger().warning(
                     f"recorder {(t_ns - rec) * 1e-9:.3f} s of sim time behind after "
-                    f"{self.cfg.lockstep_timeout:g} s: running on without it",
+                    f"{RECORDER_TIMEOUT_S:g} s: running on without it",
                     throttle_duration_sec=1.0,
                 )
                 self._recorder_ns = None

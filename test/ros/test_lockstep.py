@@ -212,10 +212,10 @@ def test_lockstep_with_current_commands_closes_the_loop(nodes: Nodes, probe: Pro
 def test_a_stalled_recorder_slows_lockstep_down_and_loses_nothing(
     nodes: Nodes, probe: Probe, tmp_path: Path
 ) -> None:
-    # The recorder stopped (SIGSTOP) for 3 s mid-run: without pacing the run goes on and
-    # the writers' 1000-message histories overwrite what it has not acknowledged (measured:
-    # about 1100 of 3201 messages lost per topic). The sim keeps within RECORDER_LEAD_NS of
-    # the recorder's ~/progress, so the bag holds every message of every stream.
+    # The recorder stopped (SIGSTOP) for 3 s right after the start: without pacing the run
+    # goes on and the writers' 1000-message histories overwrite what it has not acknowledged
+    # (measured: about 1000 of 2001 messages lost per topic). The sim keeps within
+    # RECORDER_LEAD_NS of the recorder's ~/progress, so the bag holds every message.
     from arm2dof_control import bag, sequence
 
     out = tmp_path / "run"
