@@ -6,6 +6,7 @@ default scenario) plus a law preset; this test process records the streams.
 
 from __future__ import annotations
 
+import signal
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -40,6 +41,8 @@ class Streams:
         self.true = probe.collect(JointState, ifc.TRUE_JOINT_STATES.path, depth=5000)
         self.cmd = probe.collect(JointState, ifc.COMMAND.path, depth=5000)
         self.ref = probe.collect(JointState, ifc.REFERENCE.path, depth=5000)
+        self.state = probe.collect(Float64MultiArray, ifc.STATE.path, depth=5000)
+        self.cur = probe.collect(Float64MultiArray, ifc.CURRENT_COMMANDS.path, depth=5000)
 
     @staticmethod
     def wait_controller(probe: Probe, log: Callable[[], str] = str) -> None:
@@ -69,31 +72,57 @@ def run_lockstep(
     probe.spin_until(lambda: sim.poll() is not None, 120.0)
     assert sim.poll() == 0, sim.output()
     n = round(duration * 800) + 1
-    probe.spin_until(lambda: min(len(streams.js), len(streams.cmd), len(streams.true)) >= n, 10)
+    every = (streams.js, streams.cmd, streams.true, streams.ref, streams.state, streams.cur)
+    probe.spin_until(lambda: min(len(x) for x in every) >= n, 10)
     assert "timeouts" in sim.output() and " 0 timeouts" in sim.output(), sim.output()
     return streams
 
 
 def assert_equal_to_engine(s: Streams, r: RunResult) -> None:
-    """Every sample, true state, command and reference equals the engine's to 1e-9."""
+    """Every sample, true state, command, current, reference and ~/state row equals the
+    engine's exactly: both sides run the same float operations in the same order (the
+    sim's kernel and the controller's law; the engine's compiled tick is bit-identical to
+    its Python path), so any difference, even of one ulp, is a divergence (a dropped or
+    extra step, a different law time, dt or integral state)."""
     n = len(r.t)
-    got = (len(s.js), len(s.cmd), len(s.true), len(s.ref))
-    assert got == (n, n, n, n), f"samples, commands, true states, references: {got} != {n}"
+    got = (len(s.js), len(s.cmd), len(s.true), len(s.ref), len(s.state), len(s.cur))
+    assert got == (n,) * 6, f"samples, commands, true, references, states, currents: {got} != {n}"
     stamps = np.array([stamp(m) for m in s.js])
     assert np.array_equal(stamps * 1e-9, r.stamp)  # sample time from 0, every tick a sample
     assert [stamp(m) for m in s.cmd] == list(stamps)
-    np.testing.assert_allclose(Streams.arr(s.js, "position"), r.q, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(Streams.arr(s.js, "velocity"), r.qd, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(Streams.arr(s.true, "position"), r.q_true, rtol=0, atol=1e-9)
-    # effort = the measured joint torque, as the offline recording writes it.
+    assert [stamp(m) for m in s.ref] == list(stamps)
     tpa = np.array([d.constants.torque_per_amp for d in r.scenario.sim.drives])
-    np.testing.assert_allclose(Streams.arr(s.js, "effort"), r.motor_current * tpa, atol=1e-9)
-    np.testing.assert_allclose(Streams.arr(s.cmd, "effort"), r.tau, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(Streams.arr(s.ref, "position"), r.q_d, rtol=0, atol=1e-9)
+    pairs = {  # signal: (lockstep, engine); effort = the measured joint torque
+        "measured position": (Streams.arr(s.js, "position"), r.q),
+        "measured velocity": (Streams.arr(s.js, "velocity"), r.qd),
+        "measured effort": (Streams.arr(s.js, "effort"), r.motor_current * tpa),
+        "true position": (Streams.arr(s.true, "position"), r.q_true),
+        "true velocity": (Streams.arr(s.true, "velocity"), r.qd_true),
+        "torque command": (Streams.arr(s.cmd, "effort"), r.tau),
+        "current command": (np.array([list(m.data) for m in s.cur]), r.current),
+        "reference position": (Streams.arr(s.ref, "position"), r.q_d),
+        "reference velocity": (Streams.arr(s.ref, "velocity"), r.qd_d),
+        # e, e', sigma (the NISMC integral), u_eq, ..., law id, switch count
+        "~/state": (np.array([list(m.data) for m in s.state]), r.state),
+    }
+    first = {k: np.flatnonzero(np.any(a != b, axis=1)) for k, (a, b) in pairs.items()}
+    bad = {k: int(v[0]) for k, v in first.items() if v.size}
+    if bad:
+        j = min(bad.values())
+        at = [k for k, v in bad.items() if v == j]
+        detail = "; ".join(
+            f"{k}[{i}]: {float(pairs[k][0][j, i])!r} != {float(pairs[k][1][j, i])!r}"
+            for k in at
+            for i in np.flatnonzero(pairs[k][0][j] != pairs[k][1][j])
+        )
+        raise AssertionError(
+            f"first divergence at tick {j} (t = {r.t[j]:.5f} s) in {', '.join(at)} ({detail}); "
+            f"ticks differing: { {k: int(first[k].size) for k in bad} }"
+        )
 
 
-# smc and reading (b) are compared with the engine in the convergence test below.
-@pytest.mark.parametrize("preset", ["nismc_a", "hnismc_a"])
+# Reading (b) is compared with the engine in the convergence test below (from an offset).
+@pytest.mark.parametrize("preset", ["smc", "nismc_a", "hnismc_a"])
 def test_lockstep_equals_the_offline_engine(nodes: Nodes, probe: Probe, preset: str) -> None:
     s = run_lockstep(nodes, probe, preset, 0.5)  # torque via /effort_controller/commands
     assert_equal_to_engine(s, run(default_scenario(*PRESETS[preset], duration=0.5)))
@@ -178,3 +207,43 @@ def test_lockstep_with_current_commands_closes_the_loop(nodes: Nodes, probe: Pro
     for d in drive:
         j = round(d.data[DRIVE_T] / 1.25e-3)
         assert list(d.data[:2]) == pytest.approx(list(cur[j].data), abs=1e-12)
+
+
+def test_a_stalled_recorder_slows_lockstep_down_and_loses_nothing(
+    nodes: Nodes, probe: Probe, tmp_path: Path
+) -> None:
+    # The recorder stopped (SIGSTOP) for 3 s right after the start: without pacing the run
+    # goes on and the writers' 1000-message histories overwrite what it has not acknowledged
+    # (measured: about 1000 of 2001 messages lost per topic). The sim keeps within
+    # RECORDER_LEAD_NS of the recorder's ~/progress, so the bag holds every message.
+    from arm2dof_control import bag, sequence
+
+    out = tmp_path / "run"
+    rec = nodes.node(
+        "arm2dof_control.recorder_node", "-p", f"output:={out}", "-p", "use_sim_time:=true"
+    )
+    rec.wait_ready(log_line="recording to", timeout=30.0)
+    nodes.controller(
+        "--params-file", SCENARIO, "--params-file", str(CONFIG / "smc.yaml"),
+        "-p", "rate_hz:=0.0", "-p", "use_sim_time:=true",
+    )  # fmt: skip
+    duration = 2.5
+    sim = nodes.sim(
+        "--params-file", SCENARIO, "-p", "mode:=lockstep", "-p", f"duration:={duration}",
+        "-p", "start_subscribers:=2", "-p", "start_recorder:=true",
+    )  # fmt: skip
+    sim.wait_ready(log_line="start barrier passed", timeout=60.0)
+    rec.send(signal.SIGSTOP)
+    try:
+        probe.spin_for(3.0)
+    finally:
+        rec.send(signal.SIGCONT)
+    assert sim.wait(120.0) == 0, sim.output()
+    assert " 0 timeouts" in sim.output() and "running on without it" not in sim.output()
+    assert rec.stop(timeout=20.0) == 0, rec.output()
+    n = round(duration * 800) + 1
+    with bag.read_bag(out) as r:
+        counts = sequence.decode(r.metadata[sequence.METADATA])
+    streams = [t.path for t in ifc.RECORDED_TOPICS if t is not ifc.DIAGNOSTICS]
+    got = {t: (counts[t].received, counts[t].lost, counts[t].complete) for t in streams}
+    assert got == dict.fromkeys(streams, (n, 0, True)), rec.output()[-3000:]
