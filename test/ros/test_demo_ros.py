@@ -103,6 +103,22 @@ def test_lockstep_demo_records_and_reports(tmp_path: Path, ros_env: dict[str, st
 
 
 def test_interrupted_demo_leaves_no_process(tmp_path: Path, ros_env: dict[str, str]) -> None:
+    # SIGINT as a terminal delivers it: a runner that started pytest in the background (a
+    # shell without job control) leaves SIGINT ignored, and an ignored signal stays ignored
+    # across exec; a handled one is reset to the default, so the demo gets Python's.
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        restore = True
+    else:
+        restore = False
+    try:
+        _interrupt_demo(tmp_path, ros_env)
+    finally:
+        if restore:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _interrupt_demo(tmp_path: Path, ros_env: dict[str, str]) -> None:
     log = (tmp_path / "demo.log").open("wb")
     demo = subprocess.Popen(
         demo_argv(tmp_path / "out", ros_env["ROS_DOMAIN_ID"], "--duration", "30", "--laws", "smc"),

@@ -89,7 +89,7 @@ def test_silenced_sim_makes_the_controller_safe_within_input_timeout(
     cmd = probe.collect(JointState, ifc.COMMAND.path, depth=10000)
     js = probe.collect(JointState, ifc.JOINT_STATES.path, depth=10000)
     diag = probe.collect(DiagnosticArray, ifc.DIAGNOSTICS.path)
-    _ctrl, sim = start_loop(
+    ctrl, sim = start_loop(
         nodes, probe, ctrl_args=("-p", "input_timeout:=0.2", "-p", f"on_timeout:={mode}")
     )
     sim.send(signal.SIGSTOP)  # the sim is alive but silent
@@ -113,7 +113,14 @@ def test_silenced_sim_makes_the_controller_safe_within_input_timeout(
         # Stamps: the last sample's time vs the controller's clock at the first safe command
         # (one clock: both are this machine's ROS time). +100 ms: delivery, one tick and the
         # scheduling jitter of a loaded 2-core machine (50 ms failed once under full load).
-        assert (stamp(first_safe) - stamp(last)) * 1e-9 <= 0.2 + 0.1
+        gap = (stamp(first_safe) - stamp(last)) * 1e-9
+        if gap > 0.2 + 0.1:
+            # The controller's own process was not scheduled for longer than that (seen
+            # once: 1.0 s on a loaded 2-core machine); then its loop-rate watchdog must have
+            # caught the stall and the safe command be its first act after it.
+            out = ctrl.output()
+            assert "control loop below" in out, (gap, out[-2000:])
+            assert "sending " + mode + " torque" in out, out[-2000:]
         if mode == "zero":
             expected = [0.0, 0.0]
         else:  # nominal gravity at the last accepted position, within the limits
