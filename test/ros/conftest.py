@@ -24,10 +24,25 @@ from rosproc import Nodes, Probe
 REPO = Path(__file__).resolve().parents[2]
 
 
+#: The highest domain ID with valid UDP ports (RTPS port = 7400 + 250 x domain + offset);
+#: docs.ros.org/en/jazzy/Concepts/Intermediate/About-Domain-ID.html. Fast DDS refuses more
+#: ("Calculated port number is too high").
+MAX_DOMAIN_ID = 232
+
+
 def _domains() -> list[int]:
     spec = os.environ.get("ARM2DOF_TEST_DOMAINS", "70-99")
     lo, _, hi = spec.partition("-")
-    return list(range(int(lo), int(hi or lo) + 1))
+    try:
+        domains = list(range(int(lo), int(hi or lo) + 1))
+    except ValueError:
+        raise pytest.UsageError(f"ARM2DOF_TEST_DOMAINS={spec!r}: expected N or N-M") from None
+    if not domains or domains[0] < 0 or domains[-1] > MAX_DOMAIN_ID:
+        raise pytest.UsageError(
+            f"ARM2DOF_TEST_DOMAINS={spec!r}: need a non-empty range within 0-{MAX_DOMAIN_ID}"
+            " (Fast DDS refuses higher domain IDs and the ROS tests would die silently)"
+        )
+    return domains
 
 
 _DOMAINS = _domains()
