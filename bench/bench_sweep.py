@@ -8,7 +8,10 @@
    process, one thread, bound to 127.0.0.1) against the same runs in-process: the extra
    wall time per run over the time of a run, goal <= 10%. The cluster is started and the
    worker's engine compiled before the clock starts.
-3. ``arm2dof tune`` (:func:`arm2dof_control.apps.tune.run_tune`) of one law with 1 and with 2
+3. The machine's own ceiling: the same runs split over 2 independent processes (no pool, no
+   parent work; each warmed, started together) against 1: what any 2-worker code can reach
+   here (2 vCPUs of a shared host may be SMT siblings). The sweep's ratio is read against it.
+4. ``arm2dof tune`` (:func:`arm2dof_control.apps.tune.run_tune`) of one law with 1 and with 2
    local worker processes: trials per second with 2 workers against 1, goal >= 1.8x (the
    runs of a trial go to the workers; trials follow one another, so the sampler's own time
    does not scale). ``--tune-trials`` trials of SMC, 4 seeds per trial.
@@ -16,10 +19,12 @@
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import common
 
@@ -69,6 +74,35 @@ def dask_overhead(runs: list[sweep.RunSpec]) -> tuple[float, float]:
     return local, remote
 
 
+def _ceiling_worker(runs: list[sweep.RunSpec], ready: Any, start: Any, out: Any) -> None:
+    sweep.warm()
+    sweep.execute(runs[0])
+    ready.put(True)
+    start.wait(timeout=600)
+    t0 = time.perf_counter()
+    for r in runs:
+        sweep.execute(r)
+    out.put(time.perf_counter() - t0)
+
+
+def machine_ceiling(runs: list[sweep.RunSpec]) -> tuple[float, float]:
+    """(wall s of ``runs`` in 1 process, wall s of the same runs split over 2 processes)."""
+    ctx = mp.get_context("spawn")
+    walls = []
+    for parts in ([runs], [runs[0::2], runs[1::2]]):
+        ready, start, out = ctx.Queue(), ctx.Event(), ctx.Queue()
+        procs = [ctx.Process(target=_ceiling_worker, args=(p, ready, start, out)) for p in parts]
+        for p in procs:
+            p.start()
+        for _ in procs:  # each worker has imported and run once before the common start
+            ready.get(timeout=600)
+        start.set()
+        walls.append(max(out.get(timeout=3600) for _ in procs))
+        for p in procs:
+            p.join(timeout=60)
+    return walls[0], walls[1]
+
+
 def tune_scaling(trials: int, duration: float) -> tuple[float, float]:
     """(wall s with 1 worker, wall s with 2) of a tune of SMC, ``trials`` trials of 4 runs."""
     from arm2dof_control.apps import tune
@@ -98,6 +132,8 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="arm2dof-bench-sweep-") as tmp:
         t1 = _timed(runs, Path(tmp) / "one", 1)
         t2 = _timed(runs, Path(tmp) / "two", 2)
+    nc = max(8, n // 5)
+    c1, c2 = machine_ceiling(runs[:nc])
     dn = max(4, n // 10)
     local, remote = dask_overhead(runs[:dn])
     per_run = local / dn
@@ -112,6 +148,13 @@ def main(argv: list[str] | None = None) -> int:
             n / t1,
             common.goal("ratio >= 1.8"),
             note="baseline: the same sweep with 1 worker; 2 shared cores, other work running",
+        ),
+        common.Figure(
+            f"machine ceiling: the same runs in 2 independent processes ({nc} runs)",
+            nc / c2,
+            "runs/s",
+            nc / c1,
+            note="no pool, no parent: what 2 worker processes can reach on this machine",
         ),
         common.Figure(
             f"Dask LocalCluster overhead per run ({dn} runs)",
@@ -137,6 +180,8 @@ def main(argv: list[str] | None = None) -> int:
         "duration_s": duration,
         "wall_1_worker_s": t1,
         "wall_2_workers_s": t2,
+        "ceiling_1_process_s": c1,
+        "ceiling_2_processes_s": c2,
         "dask_runs": dn,
         "dask_local_s": local,
         "dask_cluster_s": remote,
