@@ -99,10 +99,19 @@ class Bringup:
     """One bringup case: the launch arguments, typed and checked (each field is one
     ``name:=value`` of ``launch/bringup.launch.py``; ``metadata["help"]`` describes it)."""
 
-    hardware: str = field(default="sim", metadata={"help": "sim | emulated | real"})
+    hardware: str = field(
+        default="sim",
+        metadata={
+            "help": "sim: sim_node; emulated: drive_emulator + drive_node on the loopback-only"
+            " bus; real: drive_node on the profile's bus"
+        },
+    )
     control: str = field(
         default=AUTO,
-        metadata={"help": "internal | external | auto (external with sim, else internal)"},
+        metadata={
+            "help": "internal: the law in drive_node; external: controller_node; auto:"
+            " external with hardware:=sim, else internal"
+        },
     )
     law: str = field(default_factory=_first_law, metadata={"help": "the law"})
     reading: str = field(default=DEFAULT_READING, metadata={"help": "NISMC gain reading"})
@@ -110,7 +119,9 @@ class Bringup:
     scenario: str = field(
         default="sim_default", metadata={"help": "config/ file of the sim and the controller"}
     )
-    mode: str = field(default="realtime", metadata={"help": "sim: realtime | lockstep"})
+    mode: str = field(
+        default="realtime", metadata={"help": "the sim's: lockstep = one sample per command"}
+    )
     duration: float = field(
         default=0.0,
         metadata={"help": "s (0 = forever); sim: sim time, then the launch ends; drives: SYNC"},
@@ -261,7 +272,18 @@ def _sim_processes(b: Bringup, preset: str) -> list[ProcessSpec]:
 
 def _drive_processes(b: Bringup, preset: str) -> list[ProcessSpec]:
     # The CANopen modules need the hardware extra (python-can): not imported for the sim.
-    from arm2dof_control.drive.canopen.bus import DEFAULT_PORT, UDP_MULTICAST, multicast_channel
+    try:
+        from arm2dof_control.drive.canopen.bus import (
+            DEFAULT_PORT,
+            UDP_MULTICAST,
+            multicast_channel,
+        )
+    except ImportError as exc:
+        raise BringupError(
+            f"hardware:={b.hardware} needs the hardware extra, which does not import here"
+            f" ({exc}); fix: pip install -c constraints.txt '.[ros,hardware]' from the arm2dof"
+            " source"
+        ) from None
 
     emulated = b.hardware == "emulated"
     control = b.control_mode
