@@ -308,12 +308,14 @@ def test_bad_startup_parameters_exit_nonzero(
     assert fragment in lines[0]
 
 
-LAUNCH = Path(__file__).resolve().parents[2] / "launch" / "sim.launch.py"
+LAUNCH = Path(__file__).resolve().parents[2] / "launch" / "bringup.launch.py"
 
 
-def test_launch_file_compiles() -> None:
-    # launch/launch_ros are not on PyPI: CI can only check that the file is valid Python.
-    py_compile.compile(str(LAUNCH), doraise=True)
+def test_launch_files_compile() -> None:
+    # launch/launch_ros are not on PyPI: CI can only check that the files are valid Python
+    # (test/launch builds their node sets with launch faked).
+    for path in sorted(LAUNCH.parent.glob("*.launch.py")):
+        py_compile.compile(str(path), doraise=True)
 
 
 def test_launch_file_describes_sim_controller_and_recorder() -> None:
@@ -323,7 +325,7 @@ def test_launch_file_describes_sim_controller_and_recorder() -> None:
     LaunchContext = importlib.import_module("launch").LaunchContext
     DeclareLaunchArgument, OpaqueFunction = actions.DeclareLaunchArgument, actions.OpaqueFunction
 
-    spec = importlib.util.spec_from_file_location("sim_launch", LAUNCH)
+    spec = importlib.util.spec_from_file_location("bringup_launch", LAUNCH)
     assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
@@ -337,8 +339,6 @@ def test_launch_file_describes_sim_controller_and_recorder() -> None:
     (fn,) = [a for a in ld.entities if isinstance(a, OpaqueFunction)]
     names = [getattr(n, "node_executable", None) for n in fn.execute(ctx)]
     assert {"controller_node", "sim_node", "recorder_node"} <= set(names)
-    assert mod.preset_name("hnismc", "b") == "hnismc_b"
-    assert mod.preset_name("smc", "b") == "smc"
 
 
 def test_realtime_waiting_for_a_joint_states_reader_says_so_and_repeats(

@@ -18,6 +18,7 @@ from typing import Any
 
 import pytest
 
+from arm2dof_control.apps import launch_common
 from arm2dof_control import schema
 from arm2dof_control.core import laws
 from arm2dof_control.core.controller_params import (
@@ -135,7 +136,8 @@ def _fake_launch_modules() -> dict[str, types.ModuleType]:
 def test_the_toy_law_is_a_launch_choice(monkeypatch: pytest.MonkeyPatch) -> None:
     for name, mod in _fake_launch_modules().items():
         monkeypatch.setitem(sys.modules, name, mod)
-    spec = importlib.util.spec_from_file_location("sim_launch", REPO / "launch" / "sim.launch.py")
+    path = REPO / "launch" / "bringup.launch.py"
+    spec = importlib.util.spec_from_file_location("bringup_launch", path)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -144,5 +146,5 @@ def test_the_toy_law_is_a_launch_choice(monkeypatch: pytest.MonkeyPatch) -> None
         a.args[0]: a.kwargs for a in desc.args[0] if type(a).__name__ == "DeclareLaunchArgument"
     }
     assert "toy" in args["law"]["choices"]
-    assert module.preset_name("toy", "b") == "toy"
-    assert module.preset_name("nismc", "b") == "nismc_b"
+    assert launch_common.preset_name("toy", "b") == "toy"
+    assert launch_common.preset_name("nismc", "b") == "nismc_b"
