@@ -289,21 +289,11 @@ def _follow_run(
 
 
 def _emulated_topics() -> list[str]:
-    """What the recorder records in ``emulated`` mode: the drive node's outputs (no
-    sim_node, so no true joint states: the emulated arm's simulator is behind the CAN bus).
-    Not /diagnostics: its only publisher here (the drive node) sends it from its start,
-    before any run, and a recorder that subscribes later would report those as lost."""
-    from arm2dof_control import ros_interface as ifc
+    """What the recorder records in ``emulated`` mode: the drive node's outputs, as the
+    bringup records them with internal control (``INTERNAL_RECORDED_TOPICS``)."""
+    from arm2dof_control.apps.launch_common import INTERNAL_RECORDED_TOPICS
 
-    return [
-        t.path
-        for t in (
-            ifc.JOINT_STATES,
-            ifc.DRIVE_COMMAND,
-            ifc.DRIVE_REFERENCE,
-            ifc.DRIVE_CONTROL_STATE,
-        )
-    ]
+    return [t.path for t in INTERNAL_RECORDED_TOPICS]
 
 
 def _drive_params(law: str, args: argparse.Namespace, path: Path) -> Path:

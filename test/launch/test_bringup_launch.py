@@ -112,8 +112,10 @@ def test_emulated_external_recorded() -> None:
     # External control: the controller's topics are recorded (the recorder's default).
     assert rec.parameters == ({"output": "runs/", "use_sim_time": False},)
     # port 0: the bus's default.
-    assert by_exe(case(hardware="emulated"))["arm2dof_sim.drive_emulator"].args[1].endswith(
-        f":{DEFAULT_PORT}"
+    assert (
+        by_exe(case(hardware="emulated"))["arm2dof_sim.drive_emulator"]
+        .args[1]
+        .endswith(f":{DEFAULT_PORT}")
     )
 
 
@@ -260,9 +262,7 @@ def load(monkeypatch: pytest.MonkeyPatch, name: str) -> Any:
 
 def declared(desc: Any) -> dict[str, dict[str, Any]]:
     return {
-        a.args[0]: a.kwargs
-        for a in desc.args[0]
-        if type(a).__name__ == "DeclareLaunchArgument"
+        a.args[0]: a.kwargs for a in desc.args[0] if type(a).__name__ == "DeclareLaunchArgument"
     }
 
 
@@ -332,7 +332,10 @@ def test_sim_and_hardware_launch_include_bringup_with_hardware_fixed(monkeypatch
     cases = {
         type(i.kwargs["condition"]).__name__: dict(i.kwargs["launch_arguments"]) for i in includes
     }
-    assert cases == {"IfCondition": {"hardware": "emulated"}, "UnlessCondition": {"hardware": "real"}}
+    assert cases == {
+        "IfCondition": {"hardware": "emulated"},
+        "UnlessCondition": {"hardware": "real"},
+    }
     assert all(Path(i.args[0].args[0]) == bringup for i in includes)
     for i in includes:  # the condition reads the `emulated` argument
         (config,) = i.kwargs["condition"].args

@@ -18,8 +18,8 @@ from typing import Any
 
 import pytest
 
-from arm2dof_control.apps import launch_common
 from arm2dof_control import schema
+from arm2dof_control.apps import launch_common
 from arm2dof_control.core import laws
 from arm2dof_control.core.controller_params import (
     controller_config,
