@@ -8,6 +8,7 @@ BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip install -q -c constraints.txt --build-constraint constraints.txt
 SRC    := $(shell find arm2dof_control arm2dof_sim -name '*.py') setup.py setup.cfg package.xml \
           $(wildcard config/*.yaml) $(wildcard config/*.eds) $(wildcard config/scenarios/*/*.yaml) \
+          $(wildcard config/foxglove/*.json) $(wildcard config/plotjuggler/*.xml) \
           $(wildcard launch/*.py) $(wildcard urdf/*) resource/arm2dof
 export AMENT_PREFIX_PATH ?= $(abspath $(VENV))
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST

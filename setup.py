@@ -68,6 +68,7 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml") + glob("config/*.eds"))),
         (f"share/{PACKAGE}/config/foxglove", sorted(glob("config/foxglove/*.json"))),
+        (f"share/{PACKAGE}/config/plotjuggler", sorted(glob("config/plotjuggler/*.xml"))),
         *(
             (f"share/{PACKAGE}/{d}", sorted(glob(f"{d}/*.yaml")))
             for d in sorted(glob("config/scenarios/*"))

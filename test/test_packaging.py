@@ -347,6 +347,9 @@ def test_colcon_build_installs_where_ros2_run_looks(tmp_path: Path) -> None:
     assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / "arm2dof").is_file()
     assert (prefix / "share" / "arm2dof" / "package.xml").is_file()
     assert (prefix / "share" / "arm2dof" / "config" / "foxglove" / "arm2dof.json").is_file()
+    assert (prefix / "share" / "arm2dof" / "config" / "plotjuggler" / "arm2dof.xml").is_file()
+    for launch_file in ("bringup", "sim", "hardware"):  # the wrappers include bringup beside them
+        assert (prefix / "share" / "arm2dof" / "launch" / f"{launch_file}.launch.py").is_file()
     assert (prefix / "share" / "arm2dof" / "urdf" / "arm2dof.urdf").is_file()
     assert (prefix / "share" / "arm2dof" / "config" / "ros2_controllers.yaml").is_file()
     # What `ros2 run arm2dof X` does: prefix from the ament index, then lib/<pkg>/X.

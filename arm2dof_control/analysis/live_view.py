@@ -1,17 +1,21 @@
-"""What the live Foxglove view shows, without ROS and without the Foxglove SDK.
+"""What the live Foxglove view shows, without ROS and without the Foxglove SDK, and the
+viewers' layouts.
 
 ``live_node`` (``arm2dof live``) subscribes to a run over ROS and serves it over the
 Foxglove WebSocket protocol; everything it computes is here, pure: its parameters
-(:class:`LiveConfig`), the Foxglove channel names, the arm's frame transforms from the
-model's kinematics (:func:`arm_transforms`), the torque bound the controller applies
-(:func:`torque_limits`), the JSON payloads and their JSON schemas, and the Foxglove layout
-``config/foxglove/arm2dof.json`` (:func:`layout`, written by ``paramfiles --write``).
+(:class:`LiveConfig`), the Foxglove channel names and schemas, the arm's frame transforms
+from the model's kinematics (:func:`arm_transforms`), the torque bound the controller
+applies (:func:`torque_limits`), the JSON payloads and their JSON schemas, the Foxglove
+layout ``config/foxglove/arm2dof.json`` (:func:`layout`; Lichtblick reads it too) and the
+PlotJuggler layout ``config/plotjuggler/arm2dof.xml`` (:func:`plotjuggler_layout`, on the
+ROS topics themselves), both written by ``paramfiles --write``.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,8 +44,20 @@ SCENE = "/arm2dof/scene"
 LAW = "/arm2dof/law"
 TORQUE = "/arm2dof/torque"
 
+#: The channels of Foxglove's own protobuf schemas: topic -> schema name (live_node builds
+#: each channel of its schema; the rest are the JSON channels of :func:`json_schemas`).
+PROTOBUF_SCHEMAS: dict[str, str] = {
+    JOINT_STATES: "foxglove.JointStates",
+    REFERENCE: "foxglove.JointStates",
+    COMMANDS: "foxglove.JointStates",
+    TF: "foxglove.FrameTransforms",
+    SCENE: "foxglove.SceneUpdate",
+}
+
 #: The layout, relative to config/ (installed to share/arm2dof/config/foxglove/).
 LAYOUT_FILE = "foxglove/arm2dof.json"
+#: The PlotJuggler layout, relative to config/ (installed to share/arm2dof/config/plotjuggler/).
+PLOTJUGGLER_FILE = "plotjuggler/arm2dof.xml"
 
 
 def layout_path() -> Path:
@@ -312,6 +328,14 @@ class Throttle:
 #: Colours of the laws in the layout's indicator, in registration order (then grey).
 LAW_COLORS = ("#4e98e2", "#e2a84e", "#4ee29b", "#c44ee2")
 _SERIES = ("#4e98e2", "#f5774d", "#9e9e9e")
+#: A panel's title in each app's layout: Foxglove's key, and Lichtblick's since its
+#: v1.14 (``PANEL_TITLE_CONFIG_KEY`` in lichtblick packages/suite-base/src/util/layout.ts);
+#: each app ignores the other's.
+TITLE_KEYS = ("foxglovePanelTitle", "lichtblickPanelTitle")
+
+
+def _titled(title: str) -> dict[str, str]:
+    return dict.fromkeys(TITLE_KEYS, title)
 
 
 def _series(value: str, label: str, color: str) -> dict[str, Any]:
@@ -326,7 +350,7 @@ def _series(value: str, label: str, color: str) -> dict[str, Any]:
 
 def _plot(title: str, series: list[dict[str, Any]]) -> dict[str, Any]:
     return {
-        "foxglovePanelTitle": title,
+        **_titled(title),
         "paths": series,
         "showXAxisLabels": True,
         "showYAxisLabels": True,
@@ -375,7 +399,7 @@ def layout(joints: Sequence[str] = ifc.DEFAULT_JOINTS) -> dict[str, Any]:
         for name, c in zip(law_names(), colors, strict=True)
     ]
     config["Indicator!law"] = {
-        "foxglovePanelTitle": "active law",
+        **_titled("active law"),
         "path": f"{LAW}.law",
         "style": "background",
         "fontSize": 28,
@@ -384,7 +408,7 @@ def layout(joints: Sequence[str] = ifc.DEFAULT_JOINTS) -> dict[str, Any]:
         "fallbackLabel": "no ~/state yet",
     }
     config["3D!arm"] = {
-        "foxglovePanelTitle": "arm (measured; desired as ref_*)",
+        **_titled("arm (measured; desired as ref_*)"),
         "cameraState": {
             "distance": 1.8,
             "perspective": True,
@@ -399,7 +423,9 @@ def layout(joints: Sequence[str] = ifc.DEFAULT_JOINTS) -> dict[str, Any]:
         },
         "followMode": "follow-none",
         "followTf": LiveConfig().base_frame,
-        "scene": {"transforms": {"showLabel": True, "axisSize": 0.08}, "meshUpAxis": "z_up"},
+        # axisScale: a factor of the 0.2 m frame axes (scene.transforms of both apps' 3D
+        # panel), so 8 cm axes on the 0.3 m links.
+        "scene": {"transforms": {"showLabel": True, "axisScale": 0.4}, "meshUpAxis": "z_up"},
         "transforms": {},
         "topics": {TF: {"visible": True}, SCENE: {"visible": True}},
         "layers": {
@@ -436,3 +462,158 @@ def layout(joints: Sequence[str] = ifc.DEFAULT_JOINTS) -> dict[str, Any]:
 def layout_text() -> str:
     """``config/foxglove/arm2dof.json`` as written: :func:`layout`, indented JSON."""
     return json.dumps(layout(), indent=2) + "\n"
+
+
+# ------------------------------------------------------------------------------ PlotJuggler
+# The layout file as PlotJuggler 3 saves and loads it (facontidavide/PlotJuggler,
+# plotjuggler_app/mainwindow.cpp xmlSaveState/loadLayoutFromFile, tabbedplotwidget.cpp,
+# plot_docker.cpp saveChildNodesState/restoreSplitter, plotwidget.cpp xmlSaveState), with
+# the ROS 2 streamer's state (PlotJuggler/plotjuggler-ros-plugins,
+# src/parser_configuration.cpp RosParserConfig::xmlSaveState). Series names are
+# PlotJuggler's ROS parser's (plotjuggler_plugins/ParserROS/ros_parser.cpp): a JointState
+# as ``<topic>/<joint name>/position`` (and velocity, effort), any other field as
+# ``<topic>/<field>[<index>]`` (rosx_introspection stringtree_leaf.cpp).
+#: PlotJuggler's ROS 2 streamer ("Start: ROS2 Topic Subscriber"), whose state the layout holds.
+PLOTJUGGLER_STREAMER = "ROS2 Topic Subscriber"
+
+
+def pj_joint_series(topic: ifc.Topic, joint: str, field: str = "position") -> str:
+    """PlotJuggler's name of ``field`` of joint ``joint`` in JointState topic ``topic``."""
+    return f"{topic.path}/{joint}/{field}"
+
+
+def pj_array_series(topic: ifc.Topic, index: int) -> str:
+    """PlotJuggler's name of ``data[index]`` of Float64MultiArray topic ``topic``."""
+    return f"{topic.path}/data[{index}]"
+
+
+def pj_state_series(label: str) -> str:
+    """PlotJuggler's name of one ``~/state`` label (its index in ``STATE_LABELS``)."""
+    return pj_array_series(ifc.STATE, ifc.STATE_LABELS.index(label))
+
+
+def plotjuggler_panels(
+    joints: Sequence[str] = ifc.DEFAULT_JOINTS,
+) -> list[list[tuple[str, list[tuple[str, str]]]]]:
+    """The PlotJuggler layout's rows of panels, each ``(title, [(series, colour)])``: the
+    Foxglove layout's plots (q vs q_d, e, torque per joint) and the law, on ROS topics.
+
+    Not there (PlotJuggler reads ROS topics, not the live view's channels): the torque
+    bounds (parameters, not a topic: the law's torque before clipping stands beside the
+    command), the 3D arm, and the law's name (its ``law_id`` and switch count instead).
+    """
+    q, e, tau = [], [], []
+    for i, j in enumerate(joints):
+        n = i + 1
+        q.append(
+            (
+                f"{j}: q and q_d (rad)",
+                [
+                    (pj_joint_series(ifc.JOINT_STATES, j), _SERIES[0]),
+                    (pj_joint_series(ifc.REFERENCE, j), _SERIES[1]),
+                ],
+            )
+        )
+        e.append(
+            (f"{j}: tracking error e = q - q_d (rad)", [(pj_state_series(f"e{n}"), _SERIES[0])])
+        )
+        tau.append(
+            (
+                f"{j}: torque commanded, and the law's before clipping (N m)",
+                [
+                    (pj_array_series(ifc.EFFORT_COMMANDS, i), _SERIES[0]),
+                    (pj_state_series(f"tau_raw{n}"), _SERIES[2]),
+                ],
+            )
+        )
+    ids = ", ".join(f"{k + 1} = {m}" for k, m in enumerate(law_names()))
+    law_series = [
+        (pj_state_series("law_id"), _SERIES[0]),
+        (pj_state_series("switch_count"), _SERIES[1]),
+    ]
+    law = [(f"active law: law_id ({ids}) and switch count", law_series)]
+    return [q, e, tau, law]
+
+
+def pj_topic(series: str) -> ifc.Topic | None:
+    """The topic of ``ros_interface`` whose messages a PlotJuggler series name is of (the
+    longest topic path it starts with, then ``/``), or None."""
+    found = [t for t in ifc.ALL_TOPICS if series.startswith(t.path + "/")]
+    return max(found, key=lambda t: len(t.path), default=None)
+
+
+def plotjuggler_topics(joints: Sequence[str] = ifc.DEFAULT_JOINTS) -> list[str]:
+    """The ROS topics the PlotJuggler layout's series are on, in order of first use."""
+    out: list[str] = []
+    for row in plotjuggler_panels(joints):
+        for _, series in row:
+            for name, _ in series:
+                topic = pj_topic(name)
+                if topic is None:
+                    raise ValueError(f"PlotJuggler series {name!r} is on no arm2dof topic")
+                if topic.path not in out:
+                    out.append(topic.path)
+    return out
+
+
+def _sizes(count: int) -> str:
+    return ";".join(f"{1 / count:.6f}" for _ in range(count))
+
+
+def _dock_area(parent: ET.Element, title: str, series: list[tuple[str, str]]) -> None:
+    area = ET.SubElement(parent, "DockArea", name=title)
+    plot = ET.SubElement(
+        area, "plot", mode="TimeSeries", flip_x="false", flip_y="false", style="Lines"
+    )
+    ET.SubElement(
+        plot, "range", left="0.000000", right="1.000000", bottom="0.000000", top="1.000000"
+    )
+    ET.SubElement(plot, "limitY")
+    for name, color in series:
+        ET.SubElement(plot, "curve", name=name, color=color)
+
+
+def plotjuggler_layout(joints: Sequence[str] = ifc.DEFAULT_JOINTS) -> ET.Element:
+    """The PlotJuggler layout (File -> Load layout): :func:`plotjuggler_panels` as rows of
+    a tab, and the ROS 2 streamer set to its topics with ``use_header_stamp`` (a message
+    with a header is plotted at its header stamp, one without at its receive time)."""
+    root = ET.Element("root")
+    tabbed = ET.SubElement(root, "tabbed_widget", name="Main Window", parent="main_window")
+    tab = ET.SubElement(tabbed, "Tab", tab_name="arm2dof", containers="1")
+    container = ET.SubElement(tab, "Container")
+    rows = plotjuggler_panels(joints)
+    column = ET.SubElement(
+        container, "DockSplitter", orientation="-", count=str(len(rows)), sizes=_sizes(len(rows))
+    )
+    for row in rows:
+        if len(row) == 1:
+            _dock_area(column, *row[0])
+            continue
+        split = ET.SubElement(
+            column, "DockSplitter", orientation="|", count=str(len(row)), sizes=_sizes(len(row))
+        )
+        for title, series in row:
+            _dock_area(split, title, series)
+    ET.SubElement(tabbed, "currentTabIndex", index="0")
+    ET.SubElement(root, "use_relative_time_offset", enabled="1")
+    plugins = ET.SubElement(root, "Plugins")
+    streamer = ET.SubElement(plugins, "plugin", ID=PLOTJUGGLER_STREAMER)
+    for tag, value in (
+        ("use_header_stamp", "true"),
+        ("discard_large_arrays", "true"),
+        ("max_array_size", "100"),
+        ("boolean_strings_to_number", "true"),
+        ("remove_suffix_from_strings", "true"),
+        ("selected_topics", ";".join(plotjuggler_topics(joints))),
+    ):
+        ET.SubElement(streamer, tag, value=value)
+    return root
+
+
+def plotjuggler_layout_text() -> str:
+    """``config/plotjuggler/arm2dof.xml`` as written: :func:`plotjuggler_layout`, indented."""
+    root = plotjuggler_layout()
+    ET.indent(root, space=" ")
+    return (
+        "<?xml version='1.0' encoding='UTF-8'?>\n" + ET.tostring(root, encoding="unicode") + "\n"
+    )

@@ -5,7 +5,9 @@ Everything here is derived from the configuration dataclasses of the nodes
 (:mod:`arm2dof_control.core.controller_params`, :mod:`arm2dof_sim.sim_params`,
 :mod:`arm2dof_control.bag.record_config`, :mod:`arm2dof_control.analysis.live_view`); the Foxglove
 layout config/foxglove/arm2dof.json is
-:func:`arm2dof_control.analysis.live_view.layout_text`, the URDF and
+:func:`arm2dof_control.analysis.live_view.layout_text` and the PlotJuggler layout
+config/plotjuggler/arm2dof.xml :func:`~arm2dof_control.analysis.live_view.plotjuggler_layout_text`,
+the URDF and
 config/ros2_controllers.yaml come from :mod:`arm2dof_control.core.urdf`.
 ``python -m arm2dof_control.apps.paramfiles --write`` regenerates the files; without ``--write``
 it lists the stale ones and exits 1 (the test).
@@ -150,10 +152,11 @@ def render_doc(text: str, sections: Mapping[str, str] | None = None) -> str:
 
 
 def generated_files(root: Path) -> dict[Path, str]:
-    """Every generated file under ``root`` (config/*.yaml, the Foxglove layout, the EDS, the
-    URDF, docs/ros_interface.md) -> text."""
+    """Every generated file under ``root`` (config/*.yaml, the Foxglove and PlotJuggler
+    layouts, the EDS, the URDF, docs/ros_interface.md) -> text."""
     wanted = {root / "config" / n: t for n, t in config_files().items()}
     wanted[root / "config" / live_view.LAYOUT_FILE] = live_view.layout_text()
+    wanted[root / "config" / live_view.PLOTJUGGLER_FILE] = live_view.plotjuggler_layout_text()
     wanted[root / "config" / eds.EDS_NAME] = eds.eds_text(
         root / "test" / "data" / "epos4_objects.csv"
     )

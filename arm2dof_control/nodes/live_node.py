@@ -79,6 +79,18 @@ def _stamp(ns: int) -> Timestamp:
     return Timestamp(sec, nsec)
 
 
+#: The SDK's channel class of each schema of ``live_view.PROTOBUF_SCHEMAS``.
+_PROTOBUF_CHANNELS: dict[str, Any] = {
+    "foxglove.JointStates": JointStatesChannel,
+    "foxglove.FrameTransforms": FrameTransformsChannel,
+    "foxglove.SceneUpdate": SceneUpdateChannel,
+}
+
+
+def _protobuf_channel(topic: str) -> Any:
+    return _PROTOBUF_CHANNELS[live_view.PROTOBUF_SCHEMAS[topic]](topic)
+
+
 def _json_channel(topic: str) -> foxglove.Channel:
     name, body = live_view.json_schemas()[topic]
     data = json.dumps(body).encode()
@@ -118,11 +130,11 @@ class LiveNode(Node):
             raise ros.StartupError(
                 f"cannot serve Foxglove WebSocket on {cfg.host}:{cfg.port}: {exc}"
             ) from None
-        self.ch_joints = JointStatesChannel(live_view.JOINT_STATES)
-        self.ch_reference = JointStatesChannel(live_view.REFERENCE)
-        self.ch_commands = JointStatesChannel(live_view.COMMANDS)
-        self.ch_tf = FrameTransformsChannel(live_view.TF)
-        self.ch_scene = SceneUpdateChannel(live_view.SCENE)
+        self.ch_joints = _protobuf_channel(live_view.JOINT_STATES)
+        self.ch_reference = _protobuf_channel(live_view.REFERENCE)
+        self.ch_commands = _protobuf_channel(live_view.COMMANDS)
+        self.ch_tf = _protobuf_channel(live_view.TF)
+        self.ch_scene = _protobuf_channel(live_view.SCENE)
         self.ch_state = _json_channel(live_view.STATE)
         self.ch_law = _json_channel(live_view.LAW)
         self.ch_torque = _json_channel(live_view.TORQUE)
