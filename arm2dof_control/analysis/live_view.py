@@ -578,7 +578,7 @@ def plotjuggler_layout(joints: Sequence[str] = ifc.DEFAULT_JOINTS) -> ET.Element
     a tab, and the ROS 2 streamer set to its topics with ``use_header_stamp`` (a message
     with a header is plotted at its header stamp, one without at its receive time)."""
     root = ET.Element("root")
-    tabbed = ET.SubElement(root, "tabbed_widget", name="Main Window", parent="main_window")
+    tabbed = ET.SubElement(root, "tabbed_widget", {"name": "Main Window", "parent": "main_window"})
     tab = ET.SubElement(tabbed, "Tab", tab_name="arm2dof", containers="1")
     container = ET.SubElement(tab, "Container")
     rows = plotjuggler_panels(joints)

@@ -235,12 +235,14 @@ def test_the_foxglove_layout_loads_in_lichtblick_with_the_same_titles() -> None:
 # ------------------------------------------------------------------------------ PlotJuggler
 def _resolve_ros(type_name: str, path: str, length: int | None) -> str:
     """Why ``path`` (PlotJuggler's ``field/sub[i]/...``) names no value of ``type_name``."""
-    fields = dict(TYPESTORE.fielddefs[type_name][1])
+    fields: dict[str, Any] = dict(TYPESTORE.fielddefs[type_name][1])
     parts = path.split("/")
     for k, part in enumerate(parts):
         m = SEGMENT.match(part)
         if m is None or m.group(1) not in fields:
             return f"no field {part!r} in {type_name}"
+        kind: Any
+        spec: Any
         kind, spec = fields[m.group(1)]
         if kind.name in ("SEQUENCE", "ARRAY"):
             if m.group(2) is None:
@@ -275,7 +277,7 @@ def plotjuggler_errors(root: ET.Element) -> list[str]:
     for split in root.iter("DockSplitter"):
         count, sizes = int(split.get("count", "0")), split.get("sizes", "").split(";")
         children = [c for c in split if c.tag in ("DockSplitter", "DockArea")]
-        if not count == len(children) == len(sizes) or split.get("orientation") not in "|-":
+        if not count == len(children) == len(sizes) or split.get("orientation") not in ("|", "-"):
             errors.append(f"DockSplitter of {len(children)}: count {count}, sizes {sizes}")
     selected: set[str] = set()
     for plugin in root.iter("plugin"):
@@ -349,7 +351,7 @@ def test_the_plotjuggler_layout_is_generated_and_names_only_arm2dof_topics() -> 
             f"{ifc.STATE.path}/data[{ifc.STATE_LABELS.index(f'e{n}')}]",
             f"{ifc.EFFORT_COMMANDS.path}/data[{i}]",
         } <= curves
-    titles = {a.get("name") for a in root.iter("DockArea")}
+    titles = {a.get("name", "") for a in root.iter("DockArea")}
     panels = live_view.layout()["configById"]
     same = {c[live_view.TITLE_KEYS[0]] for k, c in panels.items() if k[:6] in ("Plot!q", "Plot!e")}
     assert len(same) == 2 * len(ifc.DEFAULT_JOINTS) and same <= titles
