@@ -329,7 +329,7 @@ class Throttle:
 LAW_COLORS = ("#4e98e2", "#e2a84e", "#4ee29b", "#c44ee2")
 _SERIES = ("#4e98e2", "#f5774d", "#9e9e9e")
 #: A panel's title in each app's layout: Foxglove's key, and Lichtblick's since its
-#: v1.14 (``PANEL_TITLE_CONFIG_KEY`` in lichtblick packages/suite-base/src/util/layout.ts);
+#: v1.15.0 (``PANEL_TITLE_CONFIG_KEY`` in lichtblick packages/suite-base/src/util/layout.ts);
 #: each app ignores the other's.
 TITLE_KEYS = ("foxglovePanelTitle", "lichtblickPanelTitle")
 
