@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import re
 import sys
 import types
 from pathlib import Path
@@ -340,3 +341,15 @@ def test_sim_and_hardware_launch_include_bringup_with_hardware_fixed(monkeypatch
     for i in includes:  # the condition reads the `emulated` argument
         (config,) = i.kwargs["condition"].args
         assert config.args == ("emulated",)
+
+
+def test_every_case_starts_console_scripts_and_modules_that_exist() -> None:
+    # The launch files name no executable themselves: the cases do (launch_common).
+    scripts = set(re.findall(r'"(\w+) = [\w.]+:\w+"', (REPO / "setup.py").read_text()))
+    assert {"controller_node", "sim_node", "drive_node", "recorder_node", "live_node"} <= scripts
+    for hardware, control in VALID:
+        for spec in case(hardware=hardware, control=control, record="true", live="true"):
+            if spec.module:
+                assert importlib.util.find_spec(spec.module) is not None, spec.module
+            else:
+                assert spec.executable in scripts, spec.executable
