@@ -54,11 +54,12 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState as RosJointState
 from std_msgs.msg import Float64MultiArray
 
-from arm2dof_control import ros
+from arm2dof_control import ros, schema
 from arm2dof_control import ros_interface as ifc
 from arm2dof_control.analysis import live_view
 from arm2dof_control.analysis.live_view import LiveConfig
 from arm2dof_control.core import controller_params as params
+from arm2dof_control.core.controller import ControllerConfig
 from arm2dof_control.core.model import ArmParams
 
 #: Subscriptions of the viewer: best effort, shallow (it shows the latest; no backpressure).
@@ -119,7 +120,9 @@ class LiveNode(Node):
         self.limits: tuple[float, float] | None = None
         self.requested: str | None = None
         self._controller_values: dict[str, Any] = {}
-        self._controller_names = [s.name for s in params.controller_params()]
+        # The controller core's parameters: what controller_node and the drive node (internal
+        # control) both declare (GetParameters answers nothing if one name is undeclared).
+        self._controller_names = [s.name for s in schema.specs(ControllerConfig())]
         name = cfg.controller
         self._controller_fqn = (
             name if name.startswith("/") else (f"{self.get_namespace().rstrip('/')}/{name}")

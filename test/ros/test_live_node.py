@@ -361,6 +361,16 @@ def test_a_lockstep_run_is_served_with_the_controllers_bounds_and_law(
     assert proc.stop() == 0
 
 
+def test_the_drive_nodes_law_is_read_with_internal_control(nodes: Nodes) -> None:
+    # bringup live:=true with internal control: the parameters are the drive node's, which
+    # declares the controller core's but not controller_node's own (rate_hz, autostart, ...).
+    pytest.importorskip("can")
+    nodes.node("arm2dof_control.nodes.drive_node", "-p", "controller:=hnismc", name="drive")
+    proc, _ = start_live(nodes, "-p", f"controller:={ifc.DRIVE_NODE}")
+    proc.wait_ready(log_line=f"read /{ifc.DRIVE_NODE}: law hnismc,", timeout=60)
+    assert proc.stop() == 0
+
+
 def test_a_busy_port_is_one_line_and_exit_2(nodes: Nodes) -> None:
     import socket
 
