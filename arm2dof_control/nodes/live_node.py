@@ -54,11 +54,12 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState as RosJointState
 from std_msgs.msg import Float64MultiArray
 
-from arm2dof_control import ros
+from arm2dof_control import ros, schema
 from arm2dof_control import ros_interface as ifc
 from arm2dof_control.analysis import live_view
 from arm2dof_control.analysis.live_view import LiveConfig
 from arm2dof_control.core import controller_params as params
+from arm2dof_control.core.controller import ControllerConfig
 from arm2dof_control.core.model import ArmParams
 
 #: Subscriptions of the viewer: best effort, shallow (it shows the latest; no backpressure).
@@ -77,6 +78,18 @@ _ARM_COLORS = {
 def _stamp(ns: int) -> Timestamp:
     sec, nsec = divmod(int(ns), 1_000_000_000)
     return Timestamp(sec, nsec)
+
+
+#: The SDK's channel class of each schema of ``live_view.PROTOBUF_SCHEMAS``.
+_PROTOBUF_CHANNELS: dict[str, Any] = {
+    "foxglove.JointStates": JointStatesChannel,
+    "foxglove.FrameTransforms": FrameTransformsChannel,
+    "foxglove.SceneUpdate": SceneUpdateChannel,
+}
+
+
+def _protobuf_channel(topic: str) -> Any:
+    return _PROTOBUF_CHANNELS[live_view.PROTOBUF_SCHEMAS[topic]](topic)
 
 
 def _json_channel(topic: str) -> foxglove.Channel:
@@ -107,7 +120,9 @@ class LiveNode(Node):
         self.limits: tuple[float, float] | None = None
         self.requested: str | None = None
         self._controller_values: dict[str, Any] = {}
-        self._controller_names = [s.name for s in params.controller_params()]
+        # The controller core's parameters: what controller_node and the drive node (internal
+        # control) both declare (GetParameters answers nothing if one name is undeclared).
+        self._controller_names = [s.name for s in schema.specs(ControllerConfig())]
         name = cfg.controller
         self._controller_fqn = (
             name if name.startswith("/") else (f"{self.get_namespace().rstrip('/')}/{name}")
@@ -118,11 +133,11 @@ class LiveNode(Node):
             raise ros.StartupError(
                 f"cannot serve Foxglove WebSocket on {cfg.host}:{cfg.port}: {exc}"
             ) from None
-        self.ch_joints = JointStatesChannel(live_view.JOINT_STATES)
-        self.ch_reference = JointStatesChannel(live_view.REFERENCE)
-        self.ch_commands = JointStatesChannel(live_view.COMMANDS)
-        self.ch_tf = FrameTransformsChannel(live_view.TF)
-        self.ch_scene = SceneUpdateChannel(live_view.SCENE)
+        self.ch_joints = _protobuf_channel(live_view.JOINT_STATES)
+        self.ch_reference = _protobuf_channel(live_view.REFERENCE)
+        self.ch_commands = _protobuf_channel(live_view.COMMANDS)
+        self.ch_tf = _protobuf_channel(live_view.TF)
+        self.ch_scene = _protobuf_channel(live_view.SCENE)
         self.ch_state = _json_channel(live_view.STATE)
         self.ch_law = _json_channel(live_view.LAW)
         self.ch_torque = _json_channel(live_view.TORQUE)
