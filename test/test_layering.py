@@ -388,12 +388,21 @@ def test_console_scripts_start_in_apps_and_name_a_function() -> None:
         assert func in defs, f"{name} -> {target}: no such function"
 
 
-def test_launch_files_start_console_scripts_that_exist() -> None:
+def test_launch_files_start_their_processes_through_the_bringup_cases() -> None:
+    # The processes of every case are declared once (launch_common.bringup_processes; their
+    # executables are checked against the console scripts in test/launch); a launch file
+    # builds them or includes the one that does, and names no executable of its own.
     scripts = set(_console_scripts())
-    for path in (ROOT / "launch").glob("*.launch.py"):
-        used = set(re.findall(r'executable="(\w+)"', path.read_text()))
-        assert used, path.name
+    files = sorted((ROOT / "launch").glob("*.launch.py"))
+    assert files
+    for path in files:
+        text = path.read_text()
+        used = set(re.findall(r'executable="(\w+)"', text))
         assert used <= scripts, f"{path.name}: {sorted(used - scripts)} are no console scripts"
+        assert not used, f"{path.name}: starts {sorted(used)} outside the bringup cases"
+        assert (
+            "launch_common import bringup_" in text or 'with_name("bringup.launch.py")' in text
+        ), f"{path.name}: neither builds the bringup cases nor includes bringup.launch.py"
 
 
 def test_the_drive_path_imports_without_the_simulator_installed() -> None:
