@@ -115,7 +115,8 @@ ALL_TOPICS: tuple[Topic, ...] = (
     ROBOT_DESCRIPTION,
 )
 
-#: What the recorder records by default: every topic but ``~/drive_state``.
+#: What the recorder records by default: every topic but ``~/drive_state``, and the
+#: controller's trajectory input (the analysis reports the error per trajectory segment).
 RECORDED_TOPICS: tuple[Topic, ...] = (
     JOINT_STATES,
     EFFORT_COMMANDS,
@@ -126,6 +127,7 @@ RECORDED_TOPICS: tuple[Topic, ...] = (
     DIAGNOSTICS,
     CLOCK,
     TRUE_JOINT_STATES,
+    JOINT_TRAJECTORY,
 )
 
 #: Labels of ``~/drive_state`` (Float64MultiArray), in order.

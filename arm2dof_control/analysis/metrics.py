@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -385,3 +386,120 @@ def torque_metrics(
     else:
         out["saturation_fraction"] = None
     return out
+
+
+# --- tracking error per trajectory segment -------------------------------------------------
+
+#: Goal outcomes of :func:`goal_outcome`.
+GOAL_REACHED, GOAL_MISSED, GOAL_REPLACED, GOAL_UNKNOWN = (
+    "reached",
+    "missed",
+    "replaced",
+    "not recorded",
+)
+
+
+@dataclass(frozen=True)
+class TrajectoryWindow:
+    """One accepted trajectory on a run's time base (s): its knots ``t0, t0 + time[0], ...,
+    t_end`` (segment ``k`` runs from ``knots[k]`` to ``knots[k + 1]``), when the next
+    trajectory or an abort ended it (``end``; None: nothing did within the run) and the
+    tolerances in force (rad, rad, s; a tolerance of 0 is not checked)."""
+
+    index: int
+    knots: tuple[float, ...]
+    end: float | None
+    path_tolerance: tuple[float, float]
+    goal_tolerance: tuple[float, float]
+    goal_time: float
+
+    def __post_init__(self) -> None:
+        k = self.knots
+        if len(k) < 2 or not all(math.isfinite(x) for x in k):
+            raise MetricError(f"trajectory {self.index}: needs 2 or more finite knots, got {k}")
+        if any(b <= a for a, b in pairwise(k)):
+            raise MetricError(f"trajectory {self.index}: knots must increase, got {k}")
+
+    @property
+    def t_end(self) -> float:
+        """Time of the last point."""
+        return self.knots[-1]
+
+
+@dataclass(frozen=True)
+class SegmentError:
+    """The tracking error over one segment ``[t_start, t_to]`` of a trajectory (samples at
+    both ends included; ``t_to`` is ``t_end`` unless the trajectory was replaced inside the
+    segment, ``cut``). ``rmse`` is the time RMS (:func:`rmse`), ``max_abs`` the largest
+    ``|e|``, per joint; ``path_violated`` is None when no path tolerance is checked, else
+    whether ``|e|`` exceeded a checked joint's tolerance at a sample."""
+
+    trajectory: int
+    segment: int
+    t_start: float
+    t_end: float
+    t_to: float
+    cut: bool
+    n_samples: int
+    rmse: tuple[float, float] | None
+    max_abs: tuple[float, float] | None
+    path_violated: bool | None
+
+
+def _joint_pair(values: list[float]) -> tuple[float, float]:
+    return float(values[0]), float(values[1])
+
+
+def segment_errors(t: ArrayLike, e: ArrayLike, traj: TrajectoryWindow) -> list[SegmentError]:
+    """:class:`SegmentError` of every segment of ``traj`` that started before it ended, from
+    the error ``e`` (shape ``(n, 2)``) at the strictly increasing sample times ``t``. A
+    segment with fewer than 2 samples has no RMSE and no maximum (None)."""
+    tt = np.asarray(t, dtype=np.float64)
+    ee = np.asarray(e, dtype=np.float64)
+    if tt.ndim != 1 or ee.shape != (tt.size, 2):
+        raise MetricError(f"t must be 1-D and e (n, 2), got shapes {tt.shape} and {ee.shape}")
+    tol = traj.path_tolerance
+    checked = [j for j in range(2) if tol[j] > 0.0]
+    out: list[SegmentError] = []
+    stop = traj.end if traj.end is not None else math.inf
+    for k, (a, b) in enumerate(pairwise(traj.knots)):
+        if a >= stop:
+            break
+        to = min(b, stop)
+        m = (tt >= a) & (tt <= to)
+        n = int(np.count_nonzero(m))
+        rms = peak = None
+        violated: bool | None = None
+        if n >= 2:
+            ts, es = tt[m], ee[m]
+            rms = _joint_pair([rmse(ts, es[:, j]) for j in range(2)])
+            peak = _joint_pair([max_abs_error(ts, es[:, j]) for j in range(2)])
+        if checked:
+            sel = np.abs(ee[m])
+            violated = bool(any(np.any(sel[:, j] > tol[j]) for j in checked))
+        out.append(SegmentError(traj.index, k, a, b, to, to < b, n, rms, peak, violated))
+    return out
+
+
+def goal_outcome(t: ArrayLike, e: ArrayLike, traj: TrajectoryWindow) -> tuple[str, float | None]:
+    """Whether ``traj`` reached its goal: the first sample at or after ``t_end`` with every
+    checked joint's ``|e|`` within ``goal_tolerance`` (:data:`GOAL_REACHED`, its time), as
+    the controller's monitor judges it, by ``t_end + goal_time``; :data:`GOAL_MISSED` if no
+    sample was within it by then; :data:`GOAL_REPLACED` if the trajectory ended before it
+    was decided; :data:`GOAL_UNKNOWN` if the samples end first."""
+    tt = np.asarray(t, dtype=np.float64)
+    ee = np.abs(np.asarray(e, dtype=np.float64))
+    deadline = traj.t_end + traj.goal_time
+    stop = traj.end if traj.end is not None else math.inf
+    tol = traj.goal_tolerance
+    for i in np.flatnonzero(tt >= traj.t_end):
+        ti = float(tt[i])
+        if ti >= stop:
+            return GOAL_REPLACED, None
+        if all(tol[j] <= 0.0 or ee[i, j] <= tol[j] for j in range(2)):
+            return GOAL_REACHED, ti
+        if ti > deadline:
+            return GOAL_MISSED, None
+    if stop <= traj.t_end:
+        return GOAL_REPLACED, None
+    return GOAL_UNKNOWN, None

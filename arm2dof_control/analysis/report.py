@@ -15,7 +15,13 @@ metrics.json (``schema`` = :data:`SCHEMA`)::
                              "joints": {joint: {<METRIC_NAMES>: float | null,
                                                 "true_error": {<ERROR_METRICS>} | null}},
                              "after": {"t_from", "t_to", "n_samples", "n_commands",
-                                       "joints": {...}} | null}]}],
+                                       "joints": {...}} | null}],
+               "trajectories": [{"index", "t0", "t_end", "end", "path_tolerance",
+                                 "goal_tolerance", "goal_time", "goal", "goal_t",
+                                 "segments": [{"segment", "t_start", "t_end", "t_to",
+                                               "cut", "n_samples", "path_violated",
+                                               "rmse": {joint: float | null},
+                                               "max_abs_error": {joint: ...}}]}]}],
      "ordering": {"holds": bool | null, "sentence", "window", "error",
                   "rmse_by_law": {joint: {law: rmse}}},
      "files": [...]}
@@ -55,8 +61,11 @@ from arm2dof_control.analysis.metrics import (
     ERROR_METRICS,
     HF_CUTOFF_HZ,
     METRIC_NAMES,
+    TrajectoryWindow,
     error_metrics,
+    goal_outcome,
     saturation_fraction,
+    segment_errors,
     torque_metrics,
 )
 from arm2dof_control.errors import Arm2dofError
@@ -198,7 +207,123 @@ def run_entry(
         "segments": [
             segment_metrics(run, s, transient, cutoff_hz, torque_limit) for s in run.segments
         ],
+        "trajectories": [trajectory_entry(run, tr) for tr in run.trajectories],
     }
+
+
+def trajectory_entry(run: Run, traj: TrajectoryWindow) -> dict[str, Any]:
+    """The metrics.json entry of one accepted trajectory: its tolerances, the goal outcome
+    (:func:`~arm2dof_control.analysis.metrics.goal_outcome`) and the measured error per
+    segment (:func:`~arm2dof_control.analysis.metrics.segment_errors`), on the run's time."""
+    goal, goal_t = goal_outcome(run.t, run.e, traj)
+
+    def per_joint(v: tuple[float, float] | None) -> dict[str, float | None]:
+        return {j: (None if v is None else v[k]) for k, j in enumerate(JOINTS)}
+
+    return {
+        "index": traj.index,
+        "t0": traj.knots[0],
+        "t_end": traj.t_end,
+        "end": traj.end,
+        "path_tolerance": list(traj.path_tolerance),
+        "goal_tolerance": list(traj.goal_tolerance),
+        "goal_time": traj.goal_time,
+        "goal": goal,
+        "goal_t": goal_t,
+        "segments": [
+            {
+                "segment": g.segment,
+                "t_start": g.t_start,
+                "t_end": g.t_end,
+                "t_to": g.t_to,
+                "cut": g.cut,
+                "n_samples": g.n_samples,
+                "path_violated": g.path_violated,
+                "rmse": per_joint(g.rmse),
+                "max_abs_error": per_joint(g.max_abs),
+            }
+            for g in segment_errors(run.t, run.e, traj)
+        ],
+    }
+
+
+def _tolerance_text(values: Sequence[float], unit: str) -> str:
+    return ", ".join("not checked" if x <= 0 else f"{x:g} {unit}" for x in values)
+
+
+def _path_text(violated: bool | None) -> str:
+    return "not checked" if violated is None else ("violated" if violated else "kept")
+
+
+def _goal_text(tr: dict[str, Any]) -> str:
+    if tr["goal"] == "reached":
+        return f"reached at {tr['goal_t']:.4g} s"
+    return str(tr["goal"])
+
+
+def _num(x: float | None) -> str:
+    return "–" if x is None else f"{x:.4g}"
+
+
+def trajectory_rows(report: dict[str, Any]) -> list[list[str]]:
+    """One row of plain-text cells per run, trajectory and segment (columns:
+    :data:`TRAJECTORY_COLUMNS`), for the HTML and Markdown tables."""
+    rows = []
+    for r in report["runs"]:
+        for tr in r.get("trajectories", []):
+            for g in tr["segments"]:
+                span = f"{g['t_start']:.4g}–{g['t_to']:.4g}" + (" (cut)" if g["cut"] else "")
+                cells = [r["name"], str(tr["index"]), str(g["segment"]), span]
+                cells += [_num(g["rmse"][j]) for j in JOINTS]
+                cells += [_num(g["max_abs_error"][j]) for j in JOINTS]
+                cells.append(_path_text(g["path_violated"]))
+                last = g["segment"] == len(tr["segments"]) - 1 and not g["cut"]
+                cells.append(_goal_text(tr) if last else "")
+                rows.append(cells)
+    return rows
+
+
+#: Column heads of the per-segment table.
+TRAJECTORY_COLUMNS: tuple[str, ...] = (
+    "run",
+    "trajectory",
+    "segment",
+    "t (s)",
+    *(f"RMSE {j} (rad)" for j in JOINTS),
+    *(f"max |e| {j} (rad)" for j in JOINTS),
+    "path tolerance",
+    "goal",
+)
+
+
+def trajectory_tolerances(report: dict[str, Any]) -> list[str]:
+    """One line per accepted trajectory: its span and the tolerances it was judged by."""
+    out = []
+    for r in report["runs"]:
+        for tr in r.get("trajectories", []):
+            end = "" if tr["end"] is None else f", replaced at {tr['end']:.4g} s"
+            out.append(
+                f"{r['name']} trajectory {tr['index']}: {tr['t0']:.4g}–{tr['t_end']:.4g} s"
+                f"{end}; path tolerance {_tolerance_text(tr['path_tolerance'], 'rad')}; goal "
+                f"tolerance {_tolerance_text(tr['goal_tolerance'], 'rad')} within "
+                f"{tr['goal_time']:g} s"
+            )
+    return out
+
+
+def trajectory_markdown(report: dict[str, Any]) -> str:
+    """The per-segment table as Markdown ("" when no run has an accepted trajectory)."""
+    rows = trajectory_rows(report)
+    if not rows:
+        return ""
+    lines = [
+        "| " + " | ".join(TRAJECTORY_COLUMNS) + " |",
+        "|" + "---|" * len(TRAJECTORY_COLUMNS),
+        *("| " + " | ".join(c.replace("|", "\\|") for c in row) + " |" for row in rows),
+        "",
+        *(f"- {line}" for line in trajectory_tolerances(report)),
+    ]
+    return "\n".join(lines)
 
 
 def _fmt(x: float) -> str:
@@ -431,6 +556,20 @@ def html_text(report: dict[str, Any]) -> str:
         notes.append(
             f"<li><b>{esc(r['name'])}</b> ({esc(r['path'])}): " + esc("; ".join(items)) + "</li>"
         )
+    traj_rows = trajectory_rows(report)
+    trajectories = ""
+    if traj_rows:
+        th = "".join(f"<th>{esc(h)}</th>" for h in TRAJECTORY_COLUMNS)
+        body = "".join(
+            "<tr>" + "".join(f"<td>{esc(c)}</td>" for c in row) + "</tr>" for row in traj_rows
+        )
+        tols = "".join(f"<li>{esc(x)}</li>" for x in trajectory_tolerances(report))
+        trajectories = (
+            "<h2>Tracking error per trajectory segment</h2><p>Accepted trajectories on "
+            f"{esc(ifc.JOINT_TRAJECTORY.path)}; error e = q<sub>d</sub> − q (measured); "
+            "segment k runs from point k−1 (the start for k = 0) to point k.</p>"
+            f'<table class="trajectories"><tr>{th}</tr>{body}</table><ul>{tols}</ul>'
+        )
     transient = report["transient_s"]
     window = (
         f"each segment whole, and again after t ≥ {transient:g} s (rows starting later)"
@@ -462,6 +601,7 @@ the other error columns: the measured position); torque power share above
 <table><tr><th>run</th><th>law</th><th>seg</th><th>t (s)</th><th>joint</th>{head}</tr>
 {"".join(rows)}
 </table>
+{trajectories}
 {timing}
 <h2>Figures</h2>
 {figs}

@@ -26,7 +26,7 @@ from arm2dof_control.analysis.metrics import (
     MetricError,
     describe,
 )
-from arm2dof_control.analysis.report import AnalysisError, analyze
+from arm2dof_control.analysis.report import AnalysisError, analyze, trajectory_markdown
 
 PROG = "arm2dof analyze"
 
@@ -164,6 +164,9 @@ def summary(report: dict[str, Any]) -> str:
                     + " ".join(cells)
                 )
     lines += ["", *legend(report["transient_s"]), "", report["ordering"]["sentence"]]
+    per_segment = trajectory_markdown(report)
+    if per_segment:
+        lines += ["", "Tracking error per trajectory segment (e = q_d - q, measured):", per_segment]
     return "\n".join(lines)
 
 

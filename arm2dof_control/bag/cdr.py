@@ -26,11 +26,13 @@ The classes of the types used in code are also module attributes (``cdr.JointSta
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
 from typing import Any
 
 from rosbags.interfaces import Nodetype
 from rosbags.serde import SerdeError
 from rosbags.serde.utils import SIZEMAP
+from rosbags.typesys import Stores
 
 from arm2dof_control.bag.msgdefs import EMBEDDED_MSG, TYPESTORE
 from arm2dof_control.errors import Arm2dofError
@@ -144,6 +146,36 @@ def deserialize(
     if extra > (0 if strict else MAX_TRAILING_PADDING):
         raise CdrError(f"CDR size mismatch for {type_name}: {extra} bytes after the message")
     return msg
+
+
+def schema_decoder(type_name: str, definition: str) -> Callable[[bytes], Any]:
+    """A decoder of ``type_name`` from the ros2msg ``definition`` a bag's schema holds, for a
+    type this module does not carry (the recorded ``JointTrajectory`` input): rosbags parses
+    the definition; the decoder raises :class:`CdrError` for bytes that are not its CDR
+    (little endian). A definition that does not parse raises :class:`CdrError`."""
+    from rosbags.typesys import get_types_from_msg, get_typestore
+    from rosbags.typesys.base import TypesysError
+
+    name = normalize_type_name(type_name)
+    store = get_typestore(Stores.EMPTY)
+    try:
+        store.register(get_types_from_msg(definition, name))
+    except (TypesysError, ValueError, KeyError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise CdrError(f"schema of {type_name} does not parse: {first}") from exc
+    if name not in store.types:
+        raise CdrError(f"schema of {type_name} does not define it")
+    msgdef = store.get_msgdef(name)
+
+    def decode(data: bytes) -> Any:
+        if len(data) < 4 or data[:2] != b"\x00\x01":
+            raise CdrError(f"{type_name}: not little-endian CDR ({bytes(data[:4]).hex()})")
+        try:  # (trailing padding after the last field is ignored, as a publisher adds it)
+            return msgdef.deserialize_cdr_le(memoryview(data)[4:], 0, msgdef.cls, store)[0]
+        except (SerdeError, struct.error, ValueError, IndexError) as exc:
+            raise CdrError(f"invalid CDR data for {type_name}: {exc}") from exc
+
+    return decode
 
 
 def exact_size(type_name: str, data: bytes | bytearray | memoryview) -> int:

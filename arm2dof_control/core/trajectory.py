@@ -401,11 +401,15 @@ class TrajectoryMonitor:
         self.accepted = 0
         self.refused = 0
         self.last_refusal = ""
+        #: Law times of the start and the last point of the latest accepted trajectory.
+        self.t0: float | None = None
+        self.t_end: float | None = None
 
     def start(self, traj: Trajectory) -> None:
         """A newly accepted trajectory (replacing the one in force)."""
         self.traj, self.state, self.max_error = traj, RUNNING, [0.0, 0.0]
         self.accepted += 1
+        self.t0, self.t_end = traj.t0, traj.t_end
 
     def abort(self) -> None:
         """The trajectory in force was aborted (the reference holds)."""
@@ -436,7 +440,8 @@ class TrajectoryMonitor:
             self.state = GOAL_MISSED
 
     def values(self) -> dict[str, str]:
-        """Key/value pairs for /diagnostics."""
+        """Key/value pairs for /diagnostics (``trajectory_t0``/``trajectory_t_end``: law times
+        of the latest accepted trajectory, exact ``repr``; "" before the first)."""
         cfg = self.cfg
         return {
             "trajectory": self.state,
@@ -445,6 +450,8 @@ class TrajectoryMonitor:
             "trajectory_last_refusal": self.last_refusal,
             "trajectory_max_error": f"{self.max_error[0]:.6g},{self.max_error[1]:.6g}",
             "trajectory_path_violations": str(self.path_violations),
+            "trajectory_t0": "" if self.t0 is None else repr(self.t0),
+            "trajectory_t_end": "" if self.t_end is None else repr(self.t_end),
             "path_tolerance": ",".join(f"{x:g}" for x in cfg.path_tolerance),
             "goal_tolerance": ",".join(f"{x:g}" for x in cfg.goal_tolerance),
             "goal_time": f"{cfg.goal_time:g}",

@@ -32,7 +32,10 @@ nominal torque with ``trajectory.torque_margin``); a refused one leaves the refe
 unchanged and logs one line naming the point and the limit. An empty trajectory aborts: the
 reference holds the latest measured position at rest; so does a law restart (activation,
 an input gap) or a fault clear while a trajectory was in force. After its last point a
-trajectory holds its goal. Tolerances (``trajectory.*``) are judged and reported on /diagnostics.
+trajectory holds its goal. Tolerances (``trajectory.*``) are judged and reported on /diagnostics,
+with the law times of the latest accepted trajectory; a status goes out at once on each
+acceptance, refusal and abort and on a change of the tolerances, so a bag of /diagnostics
+holds every one of them.
 
 Law time is ``t = (stamp_ns - origin_ns) * 1e-9`` with ``origin_ns`` the stamp of the first
 accepted sample, exactly as in the offline engine (docs/architecture.md, "Time base").
@@ -246,6 +249,8 @@ class ControllerNode(LifecycleNode):
         self.cfg = cfg
         self.supervisor.reconfigure(cfg)
         self.trajectory.cfg = cfg.trajectory
+        if cfg.trajectory != old.trajectory:
+            self.diagnostics.publish()  # the tolerances in force reach /diagnostics (and bags)
         if cfg.core == old.core:
             return
         self.controller.reconfigure(cfg.core)
@@ -435,6 +440,7 @@ class ControllerNode(LifecycleNode):
             return
         if self.trajectory.traj is not None:
             self.trajectory.abort()
+            self.diagnostics.publish()
         self.get_logger().info(f"{why}: holding the measured position {list(q)} at rest")
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
@@ -464,6 +470,7 @@ class ControllerNode(LifecycleNode):
             f"trajectory accepted: {len(tr.times)} points from t = {tr.t0:.6f} s to "
             f"{tr.t_end:.6f} s (law time), goal {list(tr.goal)}"
         )
+        self.diagnostics.publish()
         return None
 
     def _refuse(self, why: str) -> None:
@@ -471,6 +478,7 @@ class ControllerNode(LifecycleNode):
         line = ros.short_reason(line)
         self.trajectory.refuse(line)
         self.get_logger().error(line)
+        self.diagnostics.publish()
 
     def _trajectory_from(self, msg: JointTrajectory) -> Trajectory:
         """The spline of ``msg`` from the reference in force (ReferenceSpecError if

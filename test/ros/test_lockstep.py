@@ -250,6 +250,8 @@ def test_a_stalled_recorder_slows_lockstep_down_and_loses_nothing(
     n = round(duration * 800) + 1
     with bag.read_bag(out) as r:
         counts = sequence.decode(r.metadata[sequence.METADATA])
-    streams = [t.path for t in ifc.RECORDED_TOPICS if t is not ifc.DIAGNOSTICS]
+    streams = [
+        t.path for t in ifc.RECORDED_TOPICS if t not in (ifc.DIAGNOSTICS, ifc.JOINT_TRAJECTORY)
+    ]
     got = {t: (counts[t].received, counts[t].lost, counts[t].complete) for t in streams}
     assert got == dict.fromkeys(streams, (n, 0, True)), rec.output()[-3000:]

@@ -16,6 +16,7 @@ from arm2dof_control.analysis.extract.run import (
     TOPIC_COMMAND,
     TOPIC_EFFORT,
     TOPIC_JOINT_STATES,
+    TOPIC_TRAJECTORY,
     ExtractError,
     Run,
 )
@@ -66,6 +67,9 @@ def _wanted_topics(reader: Any, name: str) -> list[str]:
                     f"(encoding {info.message_encoding!r}, cannot decode)"
                 )
             wanted.append(topic)
+    traj = reader.topics.get(TOPIC_TRAJECTORY)
+    if traj is not None and traj.message_count > 0 and traj.message_encoding == "cdr":
+        wanted.append(TOPIC_TRAJECTORY)  # decoded from the bag's own schema (_decoder)
     if TOPIC_COMMAND in wanted and TOPIC_EFFORT in wanted:
         wanted.remove(TOPIC_EFFORT)  # the stamped copy carries the same torque, exactly placed
     return wanted
@@ -93,6 +97,20 @@ def _counted(messages: Iterable[Any], bar: Progress) -> Iterator[Any]:
             bar.set(n)
         yield msg
     bar.set(n)
+
+
+def _trajectory_decoder(reader: Any) -> tuple[Any, str]:
+    """A decoder of the bag's ``~/joint_trajectory`` from its own schema, and "" (or None
+    and a note why not)."""
+    from arm2dof_control.bag import cdr
+
+    info = reader.topics.get(TOPIC_TRAJECTORY)
+    if info is None or not info.message_count:
+        return None, ""
+    try:
+        return cdr.schema_decoder(info.type_name, info.definition), ""
+    except cdr.CdrError as exc:
+        return None, f"{TOPIC_TRAJECTORY} left out: {exc}"
 
 
 def run_name(path: str | Path) -> str:
@@ -137,13 +155,23 @@ def load_run(
             total = sum(reader.topics[t].message_count for t in wanted)
             bar = Progress(total, f"reading {name} ({size / 1e6:.0f} MB)", "messages")
             messages = _counted(messages, bar)
+        decoder, why = _trajectory_decoder(reader)
         try:
-            run = extract_run(messages, name=name, path=str(p), label=label, joints=joints)
+            run = extract_run(
+                messages,
+                name=name,
+                path=str(p),
+                label=label,
+                joints=joints,
+                trajectory_decoder=decoder,
+            )
         except bag.BagError as exc:
             raise ExtractError(f"{name}: {exc}") from exc
         finally:
             if bar is not None:
                 bar.close()
+        if why:
+            run.notes.append(why)
         run.topics = {t: i.type_name for t, i in reader.topics.items()}
         run.counts = {t: i.message_count for t, i in reader.topics.items()}
         if reader.truncated is not None:

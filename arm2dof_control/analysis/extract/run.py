@@ -11,7 +11,7 @@ import numpy as np
 import numpy.typing as npt
 
 from arm2dof_control import ros_interface as ifc
-from arm2dof_control.analysis.metrics import LoopTiming
+from arm2dof_control.analysis.metrics import LoopTiming, TrajectoryWindow
 from arm2dof_control.core.laws import law_id, law_names
 from arm2dof_control.errors import Arm2dofError
 
@@ -29,6 +29,9 @@ TOPIC_REFERENCE = ifc.REFERENCE.path
 TOPIC_STATE = ifc.STATE.path
 TOPIC_DIAGNOSTICS = ifc.DIAGNOSTICS.path
 TOPIC_TRUE = ifc.TRUE_JOINT_STATES.path
+#: The controller's trajectory input (decoded from the bag's own schema: cdr.py does not
+#: carry its type).
+TOPIC_TRAJECTORY = ifc.JOINT_TRAJECTORY.path
 #: The drive node's twins of ``~/command``, ``~/reference``, ``~/state`` (``control:
 #: internal``), read as the controller's when the bag has those instead.
 DRIVE_TWINS: dict[str, str] = {
@@ -47,6 +50,7 @@ EXPECTED_TYPES: dict[str, str] = {
     TOPIC_REFERENCE: JOINT_STATE,
     TOPIC_STATE: MULTI_ARRAY,
     TOPIC_TRUE: JOINT_STATE,
+    TOPIC_DIAGNOSTICS: ifc.DIAGNOSTIC_ARRAY_TYPE,
     ifc.DRIVE_COMMAND.path: JOINT_STATE,
     ifc.DRIVE_REFERENCE.path: JOINT_STATE,
     ifc.DRIVE_CONTROL_STATE.path: MULTI_ARRAY,
@@ -117,6 +121,9 @@ class Run:
     notes: list[str] = field(default_factory=list)
     #: What the bag itself says is missing: truncation, write errors, sequence gaps.
     warnings: list[str] = field(default_factory=list)
+    #: The accepted trajectories (recorded ``~/joint_trajectory`` and the controller's
+    #: /diagnostics; :mod:`~arm2dof_control.analysis.extract.trajectories`).
+    trajectories: list[TrajectoryWindow] = field(default_factory=list)
 
     @property
     def laws(self) -> list[str]:

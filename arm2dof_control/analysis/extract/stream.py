@@ -27,9 +27,10 @@ stamp of the bag. Matching:
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -57,10 +58,12 @@ from arm2dof_control.analysis.extract.run import (
     JOINT_STATE,
     JOINTS,
     TOPIC_COMMAND,
+    TOPIC_DIAGNOSTICS,
     TOPIC_EFFORT,
     TOPIC_JOINT_STATES,
     TOPIC_REFERENCE,
     TOPIC_STATE,
+    TOPIC_TRAJECTORY,
     TOPIC_TRUE,
     BoolArray,
     ExtractError,
@@ -71,12 +74,19 @@ from arm2dof_control.analysis.extract.run import (
     Segment,
     law_from_name,
 )
+from arm2dof_control.analysis.extract.trajectories import (
+    Collect,
+    accepted_windows,
+    controller_status,
+    trajectory_message,
+)
 from arm2dof_control.analysis.metrics import (
     LoopTiming,
     MetricError,
     loop_timing,
     saturation_flags,
 )
+from arm2dof_control.bag import cdr
 
 
 @dataclass
@@ -92,9 +102,16 @@ class _Topics:
     true: JointStates
     effort: Effort
     state: State
+    trajectories: Collect
+    statuses: Collect
 
 
-def _read(records: Iterable[Record], name: str, joints: tuple[str, str]) -> _Topics:
+def _read(
+    records: Iterable[Record],
+    name: str,
+    joints: tuple[str, str],
+    trajectory_decoder: Callable[[bytes], Any] | None,
+) -> _Topics:
     """One pass over ``records`` into the sinks; checks the types of the topics used."""
     topics: dict[str, str] = {}
     counts: Counter[str] = Counter()
@@ -104,12 +121,18 @@ def _read(records: Iterable[Record], name: str, joints: tuple[str, str]) -> _Top
     true = JointStates(joints, "position", log=False)
     effort = Effort(joints)
     state = State()
-    sinks: dict[str, Sink | None] = {
+    trajectories = Collect(trajectory_decoder, trajectory_message)
+    statuses = Collect(
+        lambda data: cdr.deserialize(ifc.DIAGNOSTIC_ARRAY_TYPE, data), controller_status
+    )
+    sinks: dict[str, Any] = {
         TOPIC_REFERENCE: ref,
         TOPIC_COMMAND: cmd,
         TOPIC_TRUE: true,
         TOPIC_EFFORT: effort,
         TOPIC_STATE: state,
+        TOPIC_TRAJECTORY: trajectories,
+        TOPIC_DIAGNOSTICS: statuses,
     }
     for twin, topic in DRIVE_TWINS.items():  # (a bag has one set: the controller's or these)
         sinks[twin] = sinks[topic]
@@ -142,10 +165,48 @@ def _read(records: Iterable[Record], name: str, joints: tuple[str, str]) -> _Top
                 sink.add(log_ns, pub_ns, msg)
     except Exception:
         # A message that does not decode came before whatever stopped the loop.
-        raise_first_error(name, sinks.values())
+        raise_first_error(name, _columns(sinks))
         raise
-    raise_first_error(name, sinks.values())
-    return _Topics(topics, counts, candidates, ref, cmd, true, effort, state)
+    raise_first_error(name, _columns(sinks))
+    trajectories.flush()
+    statuses.flush()
+    return _Topics(
+        topics, counts, candidates, ref, cmd, true, effort, state, trajectories, statuses
+    )
+
+
+def _columns(sinks: Mapping[str, Any]) -> list[Sink | None]:
+    """The sinks whose decode errors stop the extraction (not the sparse trajectory topics:
+    the run is analysed without them, with a note)."""
+    return [x for x in sinks.values() if not isinstance(x, Collect)]
+
+
+def _trajectories(
+    got: _Topics,
+    st: dict[str, FloatArray],
+    st_stamp: IntArray | None,
+    t0: int,
+    s_log: IntArray,
+    t_all: FloatArray,
+    notes: list[str],
+) -> list[Any]:
+    """The accepted trajectories on the run's time base (:func:`accepted_windows`)."""
+    for sink, what in ((got.trajectories, TOPIC_TRAJECTORY), (got.statuses, TOPIC_DIAGNOSTICS)):
+        if sink.error is not None:
+            notes.append(f"{what}: {sink.error[1]} (record {sink.error[0]}); read up to it")
+    if not got.trajectories.items:
+        return []
+    law_to_run: Callable[[float], float] | None = None
+    if st_stamp is not None and st_stamp.size and "t" in st:
+        offset = (int(st_stamp[0]) - round(float(st["t"][0]) * 1e9) - t0) * 1e-9
+
+        def law_to_run(x: float) -> float:
+            return offset + x
+
+    order = np.argsort(s_log, kind="stable")
+    return accepted_windows(
+        got.trajectories.items, got.statuses.items, law_to_run, s_log[order], t_all[order], notes
+    )
 
 
 def _samples(got: _Topics, name: str, notes: list[str]) -> tuple[str, JointStates]:
@@ -253,14 +314,18 @@ def extract_run(
     label: str | None = None,
     joints: tuple[str, str] = JOINTS,
     lost: str | None = None,
+    trajectory_decoder: Callable[[bytes], Any] | None = None,
 ) -> Run:
     """Build a :class:`Run` from a record stream (see the module docstring).
+
+    ``trajectory_decoder``: decodes raw ``~/joint_trajectory`` messages (from the bag's
+    schema; without one, raw ones are left out with a note).
 
     Raises :class:`ExtractError` (one line) when the stream has no usable JointState topic,
     a topic the analysis reads has an unexpected type, or too few samples.
     """
     notes: list[str] = []
-    got = _read(records, name, joints)
+    got = _read(records, name, joints, trajectory_decoder)
     sample_topic, samples = _samples(got, name, notes)
 
     s_stamp, s_log, _, s_vals = samples.arrays()
@@ -301,6 +366,7 @@ def extract_run(
     del have
 
     t_cmd, tau, tau_source, timing = _torque(got, s_log, s_stamp, t0, notes)
+    windows = _trajectories(got, st, st_stamp, t0, s_log, t_all, notes)
     del s_log
     t_sat, sat = _saturation(st, st_stamp, t0)
 
@@ -329,4 +395,5 @@ def extract_run(
         counts=dict(got.counts),
         lost=lost,
         notes=notes,
+        trajectories=windows,
     )
