@@ -166,7 +166,8 @@ def summary(report: dict[str, Any]) -> str:
     lines += ["", *legend(report["transient_s"]), "", report["ordering"]["sentence"]]
     per_segment = trajectory_markdown(report)
     if per_segment:
-        lines += ["", "Tracking error per trajectory segment (e = q_d - q, measured):", per_segment]
+        lines += ["", "Tracking error per trajectory segment (e = q_d - q, measured):"]
+        lines.append(per_segment)
     return "\n".join(lines)
 
 

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Duration
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rosproc import FakeSim, Nodes, Probe, diag_of
 from test_lockstep import CONFIG, SCENARIO, Streams, assert_equal_to_engine, stamp
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -219,3 +219,96 @@ def test_reactivation_holds_the_measured_position_not_the_trajectory(
     sim.settle()
     last_q = sim.sent[39][1]  # the latest measured sample before the activation
     assert tuple(sim.ref[-1].position) == last_q and tuple(sim.ref[-1].velocity) == (0.0, 0.0)
+
+
+def test_a_recorded_trajectory_is_analysed_per_segment_as_the_engine_tracked_it(
+    nodes: Nodes, probe: Probe, tmp_path: Path
+) -> None:
+    # controller + recorder + lockstep sim: the bag holds the trajectory messages and the
+    # controller's statuses (the tolerances in force); the analysis finds the accepted one
+    # (not the refused one) at its exact law times and gives the error per segment that the
+    # offline engine's run of the same reference gives.
+    from arm2dof_control.analysis.extract import load_run
+    from arm2dof_control.analysis.metrics import segment_errors
+    from arm2dof_control.analysis.report import trajectory_entry, trajectory_markdown
+    from arm2dof_control.ros.start_barrier import STATUS_QOS, RecorderStatus
+
+    out = tmp_path / "run"
+    rec = nodes.node(
+        "arm2dof_control.nodes.recorder_node", "-p", f"output:={out}",
+        "-p", "use_sim_time:=true", "-p", "discovery_period:=0.1",
+    )  # fmt: skip
+    rec.wait_ready(log_line="recording to", timeout=30.0)
+    path_tol, goal_tol, goal_time = (0.05, 1e-6), (0.03, 0.02), 0.4
+    ctrl = nodes.controller(
+        "--params-file", SCENARIO, "--params-file", str(CONFIG / "smc.yaml"),
+        "-p", "rate_hz:=0.0", "-p", "use_sim_time:=true", "-p", "reference.type:=hold",
+        "-p", f"trajectory.path_tolerance:={list(path_tol)}",
+        "-p", f"trajectory.goal_tolerance:={list(goal_tol)}",
+        "-p", f"trajectory.goal_time:={goal_time}",
+    )  # fmt: skip
+    diag = probe.collect(DiagnosticArray, ifc.DIAGNOSTICS.path)
+    pub = probe.publisher(JointTrajectory, ifc.JOINT_TRAJECTORY.path)
+    # Both readers (controller, recorder) matched our writer, and the recorder's readers
+    # matched it and the controller's /diagnostics writer (its status says so), so neither
+    # the trajectories nor the statuses they cause are lost to discovery.
+    assert probe.spin_until(lambda: pub.get_subscription_count() >= 2, 30.0), rec.output()
+    status: list[DiagnosticStatus] = []
+    probe.subscriptions["status"] = probe.node.create_subscription(
+        DiagnosticStatus, ifc.RECORDER_STATUS.path, status.append, STATUS_QOS
+    )
+
+    def recorder_matched() -> bool:
+        st = RecorderStatus.from_msg(status[-1]) if status else None
+        m = {} if st is None else st.matched
+        need = (ifc.DIAGNOSTICS.path, ifc.JOINT_TRAJECTORY.path)
+        return all(m.get(t, (0, 0))[0] >= 1 for t in need)
+
+    assert probe.spin_until(recorder_matched, 30.0), rec.output()
+    probe.spin_for(0.5)  # (the writers' side of the same matches: not visible from here)
+    pub.publish(message((0.05,), ((1.0, 1.0),)))  # refused (torque), recorded all the same
+    assert probe.spin_until(lambda: lines(ctrl, "trajectory refused"), 10.0), ctrl.output()
+    pub.publish(message(TIMES, POINTS))
+    assert probe.spin_until(lambda: lines(ctrl, "trajectory accepted"), 10.0), ctrl.output()
+    duration = TIMES[-1] + 1.0
+    sim = nodes.sim(
+        "--params-file", SCENARIO, "-p", "mode:=lockstep", "-p", f"duration:={duration}",
+        "-p", "start_subscribers:=2", "-p", "start_recorder:=true",
+    )  # fmt: skip
+    probe.spin_until(lambda: sim.poll() is not None, 300.0)
+    assert sim.poll() == 0, sim.output()
+    assert probe.spin_until(
+        lambda: diag_of(diag, "arm2dof_controller").get("trajectory") == "succeeded", 10.0
+    ), diag_of(diag, "arm2dof_controller")
+    violations = int(diag_of(diag, "arm2dof_controller")["trajectory_path_violations"])
+    assert rec.stop(timeout=20.0) == 0, rec.output()
+
+    run_ = load_run(out)
+    assert run_.counts[ifc.JOINT_TRAJECTORY.path] == 2
+    (tr,) = run_.trajectories  # the refused one is not there
+    assert tr.knots == (0.0, *TIMES) and tr.end is None  # law time 0 = the first sample
+    assert tr.path_tolerance == path_tol and tr.goal_tolerance == goal_tol
+    assert tr.goal_time == goal_time
+    entry = trajectory_entry(run_, tr)
+    assert entry["goal"] == "reached" and TIMES[-1] <= entry["goal_t"] <= TIMES[-1] + goal_time
+    segs = entry["segments"]
+    assert [(g["t_start"], g["t_end"]) for g in segs] == [(0.0, TIMES[0]), TIMES]
+    # Joint 2's path tolerance of 1e-6 rad is broken in both segments, as the controller
+    # counted; joint 1's 0.05 rad alone would hold.
+    assert violations > 0 and all(g["path_violated"] for g in segs)
+    # The engine's run of the same reference: the same error per segment.
+    sc = default_scenario("smc", "a", duration=duration)
+    sc = replace(sc, controller=replace(sc.controller, reference=expected(TIMES, POINTS)))
+    r = run(sc)
+    t_eng = r.stamp - r.stamp[0]
+    want = segment_errors(t_eng, r.q_d - r.q, tr)
+    assert len(want) == len(segs) == 2
+    for g, w in zip(segs, want, strict=True):
+        assert g["n_samples"] == w.n_samples > 100
+        assert w.rmse is not None and w.max_abs is not None
+        for k, joint in enumerate(ifc.DEFAULT_JOINTS):
+            assert abs(g["rmse"][joint] - w.rmse[k]) <= 1e-9
+            assert abs(g["max_abs_error"][joint] - w.max_abs[k]) <= 1e-9
+        assert max(w.max_abs) < 0.05
+    table = trajectory_markdown({"runs": [{"name": "run", "trajectories": [entry]}]})
+    assert table.count("\n| run | 0 |") == 2 and "reached at" in table, table
