@@ -88,6 +88,12 @@ RECORDER_PROGRESS = _private(RECORDER_NODE, "progress", CLOCK_TYPE)
 ROBOT_DESCRIPTION = Topic("robot_description", STRING_TYPE)
 #: The controller's input of joint trajectories (subscribed; joint_trajectory_controller's name).
 JOINT_TRAJECTORY = _private(CONTROLLER_NODE, "joint_trajectory", JOINT_TRAJECTORY_TYPE)
+#: An action, not a topic (same naming rules): control_msgs' FollowJointTrajectory on the
+#: same reference, served only where control_msgs is importable (joint_trajectory_controller's
+#: name).
+FOLLOW_JOINT_TRAJECTORY = _private(
+    CONTROLLER_NODE, "follow_joint_trajectory", "control_msgs/action/FollowJointTrajectory"
+)
 #: A service, not a topic (same naming rules): unlatch the controller's output fault.
 CLEAR_FAULT = _private(CONTROLLER_NODE, "clear_fault", TRIGGER_TYPE)
 #: Services of the drive node: acknowledge the drives' faults (CiA 402 fault reset) ...

@@ -3,7 +3,9 @@
 Subscribes ``/joint_states`` and ``~/joint_trajectory``; publishes
 ``/effort_controller/commands``, ``~/command``, ``~/current_commands``, ``~/reference``,
 ``~/state`` and ``/diagnostics``; serves
-``~/clear_fault`` (names and types: :mod:`arm2dof_control.ros_interface`; topic and parameter
+``~/clear_fault`` and, where control_msgs is importable, the action
+``~/follow_joint_trajectory`` (:mod:`arm2dof_control.ros.follow_trajectory`) (names and
+types: :mod:`arm2dof_control.ros_interface`; topic and parameter
 tables: docs/ros_interface.md). Parameters are declared from
 :func:`arm2dof_control.core.controller_params.controller_params` by
 :class:`arm2dof_control.ros.parameters.ParamBinding`: the on-set callback validates the whole new
@@ -103,6 +105,8 @@ from arm2dof_control.core.trajectory import (
 )
 from arm2dof_control.core.trajectory import check as check_trajectory
 from arm2dof_control.ros import INPUT_QOS, PUB_QOS
+from arm2dof_control.ros.follow_trajectory import FollowTrajectoryServer
+from arm2dof_control.ros.follow_trajectory import action_type as follow_trajectory_action
 
 #: Reasons a joint-state sample is rejected (diagnostics keys ``rejected_<reason>``).
 REJECT_REASONS: tuple[str, ...] = (
@@ -179,6 +183,19 @@ class ControllerNode(LifecycleNode):
         self.sub_trajectory = self.create_subscription(
             JointTrajectory, ifc.JOINT_TRAJECTORY.private, self._on_trajectory, 10
         )
+        self.follow: FollowTrajectoryServer | None = None
+        action = follow_trajectory_action()
+        if action is not None:  # control_msgs importable (a full ROS install)
+            self.follow = FollowTrajectoryServer(
+                self,
+                action,
+                self.joints,
+                lambda: self.trajectory,
+                self._on_trajectory,
+                lambda: self._active,
+                self._feedback_sample,
+                self._hold_measured,
+            )
 
         # Per-step work, preallocated once: the node clock, the joint names, and one message
         # per output whose double arrays are overwritten in place before each publish
@@ -472,6 +489,13 @@ class ControllerNode(LifecycleNode):
         )
         self.diagnostics.publish()
         return None
+
+    def _feedback_sample(self) -> tuple[Any, Any, Pair, Pair] | None:
+        """The action's feedback source: the latest reference and measured sample."""
+        last = self._latest
+        if last is None or not self.steps:
+            return None
+        return self._msg_ref.position, self._msg_ref.velocity, last.q, last.qd
 
     def _refuse(self, why: str) -> None:
         line = why if why.startswith("trajectory refused") else f"trajectory refused: {why}"

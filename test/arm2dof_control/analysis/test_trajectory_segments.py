@@ -121,7 +121,7 @@ def test_bad_windows_and_arrays_are_one_line_errors() -> None:
 # --- matching recorded trajectories with the controller's statuses ------------------------
 
 S_LOG = np.arange(0, 10_001, dtype=np.int64) * 1_000_000  # a sample every ms, logged then
-S_T = S_LOG * 1e-9
+S_T = (S_LOG * 1e-9).astype(np.float64)
 
 
 def _msg(log_s: float, *times: float) -> TrajectoryMessage:
