@@ -600,3 +600,52 @@ def test_without_zstandard_the_recorder_writes_lz4_with_one_warning(
         summary = make_reader(fh).get_summary()
     assert summary is not None
     assert {c.compression for c in summary.chunk_indexes} == {"lz4"}
+
+
+def test_the_trajectory_input_and_the_tolerances_in_force_are_in_the_bag(
+    nodes: Nodes, probe: Probe, tmp_path: Path
+) -> None:
+    # Default topics: ~/joint_trajectory is recorded; the tolerances are parameters, and
+    # they reach the bag on the controller's /diagnostics status, which goes out at once
+    # when they change.
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from arm2dof_control.analysis.extract.trajectories import (
+        controller_status,
+        trajectory_message,
+    )
+
+    out = tmp_path / "run"
+    rec = _start_recorder(nodes, out)
+    rec.wait_ready(log_line="recording to", timeout=30.0)
+    nodes.controller("-p", "rate_hz:=0.0")
+    pub = probe.publisher(JointTrajectory, ifc.JOINT_TRAJECTORY.path)
+    _wait_subscribed(probe, [pub], rec)
+    assert probe.spin_until(lambda: pub.get_subscription_count() >= 2, 20.0), rec.output()
+    probe.spin_for(0.5)
+    new = {"trajectory.path_tolerance": [0.05, 0.07], "trajectory.goal_time": 0.75}
+    assert all(r.successful for r in probe.set_parameters(ifc.CONTROLLER_NODE, new))
+    msg = JointTrajectory(joint_names=list(ifc.DEFAULT_JOINTS))
+    point = JointTrajectoryPoint(positions=[0.1, 0.2])
+    point.time_from_start.sec = 2
+    msg.points.append(point)
+    pub.publish(msg)
+    probe.spin_for(1.0)
+    assert rec.stop(timeout=20.0) == 0, rec.output()
+    with bag.BagReader(out) as r:
+        info = r.topics[ifc.JOINT_TRAJECTORY.path]
+        decode = cdr.schema_decoder(info.type_name, info.definition)
+        (got,) = [
+            trajectory_message(m.log_time_ns, decode(m.message))
+            for m in r.messages([ifc.JOINT_TRAJECTORY.path], raw=True)
+        ]
+        statuses = [
+            s
+            for m in r.messages([ifc.DIAGNOSTICS.path])
+            if (s := controller_status(m.log_time_ns, m.message)) is not None
+        ]
+    assert got.times == (2.0,)
+    assert statuses and statuses[0].path_tolerance == (0.0, 0.0)  # the defaults first
+    last = statuses[-1]
+    assert last.path_tolerance == (0.05, 0.07) and last.goal_time == 0.75
+    assert last.accepted + last.refused == 1  # the trajectory judged, and counted on it
