@@ -317,7 +317,7 @@ def trajectory_markdown(report: dict[str, Any]) -> str:
     if not rows:
         return ""
     lines = [
-        "| " + " | ".join(TRAJECTORY_COLUMNS) + " |",
+        "| " + " | ".join(h.replace("|", "\\|") for h in TRAJECTORY_COLUMNS) + " |",
         "|" + "---|" * len(TRAJECTORY_COLUMNS),
         *("| " + " | ".join(c.replace("|", "\\|") for c in row) + " |" for row in rows),
         "",

@@ -312,3 +312,4 @@ def test_a_recorded_trajectory_is_analysed_per_segment_as_the_engine_tracked_it(
         assert max(w.max_abs) < 0.05
     table = trajectory_markdown({"runs": [{"name": "run", "trajectories": [entry]}]})
     assert table.count("\n| run | 0 |") == 2 and "reached at" in table, table
+    assert "max \\|e\\| shoulder" in table  # a pipe in a Markdown cell is escaped

@@ -204,3 +204,37 @@ def test_controller_status_reads_the_diagnostics_keys() -> None:
     assert got == ControllerStatus(7, 2, 1, 0.1 + 0.2, (0.0, 0.05), (0.02, 0.02), 0.5)
     arr.status = [other]
     assert controller_status(7, arr) is None
+
+
+def test_the_tables_show_every_segment_and_escape_markdown() -> None:
+    from arm2dof_control.analysis.report import html_text, trajectory_markdown
+
+    seg = {"t_end": 0.6, "cut": False, "n_samples": 480, "path_violated": None}
+    joints = ("shoulder", "elbow")
+    tr = {
+        "index": 0, "t0": 0.0, "t_end": 1.2, "end": None, "path_tolerance": [0.0, 0.0],
+        "goal_tolerance": [0.03, 0.0], "goal_time": 0.4, "goal": "reached", "goal_t": 1.25,
+        "segments": [
+            {**seg, "segment": 0, "t_start": 0.0, "t_to": 0.6,
+             "rmse": dict.fromkeys(joints, 1e-3), "max_abs_error": dict.fromkeys(joints, 2e-3)},
+            {**seg, "segment": 1, "t_start": 0.6, "t_end": 1.2, "t_to": 1.2,
+             "rmse": dict.fromkeys(joints, None), "max_abs_error": dict.fromkeys(joints, None)},
+        ],
+    }  # fmt: skip
+    md = trajectory_markdown({"runs": [{"name": "a|b", "trajectories": [tr]}]})
+    rows = [ln for ln in md.splitlines() if ln.startswith("| a")]
+    assert len(rows) == 2 and rows[0].startswith("| a\\|b | 0 | 0 | 0–0.6 | 0.001 |")
+    assert rows[1].endswith("| – | – | – | – | not checked | reached at 1.25 s |")
+    # Every row has the header's number of cells (pipes inside cells are escaped).
+    n = md.splitlines()[0].replace("\\|", "").count("|")
+    assert all(r.replace("\\|", "").count("|") == n for r in rows)
+    assert "goal tolerance 0.03 rad, not checked within 0.4 s" in md
+    assert trajectory_markdown({"runs": [{"name": "x", "trajectories": []}]}) == ""
+    report = {
+        "runs": [{"name": "a<b", "path": "", "law_source": "state", "tau_source": None,
+                  "notes": [], "segments": [], "timing": None, "trajectories": [tr]}],
+        "transient_s": 1.0, "hf_cutoff_hz": 20.0, "ordering": {"sentence": "s"},
+    }  # fmt: skip
+    page = html_text(report)
+    assert "Tracking error per trajectory segment" in page and "a&lt;b" in page
+    assert page.count("<tr><td>a&lt;b</td><td>0</td>") == 2
