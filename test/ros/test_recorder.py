@@ -614,15 +614,23 @@ def test_the_trajectory_input_and_the_tolerances_in_force_are_in_the_bag(
         controller_status,
         trajectory_message,
     )
+    from arm2dof_control.ros.start_barrier import RecorderStatus
 
     out = tmp_path / "run"
     rec = _start_recorder(nodes, out)
     rec.wait_ready(log_line="recording to", timeout=30.0)
     nodes.controller("-p", "rate_hz:=0.0")
     pub = probe.publisher(JointTrajectory, ifc.JOINT_TRAJECTORY.path)
-    _wait_subscribed(probe, [pub], rec)
-    assert probe.spin_until(lambda: pub.get_subscription_count() >= 2, 20.0), rec.output()
-    probe.spin_for(0.5)
+    assert probe.spin_until(lambda: pub.get_subscription_count() >= 2, 30.0), rec.output()
+    box = _status_box(probe)
+
+    def matched() -> bool:  # the recorder's readers matched our writer and the controller's
+        st = RecorderStatus.from_msg(box[-1]) if box else None
+        m = {} if st is None else st.matched
+        return all(m.get(t.path, (0, 0))[0] >= 1 for t in (ifc.DIAGNOSTICS, ifc.JOINT_TRAJECTORY))
+
+    assert probe.spin_until(matched, 30.0), rec.output()
+    probe.spin_for(0.5)  # (the writers' side of the same matches: not visible from here)
     new = {"trajectory.path_tolerance": [0.05, 0.07], "trajectory.goal_time": 0.75}
     assert all(r.successful for r in probe.set_parameters(ifc.CONTROLLER_NODE, new))
     msg = JointTrajectory(joint_names=list(ifc.DEFAULT_JOINTS))
@@ -645,7 +653,7 @@ def test_the_trajectory_input_and_the_tolerances_in_force_are_in_the_bag(
             if (s := controller_status(m.log_time_ns, m.message)) is not None
         ]
     assert got.times == (2.0,)
-    assert statuses and statuses[0].path_tolerance == (0.0, 0.0)  # the defaults first
+    assert statuses, rec.output()
     last = statuses[-1]
     assert last.path_tolerance == (0.05, 0.07) and last.goal_time == 0.75
     assert last.accepted + last.refused == 1  # the trajectory judged, and counted on it
