@@ -7,8 +7,9 @@ the same acceptance path as ``~/joint_trajectory``; a refused one ends the goal 
 (aborted, :data:`INVALID_GOAL` or :data:`INVALID_JOINTS` and the refusal's line). Once
 accepted, the goal ends when the :class:`~arm2dof_control.core.trajectory.TrajectoryMonitor`
 has judged it (:func:`outcome`); the tolerances are the node's ``trajectory.*`` parameters
-(the goal's own tolerance fields are not applied), and a path tolerance broken on the way
-is reported at the end, not enforced (the arm goes on to its goal, as on the topic).
+(the goal's own tolerance fields are not applied). A path tolerance broken on the way ends
+the goal (as the action defines) and the reference holds the measured position; on the
+topic the same tolerance is only reported.
 """
 
 from __future__ import annotations
@@ -59,14 +60,16 @@ def canceled() -> Outcome:
 
 def outcome(state: str, path_violations: int) -> Outcome | None:
     """The end of a goal from the monitor's ``state`` and the path-tolerance violations
-    counted while its trajectory ran (None: not decided yet)."""
+    counted since its trajectory started (None: not decided yet). A broken path tolerance
+    ends it first, as the action defines (:data:`PATH_TOLERANCE_VIOLATED`; the server then
+    holds the measured position if the trajectory was still running)."""
+    if path_violations:
+        return Outcome(
+            False,
+            PATH_TOLERANCE_VIOLATED,
+            f"path tolerance broken ({path_violations} steps): holding the measured position",
+        )
     if state == SUCCEEDED:
-        if path_violations:
-            return Outcome(
-                False,
-                PATH_TOLERANCE_VIOLATED,
-                f"goal reached, but the path tolerance was broken at {path_violations} steps",
-            )
         return Outcome(True, SUCCESSFUL, "goal reached")
     if state == GOAL_MISSED:
         return Outcome(False, GOAL_TOLERANCE_VIOLATED, "goal not reached within goal_time")

@@ -10,9 +10,10 @@ the same spline) and is aborted at once with the refusal's line if refused
 (:mod:`arm2dof_control.core.follow_trajectory` has the codes and outcomes). While it runs,
 a steady timer every ``period`` s sends feedback (desired = the latest reference, actual =
 the latest measured sample, error = their difference) and ends the goal when the monitor
-has judged it, when a newer trajectory replaced it, or on a cancel (``hold``: the
-reference holds the measured position). The execute callback awaits a future that the
-timer completes, so no executor thread is blocked.
+has judged it, when a newer trajectory replaced it, or on a cancel; a cancel and a broken
+path tolerance abort the trajectory (``hold``: the reference holds the measured
+position). The execute callback awaits a future that the timer completes, so no executor
+thread is blocked.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from rclpy.task import Future
 
 from arm2dof_control import ros_interface as ifc
 from arm2dof_control.core import follow_trajectory as fjt
-from arm2dof_control.core.trajectory import TrajectoryMonitor
+from arm2dof_control.core.trajectory import RUNNING, TrajectoryMonitor
 
 #: How often feedback goes out and the goal's end is checked (s, steady clock).
 FEEDBACK_PERIOD = 0.05
@@ -132,6 +133,8 @@ class FollowTrajectoryServer:
             return self._finish(g, fjt.replaced())
         end = fjt.outcome(m.state, m.path_violations - g.violations)
         if end is not None:
+            if end.error_code == fjt.PATH_TOLERANCE_VIOLATED and m.state == RUNNING:
+                self._hold("trajectory goal aborted: path tolerance broken")
             return self._finish(g, end)
         self._feedback(g)
         return None

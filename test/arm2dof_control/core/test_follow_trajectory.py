@@ -13,6 +13,7 @@ from arm2dof_control.core.trajectory import (
     GOAL_MISSED,
     RUNNING,
     SETTLING,
+    SUCCEEDED,
     Trajectory,
     TrajectoryConfig,
     TrajectoryMonitor,
@@ -57,12 +58,14 @@ def test_the_outcome_follows_the_monitor() -> None:
     assert fjt.outcome(m.state, m.path_violations) == fjt.Outcome(
         True, fjt.SUCCESSFUL, "goal reached"
     )
-    # A path tolerance broken on the way: reported at the end.
+    # A path tolerance broken on the way ends the goal at once (and later, whatever state).
     m = _monitor(TrajectoryConfig(path_tolerance=(0.01, 0.0)))
     m.update(0.5, (0.02, 0.0))
-    m.update(1.0, (0.0, 0.0))
+    assert m.state == RUNNING
     got = fjt.outcome(m.state, m.path_violations)
     assert got is not None and got.error_code == fjt.PATH_TOLERANCE_VIOLATED and not got.succeeded
+    m.update(1.0, (0.0, 0.0))
+    assert m.state == SUCCEEDED and fjt.outcome(m.state, m.path_violations) == got
     # The goal missed by goal_time.
     m = _monitor(TrajectoryConfig(goal_time=0.5))
     m.update(1.0, (0.1, 0.0))
