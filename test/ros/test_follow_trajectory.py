@@ -126,3 +126,44 @@ def test_a_goal_is_tracked_refused_or_canceled_as_the_action_defines(
     assert res.status == GoalStatus.STATUS_CANCELED, res.result.error_string
     assert res.result.error_string == fjt.canceled().error_string
     assert probe.spin_until(lambda: lines(ctrl, "trajectory goal canceled: holding"), 10.0)
+
+
+def test_a_broken_path_tolerance_aborts_the_goal_and_holds(
+    action: Any, nodes: Nodes, probe: Probe
+) -> None:
+    from action_msgs.msg import GoalStatus
+    from rclpy.action import ActionClient
+
+    s = Streams(probe)
+    ctrl = nodes.controller(
+        "--params-file", SCENARIO, "--params-file", str(CONFIG / "smc.yaml"),
+        "-p", "rate_hz:=0.0", "-p", "use_sim_time:=true", "-p", "reference.type:=hold",
+        "-p", "trajectory.path_tolerance:=[1.0e-6, 0.0]",
+    )  # fmt: skip
+    Streams.wait_controller(probe, ctrl.output)
+    client = ActionClient(probe.node, action, ifc.FOLLOW_JOINT_TRAJECTORY.path)
+    assert probe.spin_until(client.server_is_ready, 30.0), ctrl.output()
+    goal = action.Goal(trajectory=message((2.0, 4.0), ((0.5, 0.3), (0.0, -0.3))))
+    handle = _wait(probe, client.send_goal_async(goal), 20.0)
+    assert handle.accepted
+    result = handle.get_result_async()
+    sim = nodes.sim(
+        "--params-file", SCENARIO, "-p", "mode:=lockstep", "-p", "duration:=3.0",
+        "-p", "start_subscribers:=2",
+    )  # fmt: skip
+    res = _wait(probe, result, 300.0)
+    assert res.status == GoalStatus.STATUS_ABORTED, res.result.error_string
+    assert res.result.error_code == fjt.PATH_TOLERANCE_VIOLATED
+    assert probe.spin_until(lambda: sim.poll() is not None, 120.0) and sim.poll() == 0
+    held = lines(ctrl, "path tolerance broken: holding the measured position")
+    assert held, ctrl.output()
+    # From the hold on, the reference stands still at rest, well before the last point.
+    vel = [tuple(m.velocity) for m in s.ref]
+    k = max(i for i, v in enumerate(vel) if v != (0.0, 0.0)) + 1
+    assert k < len(s.ref) and stamp_s(s.ref[k]) < 2.0
+    assert all(tuple(m.position) == tuple(s.ref[k].position) for m in s.ref[k:])
+
+
+def stamp_s(msg: Any) -> float:
+    st = msg.header.stamp
+    return float(st.sec + st.nanosec * 1e-9)
