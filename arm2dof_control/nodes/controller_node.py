@@ -3,7 +3,9 @@
 Subscribes ``/joint_states`` and ``~/joint_trajectory``; publishes
 ``/effort_controller/commands``, ``~/command``, ``~/current_commands``, ``~/reference``,
 ``~/state`` and ``/diagnostics``; serves
-``~/clear_fault`` (names and types: :mod:`arm2dof_control.ros_interface`; topic and parameter
+``~/clear_fault`` and, where control_msgs is importable, the action
+``~/follow_joint_trajectory`` (:mod:`arm2dof_control.ros.follow_trajectory`) (names and
+types: :mod:`arm2dof_control.ros_interface`; topic and parameter
 tables: docs/ros_interface.md). Parameters are declared from
 :func:`arm2dof_control.core.controller_params.controller_params` by
 :class:`arm2dof_control.ros.parameters.ParamBinding`: the on-set callback validates the whole new
@@ -32,7 +34,10 @@ nominal torque with ``trajectory.torque_margin``); a refused one leaves the refe
 unchanged and logs one line naming the point and the limit. An empty trajectory aborts: the
 reference holds the latest measured position at rest; so does a law restart (activation,
 an input gap) or a fault clear while a trajectory was in force. After its last point a
-trajectory holds its goal. Tolerances (``trajectory.*``) are judged and reported on /diagnostics.
+trajectory holds its goal. Tolerances (``trajectory.*``) are judged and reported on /diagnostics,
+with the law times of the latest accepted trajectory; a status goes out at once on each
+acceptance, refusal and abort and on a change of the tolerances, so a bag of /diagnostics
+holds every one of them.
 
 Law time is ``t = (stamp_ns - origin_ns) * 1e-9`` with ``origin_ns`` the stamp of the first
 accepted sample, exactly as in the offline engine (docs/architecture.md, "Time base").
@@ -100,6 +105,8 @@ from arm2dof_control.core.trajectory import (
 )
 from arm2dof_control.core.trajectory import check as check_trajectory
 from arm2dof_control.ros import INPUT_QOS, PUB_QOS
+from arm2dof_control.ros.follow_trajectory import FollowTrajectoryServer
+from arm2dof_control.ros.follow_trajectory import action_type as follow_trajectory_action
 
 #: Reasons a joint-state sample is rejected (diagnostics keys ``rejected_<reason>``).
 REJECT_REASONS: tuple[str, ...] = (
@@ -176,6 +183,19 @@ class ControllerNode(LifecycleNode):
         self.sub_trajectory = self.create_subscription(
             JointTrajectory, ifc.JOINT_TRAJECTORY.private, self._on_trajectory, 10
         )
+        self.follow: FollowTrajectoryServer | None = None
+        action = follow_trajectory_action()
+        if action is not None:  # control_msgs importable (a full ROS install)
+            self.follow = FollowTrajectoryServer(
+                self,
+                action,
+                self.joints,
+                lambda: self.trajectory,
+                self._on_trajectory,
+                lambda: self._active,
+                self._feedback_sample,
+                self._hold_measured,
+            )
 
         # Per-step work, preallocated once: the node clock, the joint names, and one message
         # per output whose double arrays are overwritten in place before each publish
@@ -246,6 +266,8 @@ class ControllerNode(LifecycleNode):
         self.cfg = cfg
         self.supervisor.reconfigure(cfg)
         self.trajectory.cfg = cfg.trajectory
+        if cfg.trajectory != old.trajectory:
+            self.diagnostics.publish()  # the tolerances in force reach /diagnostics (and bags)
         if cfg.core == old.core:
             return
         self.controller.reconfigure(cfg.core)
@@ -435,6 +457,7 @@ class ControllerNode(LifecycleNode):
             return
         if self.trajectory.traj is not None:
             self.trajectory.abort()
+            self.diagnostics.publish()
         self.get_logger().info(f"{why}: holding the measured position {list(q)} at rest")
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
@@ -464,13 +487,22 @@ class ControllerNode(LifecycleNode):
             f"trajectory accepted: {len(tr.times)} points from t = {tr.t0:.6f} s to "
             f"{tr.t_end:.6f} s (law time), goal {list(tr.goal)}"
         )
+        self.diagnostics.publish()
         return None
+
+    def _feedback_sample(self) -> tuple[Any, Any, Pair, Pair] | None:
+        """The action's feedback source: the latest reference and measured sample."""
+        last = self._latest
+        if last is None or not self.steps:
+            return None
+        return self._msg_ref.position, self._msg_ref.velocity, last.q, last.qd
 
     def _refuse(self, why: str) -> None:
         line = why if why.startswith("trajectory refused") else f"trajectory refused: {why}"
         line = ros.short_reason(line)
         self.trajectory.refuse(line)
         self.get_logger().error(line)
+        self.diagnostics.publish()
 
     def _trajectory_from(self, msg: JointTrajectory) -> Trajectory:
         """The spline of ``msg`` from the reference in force (ReferenceSpecError if
