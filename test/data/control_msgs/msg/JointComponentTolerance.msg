@@ -3,7 +3,6 @@ uint16 Y_AXIS=2
 uint16 Z_AXIS=3
 uint16 TRANSLATION=4
 uint16 ROTATION=5
-uint16 ALL=6
 string joint_name
 uint16 component
 float64 position
