@@ -87,9 +87,11 @@ STAMP_NAME = "arm2dof_kernel.sha256"
 _compiled: dict[Callable[..., Any], Any] = {}
 
 
-def jit(func: Callable[..., Any]) -> Any:
+def jit(func: Callable[..., Any], *, inline: bool = False) -> Any:
     """``numba.njit(cache=True)`` of ``func``'s own code; calls to compiled kernel functions
-    (looked up by global name) go to their compiled versions. Callees first."""
+    (looked up by global name) go to their compiled versions. Callees first. ``inline``:
+    numba inlines the function into its compiled callers (``inline="always"``; a large
+    function called once per sub-step, which LLVM would leave a call)."""
     glb = dict(func.__globals__)
     for name in func.__code__.co_names:
         target = glb.get(name)
@@ -101,7 +103,7 @@ def jit(func: Callable[..., Any]) -> Any:
     clone.__qualname__ = func.__qualname__
     clone.__module__ = func.__module__
     clone.__doc__ = func.__doc__
-    fast = numba.njit(cache=True)(clone)
+    fast = numba.njit(cache=True, inline="always" if inline else "never")(clone)
     _compiled[func] = fast
     return fast
 
@@ -120,9 +122,10 @@ friction_torque = jit(_plant.friction_torque)
 held_torque = jit(_plant.held_torque)
 sine_torque = jit(_plant.sine_torque)
 turned = jit(_plant.turned)
+nudged = jit(_plant.nudged)
 sine_torques = jit(_plant.sine_torques)
 rk4_step = jit(_plant.rk4_step)
-plant_substep = jit(_plant.plant_substep)
+plant_substep = jit(_plant.plant_substep, inline=True)
 lowpass_step = jit(_estimator.lowpass_step)
 current_control = jit(_actuator.current_control)
 electrical_step = jit(_actuator.electrical_step)
@@ -143,14 +146,16 @@ K_H, K_TS, K_CELL, K_TC0, K_TC1, K_DEC0, K_DEC1, K_HELD, K_SINE = range(9)
 K_TICKS0, K_TICKS1, K_TRIP, K_TRIPPED = range(9, 13)
 N_INT = 13
 # State x (float64): q1, q2, qd1, qd2, then per drive: current, voltage, setpoint, feedback,
-# integral, filter x0, filter x1, saturated (0/1).
+# integral, filter x0, filter x1, saturated (0/1); then the plant's carried trig (plant.Trig).
 X_DRIVE0 = 4
 X_CUR, X_VOLT, X_SP, X_FB, X_INT, X_F0, X_F1, X_SAT = range(8)
 X_DRIVE_SIZE = 8
-N_STATE = X_DRIVE0 + 2 * X_DRIVE_SIZE
+X_TRIG = X_DRIVE0 + 2 * X_DRIVE_SIZE
+N_TRIG = len(_plant.NO_TRIG)
+N_STATE = X_TRIG + N_TRIG
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _drive_period(
     c: NDArray[np.float64], b: int, x: NDArray[np.float64], s: int, ticks: int, dec: int, v: float
 ) -> int:
@@ -194,7 +199,7 @@ def _drive_period(
     return ticks + 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _drive_torque(
     c: NDArray[np.float64], b: int, x: NDArray[np.float64], s: int, v: float
 ) -> float:
@@ -223,9 +228,10 @@ def advance_substeps(
     Per sub-step at ``t``: the watchdog zeroes both set-points if ``t >= k[K_TRIP] >= 0``;
     each drive whose current-loop period starts runs its controller; each drive's current
     advances and gives a held torque; the arm advances by RK4
-    (:func:`~arm2dof_sim.plant.plant_substep`) with noise pair ``noise[:, cell -
-    noise_cell0]``. After each sub-step ending on a sensor sample the true ``(q, qd)`` is
-    written to the next row of ``out``; return the number of rows written.
+    (:func:`~arm2dof_sim.plant.plant_substep`, its carried trig kept in ``x``) with noise
+    pair ``noise[:, cell - noise_cell0]``. After each sub-step ending on a sensor sample the
+    true ``(q, qd)`` is written to the next row of ``out``; return the number of rows
+    written.
     """
     a, f, d = ARM, FR, DIST
     arm = (c[a], c[a + 1], c[a + 2], c[a + 3], c[a + 4], c[a + 5], c[a + 6], c[a + 7] != 0.0)
@@ -254,11 +260,20 @@ def advance_substeps(
     b0, b1 = DRIVE0, DRIVE0 + DRIVE_SIZE
     s0, s1 = X_DRIVE0, X_DRIVE0 + X_DRIVE_SIZE
     q1, q2, v1, v2 = x[0], x[1], x[2], x[3]
+    g = X_TRIG
+    trig = (
+        x[g], x[g + 1], x[g + 2], x[g + 3], x[g + 4], x[g + 5], x[g + 6], x[g + 7], x[g + 8],
+        x[g + 9], x[g + 10],
+    )  # fmt: skip
     # Next event times replace per-sub-step modulo tests (t steps by h, h divides them all).
     t = t_ns
     next0 = -(-t // tc0) * tc0
     next1 = -(-t // tc1) * tc1
     next_sample = (t // ts + 1) * ts
+    # The first sub-step starting at or after each multiple of ANCHOR_NS (plant.is_anchor).
+    next_anchor = -(-t // _plant.ANCHOR_NS) * _plant.ANCHOR_NS
+    if t - (t // _plant.ANCHOR_NS) * _plant.ANCHOR_NS < h:
+        next_anchor = t
     n1 = n2 = 0.0
     j = 0
     next_cell = end_ns
@@ -285,8 +300,11 @@ def advance_substeps(
             next1 += tc1
         tau1 = _drive_torque(c, b0, x, s0, v1)
         tau2 = _drive_torque(c, b1, x, s1, v2)
-        q1, q2, v1, v2 = plant_substep(
-            arm, fr, dist, held, sine, q1, q2, v1, v2, tau1, tau2, n1, n2, t, h
+        anchor = t >= next_anchor
+        if anchor:
+            next_anchor = -(-(t + 1) // _plant.ANCHOR_NS) * _plant.ANCHOR_NS
+        q1, q2, v1, v2, trig = plant_substep(
+            arm, fr, dist, held, sine, q1, q2, v1, v2, tau1, tau2, n1, n2, t, h, trig, anchor
         )
         t += h
         if t == next_sample:
@@ -294,6 +312,8 @@ def advance_substeps(
             rows += 1
             next_sample += ts
     x[0], x[1], x[2], x[3] = q1, q2, v1, v2
+    for i in range(N_TRIG):
+        x[g + i] = trig[i]
     k[K_TICKS0], k[K_TICKS1], k[K_TRIP] = ticks0, ticks1, trip
     return rows
 
@@ -331,10 +351,12 @@ def pack_state(
     x: NDArray[np.float64],
     k: NDArray[np.int64],
 ) -> None:
-    """Copy the plant and drive states into ``x`` and the tick counters into ``k``."""
+    """Copy the plant and drive states (with the plant's carried trig) into ``x`` and the
+    tick counters into ``k``."""
     d0, d1 = drives
     f0, f1 = d0.feedback_filter, d1.feedback_filter
-    x[:] = (
+    x[X_TRIG:] = plant.trig
+    x[:X_TRIG] = (
         plant.q1,
         plant.q2,
         plant.v1,
@@ -390,7 +412,9 @@ def unpack_state(
         f1.x0,
         f1.x1,
         sat1,
+        *trig,
     ) = x.tolist()
+    plant.trig = (*trig,)
     d0.saturated = sat0 != 0.0
     d1.saturated = sat1 != 0.0
     ints = k.tolist()

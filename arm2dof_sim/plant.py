@@ -14,10 +14,12 @@ so RK4 stays accurate) and disturbance ``d`` (sinusoid + step + seeded noise; th
 The arithmetic is in module-level functions of plain floats (:func:`friction_torque`,
 :func:`held_torque`, :func:`sine_torque`, :func:`sine_torques`, :func:`turned`,
 :func:`rk4_step`, :func:`plant_substep`) that the classes call and :mod:`arm2dof_sim.kernel`
-compiles with numba, so both paths share every formula. A sub-step calls libm for the sin
-and cos of each joint angle and of each disturbance phase once, at its start; its later
-RK4 stages turn them by their small angle increments (docs/architecture.md, "The plant's
-trig").
+compiles with numba, so both paths share every formula. A sub-step takes the sin and cos
+of each joint angle and of each disturbance phase at its start from the previous sub-step's
+end (:data:`Trig`, carried with the state), or from libm at the first sub-step of every
+:data:`ANCHOR_NS` interval and whenever the carried values belong to another angle; its
+later RK4 stages and its end turn them by their small angle increments
+(docs/architecture.md, "The plant's trig").
 """
 
 from __future__ import annotations
@@ -111,6 +113,27 @@ def sine_torque(amplitude: float, omega: float, phase: float, t: float) -> float
     return amplitude * math.sin(omega * t + phase)
 
 
+#: The sin and cos a sub-step carries to the next (:func:`plant_substep`): ``(q1, sin q1,
+#: cos q1, q2, sin q2, cos q2, t_ns, sin x1, cos x1, sin x2, cos x2)``, each joint's pair
+#: with the angle it belongs to, and the disturbance phases' ``x = omega t + phase`` with
+#: the start time (ns, as a float) of the sub-step they belong to.
+Trig = tuple[float, float, float, float, float, float, float, float, float, float, float]
+#: No carried trig (every key NaN: the next sub-step calls libm).
+NO_TRIG: Trig = (
+    math.nan, math.nan, math.nan, math.nan, math.nan, math.nan, math.nan, math.nan, math.nan,
+    math.nan, math.nan,
+)  # fmt: skip
+#: A sub-step starting in a new interval of this length (ns) takes its sin and cos from
+#: libm, not from the previous sub-step (so turning errors cannot accumulate beyond it).
+ANCHOR_NS = 1_000_000
+
+
+def is_anchor(t_ns: int, h_ns: int) -> bool:
+    """True if the sub-step ``[t_ns, t_ns + h_ns]`` is the first to start in an interval of
+    :data:`ANCHOR_NS` (it then takes its sin and cos from libm)."""
+    return t_ns % ANCHOR_NS < h_ns
+
+
 #: Largest angle increment (rad) that :func:`turned` takes by its series: the series' first
 #: omitted terms are then below 1e-21 relative, far under half an ulp (1.1e-16).
 SMALL_ANGLE = 0.01
@@ -130,20 +153,42 @@ def turned(s: float, c: float, d: float, x: float) -> tuple[float, float]:
     return math.sin(x), math.cos(x)
 
 
-def sine_torques(
-    amplitude: float, omega: float, phase: float, t0: float, h: float
-) -> tuple[float, float, float]:
-    """:func:`sine_torque` at a sub-step's start ``t0``, middle and end (``h`` s long).
+#: Largest angle increment (rad) that :func:`nudged` takes by its short series (first
+#: omitted terms below 1e-18 relative).
+TINY_ANGLE = 1e-4
 
-    One libm sin and cos at ``t0``; the middle and the end turn them by ``omega h / 2`` and
-    ``omega h`` (:func:`turned`).
+
+def nudged(
+    s: float, c: float, e: float, s0: float, c0: float, d: float, x: float
+) -> tuple[float, float]:
+    """``(sin, cos)`` of ``x``, an angle ``e`` past the one of ``s``, ``c`` and ``d`` past the
+    one of ``s0``, ``c0``.
+
+    While ``|e| <= TINY_ANGLE``, the angle sum with ``sin(e) = e - e^3/6`` and ``1 - cos(e)
+    = e^2/2 - e^4/24`` (a shorter chain of operations than :func:`turned`'s); beyond it,
+    :func:`turned` from ``s0``, ``c0`` by ``d``.
     """
-    x0 = omega * t0 + phase
-    s0, c0 = math.sin(x0), math.cos(x0)
+    if -TINY_ANGLE <= e <= TINY_ANGLE:
+        e2 = e * e
+        se = e - e * e2 * (1.0 / 6.0)
+        omc = e2 * (0.5 - e2 * (1.0 / 24.0))
+        return s - (s * omc - c * se), c - (c * omc + s * se)
+    return turned(s0, c0, d, x)
+
+
+def sine_torques(
+    amplitude: float, omega: float, phase: float, t0: float, h: float, s0: float, c0: float
+) -> tuple[float, float, float, float, float]:
+    """:func:`sine_torque` at a sub-step's start ``t0``, middle and end (``h`` s long), and
+    the sin and cos of the phase at the end.
+
+    ``s0``, ``c0``: sin and cos of the phase ``omega t0 + phase``; the middle and the end
+    turn them by ``omega h / 2`` and ``omega h`` (:func:`turned`).
+    """
     hh = 0.5 * h
     sm = turned(s0, c0, omega * hh, omega * (t0 + hh) + phase)[0]
-    se = turned(s0, c0, omega * h, omega * (t0 + h) + phase)[0]
-    return amplitude * s0, amplitude * sm, amplitude * se
+    se, ce = turned(s0, c0, omega * h, omega * (t0 + h) + phase)
+    return amplitude * s0, amplitude * sm, amplitude * se, se, ce
 
 
 def rk4_step(
@@ -162,59 +207,76 @@ def rk4_step(
     s1a: float,
     s1b: float,
     h: float,
-) -> tuple[float, float, float, float]:
-    """Classic RK4 over ``h`` s of Eq. 2 with ``tau = u + s - f(qd)``; return ``(q, qd)``.
+    sa: float,
+    ca: float,
+    sb: float,
+    cb: float,
+) -> tuple[float, float, float, float, float, float, float, float]:
+    """Classic RK4 over ``h`` s of Eq. 2 with ``tau = u + s - f(qd)``; return ``(q, qd)`` and
+    the sin and cos of each new angle, ``(q1, q2, qd1, qd2, sin q1, cos q1, sin q2, cos q2)``.
 
     ``arm`` is :func:`~arm2dof_control.core.model.scalar_args`; ``u`` is held over the step and
-    ``s`` is given at its start (``s0``), middle (``sm``) and end (``s1``). One libm sin and
-    cos per joint angle at the step's start; the later stages turn them by their angle
-    increment (:func:`turned`), and ``sin(q1 + q2)`` is the angle sum of the two.
+    ``s`` is given at its start (``s0``), middle (``sm``) and end (``s1``). ``sa, ca`` and
+    ``sb, cb`` are the sin and cos of ``q1`` and ``q2``; the later stages and the end turn
+    them by their angle increment (:func:`turned`), and ``sin(q1 + q2)`` is the angle sum of
+    the two.
     """
     fc1, fc2, fv1, fv2, fs1, fs2, rs1, rs2, rv = fr
     # k1
-    sa, ca = math.sin(q1), math.cos(q1)
-    sb, cb = math.sin(q2), math.cos(q2)
     f1 = friction_torque(fc1, fv1, fs1, rs1, rv, v1)
     f2 = friction_torque(fc2, fv2, fs2, rs2, rv, v2)
     r1, r2 = u1 + s0a - f1, u2 + s0b - f2
     a1, a2 = forward_dynamics_trig(*arm, sa, sa * cb + ca * sb, sb, cb, v1, v2, r1, r2)
     hh = 0.5 * h
-    # k2
+    hq, hh2 = h * hh, hh * hh
+    # k2 at q + hh v; k4 and the end near q + h v (both turned from the start)
     bq1, bq2 = q1 + hh * v1, q2 + hh * v2
     bv1, bv2 = v1 + hh * a1, v2 + hh * a2
-    sn1, cs1 = turned(sa, ca, hh * v1, bq1)
-    sn2, cs2 = turned(sb, cb, hh * v2, bq2)
+    ms1, mc1 = turned(sa, ca, hh * v1, bq1)
+    ms2, mc2 = turned(sb, cb, hh * v2, bq2)
+    hv1, hv2 = h * v1, h * v2
+    es1, ec1 = turned(sa, ca, hv1, q1 + hv1)
+    es2, ec2 = turned(sb, cb, hv2, q2 + hv2)
     f1 = friction_torque(fc1, fv1, fs1, rs1, rv, bv1)
     f2 = friction_torque(fc2, fv2, fs2, rs2, rv, bv2)
     r1, r2 = u1 + sma - f1, u2 + smb - f2
-    s12 = sn1 * cs2 + cs1 * sn2
-    b1, b2 = forward_dynamics_trig(*arm, sn1, s12, sn2, cs2, bv1, bv2, r1, r2)
-    # k3
+    s12 = ms1 * mc2 + mc1 * ms2
+    b1, b2 = forward_dynamics_trig(*arm, ms1, s12, ms2, mc2, bv1, bv2, r1, r2)
+    # k3 at q + hh bv = (q + hh v) + hh^2 a
     cq1, cq2 = q1 + hh * bv1, q2 + hh * bv2
     cv1, cv2 = v1 + hh * b1, v2 + hh * b2
-    sn1, cs1 = turned(sa, ca, hh * bv1, cq1)
-    sn2, cs2 = turned(sb, cb, hh * bv2, cq2)
+    sn1, cs1 = nudged(ms1, mc1, hh2 * a1, sa, ca, hh * bv1, cq1)
+    sn2, cs2 = nudged(ms2, mc2, hh2 * a2, sb, cb, hh * bv2, cq2)
     f1 = friction_torque(fc1, fv1, fs1, rs1, rv, cv1)
     f2 = friction_torque(fc2, fv2, fs2, rs2, rv, cv2)
     r1, r2 = u1 + sma - f1, u2 + smb - f2
     s12 = sn1 * cs2 + cs1 * sn2
     c1, c2 = forward_dynamics_trig(*arm, sn1, s12, sn2, cs2, cv1, cv2, r1, r2)
-    # k4
+    # k4 at q + h cv = (q + h v) + h hh b
     dq1, dq2 = q1 + h * cv1, q2 + h * cv2
     dv1, dv2 = v1 + h * c1, v2 + h * c2
-    sn1, cs1 = turned(sa, ca, h * cv1, dq1)
-    sn2, cs2 = turned(sb, cb, h * cv2, dq2)
+    sn1, cs1 = nudged(es1, ec1, hq * b1, sa, ca, h * cv1, dq1)
+    sn2, cs2 = nudged(es2, ec2, hq * b2, sb, cb, h * cv2, dq2)
     f1 = friction_torque(fc1, fv1, fs1, rs1, rv, dv1)
     f2 = friction_torque(fc2, fv2, fs2, rs2, rv, dv2)
     r1, r2 = u1 + s1a - f1, u2 + s1b - f2
     s12 = sn1 * cs2 + cs1 * sn2
     d1, d2 = forward_dynamics_trig(*arm, sn1, s12, sn2, cs2, dv1, dv2, r1, r2)
     h6 = h / 6.0
+    e1 = q1 + h6 * (v1 + 2.0 * (bv1 + cv1) + dv1)
+    e2 = q2 + h6 * (v2 + 2.0 * (bv2 + cv2) + dv2)
+    # the new angle is (q + h v) + the rest of the increment
+    sn1, cs1 = nudged(es1, ec1, (e1 - q1) - hv1, sa, ca, e1 - q1, e1)
+    sn2, cs2 = nudged(es2, ec2, (e2 - q2) - hv2, sb, cb, e2 - q2, e2)
     return (
-        q1 + h6 * (v1 + 2.0 * (bv1 + cv1) + dv1),
-        q2 + h6 * (v2 + 2.0 * (bv2 + cv2) + dv2),
+        e1,
+        e2,
         v1 + h6 * (a1 + 2.0 * (b1 + c1) + d1),
         v2 + h6 * (a2 + 2.0 * (b2 + c2) + d2),
+        sn1,
+        cs1,
+        sn2,
+        cs2,
     )
 
 
@@ -234,13 +296,24 @@ def plant_substep(
     noise2: float,
     t_ns: int,
     h_ns: int,
-) -> tuple[float, float, float, float]:
-    """One sub-step ``[t_ns, t_ns + h_ns]``: disturbance (Eq. 4) + :func:`rk4_step`.
+    trig: Trig,
+    anchor: bool,
+) -> tuple[float, float, float, float, Trig]:
+    """One sub-step ``[t_ns, t_ns + h_ns]``: disturbance (Eq. 4) + :func:`rk4_step`; return
+    the new ``(q1, q2, qd1, qd2)`` and the :data:`Trig` to carry to the next sub-step.
 
     ``held``/``sine``: whether the step + noise / the sinusoid are non-zero; ``noise`` is
-    the standard normal pair of the noise cell containing ``t_ns``.
+    the standard normal pair of the noise cell containing ``t_ns``; ``trig`` the previous
+    sub-step's (:data:`NO_TRIG` at first). A carried sin and cos is used only for the angle
+    (or the start time) it belongs to, and never when ``anchor`` (:func:`is_anchor`): libm
+    then, so rounding cannot accumulate beyond one :data:`ANCHOR_NS` interval.
     """
     h = h_ns * 1e-9
+    qa, sa, ca, qb, sb, cb, tx, sx1, cx1, sx2, cx2 = trig
+    if anchor or q1 != qa:
+        sa, ca = math.sin(q1), math.cos(q1)
+    if anchor or q2 != qb:
+        sb, cb = math.sin(q2), math.cos(q2)
     u1, u2 = tau1, tau2
     if held:
         t = t_ns * 1e-9
@@ -249,9 +322,18 @@ def plant_substep(
     s0a = s0b = sma = smb = s1a = s1b = 0.0
     if sine:
         t0 = t_ns * 1e-9
-        s0a, sma, s1a = sine_torques(dist[0], dist[2], dist[4], t0, h)
-        s0b, smb, s1b = sine_torques(dist[1], dist[3], dist[5], t0, h)
-    return rk4_step(arm, fr, q1, q2, v1, v2, u1, u2, s0a, s0b, sma, smb, s1a, s1b, h)
+        if anchor or tx != t_ns:
+            x1 = dist[2] * t0 + dist[4]
+            x2 = dist[3] * t0 + dist[5]
+            sx1, cx1 = math.sin(x1), math.cos(x1)
+            sx2, cx2 = math.sin(x2), math.cos(x2)
+        s0a, sma, s1a, sx1, cx1 = sine_torques(dist[0], dist[2], dist[4], t0, h, sx1, cx1)
+        s0b, smb, s1b, sx2, cx2 = sine_torques(dist[1], dist[3], dist[5], t0, h, sx2, cx2)
+    e1, e2, w1, w2, sa, ca, sb, cb = rk4_step(
+        arm, fr, q1, q2, v1, v2, u1, u2, s0a, s0b, sma, smb, s1a, s1b, h, sa, ca, sb, cb
+    )
+    end = float(t_ns + h_ns)
+    return e1, e2, w1, w2, (e1, sa, ca, e2, sb, cb, end, sx1, cx1, sx2, cx2)
 
 
 @dataclass(frozen=True)
@@ -419,6 +501,9 @@ class Plant:
         """Set the state."""
         self.q1, self.q2 = _pair("q0", q0)
         self.v1, self.v2 = _pair("qd0", qd0)
+        #: The sin and cos carried from the last sub-step (:data:`Trig`; not state: a
+        #: carried pair is used only for the angle it belongs to).
+        self.trig: Trig = NO_TRIG
 
     @property
     def q(self) -> Pair:
@@ -474,7 +559,7 @@ class Plant:
     def step(self, tau1: float, tau2: float, t_ns: int, h_ns: int) -> None:
         """Advance by ``h_ns`` from time ``t_ns`` with motor torques ``tau`` held (RK4)."""
         n1, n2 = self.noise(t_ns) if self._held else (0.0, 0.0)
-        self.q1, self.q2, self.v1, self.v2 = plant_substep(
+        self.q1, self.q2, self.v1, self.v2, self.trig = plant_substep(
             self.arm_args,
             self.friction_args,
             self.disturbance_args,
@@ -490,4 +575,6 @@ class Plant:
             n2,
             t_ns,
             h_ns,
+            self.trig,
+            is_anchor(t_ns, h_ns),
         )

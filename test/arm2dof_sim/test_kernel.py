@@ -62,6 +62,7 @@ PAIRS: list[tuple[str, str]] = [
     ("plant", "held_torque"),
     ("plant", "sine_torque"),
     ("plant", "turned"),
+    ("plant", "nudged"),
     ("plant", "sine_torques"),
     ("plant", "rk4_step"),
     ("plant", "plant_substep"),
@@ -95,8 +96,12 @@ def test_compiled_scalar_functions_equal_the_python_ones_on_random_inputs(
         assert kernel.friction_torque(0.3, 0.2, 0.15, 0.1, 0.005, v1) == plant.friction_torque(
             0.3, 0.2, 0.15, 0.1, 0.005, v1
         )
-        rk = ((*arm, False), fr, q1, q2, v1, v2, u1, u2, s, z, s, z, z, s, 5e-5)
+        trig = (math.sin(q1), math.cos(q1), math.sin(q2), math.cos(q2))
+        rk = ((*arm, False), fr, q1, q2, v1, v2, u1, u2, s, z, s, z, z, s, 5e-5, *trig)
         assert kernel.rk4_step(*rk) == plant.rk4_step(*rk)
+        for e in (s * 1e-5, z * 1e-3):  # the short series and the fallback beyond it
+            nd = (trig[0], trig[1], e, trig[0], trig[1], e, q1 + e)
+            assert kernel.nudged(*nd) == plant.nudged(*nd)
         # Saturating and linear PI periods, with and without the hard current limit.
         for hard in (False, True):
             cc = (u1, s, z, v2, v1 * 0.3, 0.35, 420.0, 5e-5, 0.0369, 100.0, 0.608, 0.94, 5.0)
