@@ -3,8 +3,8 @@
 The paper does not give its trajectory; these are ours (documented in docs/scenario.md).
 All are pure functions of time, so the same reference gives the same numbers in the
 offline engine, the sim and the controller node. The arithmetic is in plain-float functions
-(:func:`sine_scalar`, :func:`min_jerk_scalar`) that the classes call and
-:mod:`arm2dof_sim.offline.tick` compiles with numba.
+(:func:`sine_scalar`, :func:`min_jerk_scalar`, :func:`fourier_scalar`) that the classes call
+and :mod:`arm2dof_sim.offline.tick` compiles with numba.
 """
 
 from __future__ import annotations
@@ -207,6 +207,24 @@ def fourier_joint(
     return q, v, x
 
 
+def fourier_scalar(
+    base_frequency: float,
+    o1: float,
+    o2: float,
+    a1: Sequence[float],
+    b1: Sequence[float],
+    a2: Sequence[float],
+    b2: Sequence[float],
+    t: float,
+) -> tuple[float, float, float, float, float, float]:
+    """``(q1, q2, qd1, qd2, qdd1, qdd2)`` of :class:`Fourier` at ``t`` (offsets ``o``,
+    sine and cosine coefficients ``a``, ``b`` per joint; compiled by the offline tick)."""
+    wf = 2.0 * math.pi * base_frequency
+    q1, v1, x1 = fourier_joint(wf, o1, a1, b1, t)
+    q2, v2, x2 = fourier_joint(wf, o2, a2, b2, t)
+    return q1, q2, v1, v2, x1, x2
+
+
 @dataclass(frozen=True)
 class Fourier:
     """Periodic band-limited excitation (Swevers et al. 1997): per joint ``offset + sum over
@@ -252,9 +270,10 @@ class Fourier:
 
     def sample(self, t: float) -> RefSample:
         """Analytic position, velocity and acceleration of the two Fourier series."""
-        wf = 2.0 * math.pi * self.base_frequency
-        q1, v1, x1 = fourier_joint(wf, self.offset[0], self.sin1, self.cos1, t)
-        q2, v2, x2 = fourier_joint(wf, self.offset[1], self.sin2, self.cos2, t)
+        o1, o2 = self.offset
+        q1, q2, v1, v2, x1, x2 = fourier_scalar(
+            self.base_frequency, o1, o2, self.sin1, self.cos1, self.sin2, self.cos2, t
+        )
         return RefSample((q1, q2), (v1, v2), (x1, x2))
 
 

@@ -143,7 +143,7 @@ def compiled_available(scenario: Scenario) -> bool:
     """True if ``run(scenario)`` takes the compiled tick by default: numba imports, the
     simulator is on its fast kernel (``SimConfig.fast``, ``ARM2DOF_SIM_FAST`` not ``0``),
     ``ARM2DOF_ENGINE_COMPILED`` is not ``0`` and every controller configuration has a
-    compiled form (the three paper laws, the four built-in references)."""
+    compiled form (the three paper laws, the five analytic built-in references)."""
     if not scenario.sim.fast or os.environ.get("ARM2DOF_SIM_FAST", "1") == "0":
         return False
     if os.environ.get(COMPILED_ENV, "1") == "0":

@@ -59,6 +59,8 @@ sine_joint = jit(_reference.sine_joint)
 sine_scalar = jit(_reference.sine_scalar)
 quintic_blend = jit(_reference.quintic_blend)
 min_jerk_scalar = jit(_reference.min_jerk_scalar)
+fourier_joint = jit(_reference.fourier_joint)
+fourier_scalar = jit(_reference.fourier_scalar)
 current_for_scalar = jit(_actuation.current_for_scalar)
 input_status = jit(_controller.input_status)
 bumpless_offset = jit(_controller.bumpless_offset)
@@ -74,7 +76,7 @@ advance_substeps = kernel.advance_substeps
 
 # --- layout of a controller configuration row C[r] (float64) ---------------------------------
 K_SMC, K_NISMC, K_HNISMC = 1, 2, 3
-R_HOLD, R_SINE, R_MIN_JERK = 0, 1, 2
+R_HOLD, R_SINE, R_MIN_JERK, R_FOURIER = 0, 1, 2, 3
 C_KIND, C_ID = 0, 1
 C_LAM = 2  # smc lambda (2)
 C_GAMMA = 4  # the law's Gamma (2): smc.gamma for SMC, nismc.gamma otherwise
@@ -86,9 +88,11 @@ C_LLIM = 29  # law torque_limit (2)
 C_LIM = 31  # controller limits min(torque_limit, drive max torque) (2)
 C_ILIM, C_TPA = 33, 35  # drive current limit, torque per amp (2 each)
 C_QMAX, C_VMAX, C_TAUB, C_HOLD = 37, 38, 39, 40
-C_REF, C_REFP = 41, 42  # reference type code, its parameters (8)
-C_LAWKEY = 50  # rows with equal keys differ only in limits/settings (no law switch)
-N_C = 51
+C_REF, C_REFP = 41, 42  # reference type code, its parameters (N_REFP)
+N_HARM = _reference.HARMONICS
+N_REFP = 3 + 4 * N_HARM  # the largest: Fourier's base frequency, offsets, a1, b1, a2, b2
+C_LAWKEY = C_REFP + N_REFP  # rows with equal keys differ only in limits/settings (no switch)
+N_C = C_LAWKEY + 1
 
 # --- controller state cs (float64) -------------------------------------------------------------
 S_HAS_TPREV, S_TPREV, S_Z1, S_Z2 = 0, 1, 2, 3  # the law's state (cs[0:4])
@@ -153,6 +157,12 @@ def _reference_at(
         return min_jerk_scalar(
             C[r, p], C[r, p + 1], C[r, p + 2], C[r, p + 3], C[r, p + 4], C[r, p + 5], t
         )
+    if kind == R_FOURIER:
+        a, n = p + 3, N_HARM
+        return fourier_scalar(
+            C[r, p], C[r, p + 1], C[r, p + 2], C[r, a : a + n], C[r, a + n : a + 2 * n],
+            C[r, a + 2 * n : a + 3 * n], C[r, a + 3 * n : a + 4 * n], t,
+        )  # fmt: skip
     return C[r, p], C[r, p + 1], 0.0, 0.0, 0.0, 0.0
 
 
@@ -556,7 +566,8 @@ _LAW_KINDS: dict[type, int] = {_laws.Smc: K_SMC, _laws.Nismc: K_NISMC, _laws.Hni
 
 def pack_config(cfg: ControllerConfig) -> FloatArray | None:
     """One row ``C[r]`` for ``cfg``, or None when a part has no compiled form (a law class
-    other than the three paper laws, or a reference type other than the four built-in)."""
+    other than the three paper laws, or a reference type other than the five analytic
+    built-in ones: a trajectory of waypoints has none)."""
     law = cfg.law
     kind = _LAW_KINDS.get(_laws.LAW_REGISTRY[law.law].law)
     ref = cfg.reference
@@ -576,6 +587,11 @@ def pack_config(cfg: ControllerConfig) -> FloatArray | None:
     elif type(ref) is _reference.SmoothStep:
         row[C_REF] = R_MIN_JERK
         row[p : p + 6] = (*ref.start, *ref.goal, ref.t0, ref.rise)
+    elif type(ref) is _reference.Fourier:
+        row[C_REF] = R_FOURIER
+        row[p : p + N_REFP] = (
+            ref.base_frequency, *ref.offset, *ref.sin1, *ref.cos1, *ref.sin2, *ref.cos2,
+        )  # fmt: skip
     else:
         return None
     g = law.gains

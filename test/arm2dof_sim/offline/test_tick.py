@@ -26,7 +26,7 @@ from arm2dof_control.core.laws import (
     preset_config,
 )
 from arm2dof_control.core.model import ArmParams, CoriolisForm
-from arm2dof_control.core.reference import Hold, MinimumJerk, Sine, SmoothStep
+from arm2dof_control.core.reference import Fourier, Hold, MinimumJerk, Sine, SmoothStep
 from arm2dof_sim.offline import engine
 from arm2dof_sim.offline.engine import Scenario, default_scenario, run
 from arm2dof_sim.plant import DisturbanceParams
@@ -99,18 +99,30 @@ def test_every_switching_option(fe: ModuleType, law: str, sw: str) -> None:
     assert_same(_with_law(sc, cfg))
 
 
-REFERENCES: dict[str, Hold | Sine | MinimumJerk | SmoothStep] = {
+REFERENCES: dict[str, Hold | Sine | MinimumJerk | SmoothStep | Fourier] = {
     "hold": Hold((0.1, -0.2)),
     "sine_offset_phase": Sine((0.3, 0.2), (0.5, 1.2), (0.1, -0.1), (-math.pi / 2, 0.3)),
     "min_jerk": MinimumJerk((0.0, 0.0), (0.4, -0.3), 0.05, 0.2),
     "smooth_step": SmoothStep((0.0, 0.0), (0.2, 0.3), 0.1, 0.05),
+    "fourier": Fourier(
+        0.7,
+        (0.1, -0.2),
+        (0.05, -0.04, 0.03, -0.02, 0.01),
+        (0.02, 0.03, -0.01, 0.004, -0.003),
+        (-0.06, 0.02, 0.01, 0.005, -0.002),
+        (0.01, -0.02, 0.015, -0.005, 0.001),
+    ),
 }
 
 
 @pytest.mark.parametrize("ref", sorted(REFERENCES))
 def test_every_reference(fe: ModuleType, ref: str) -> None:
     sc = default_scenario("hnismc", "b", duration=0.35)
-    assert_same(replace(sc, controller=replace(sc.controller, reference=REFERENCES[ref])))
+    sc = replace(sc, controller=replace(sc.controller, reference=REFERENCES[ref]))
+    assert engine.compiled_available(sc)  # the compiled tick runs it, not the fallback
+    res = assert_same(sc)
+    want = [REFERENCES[ref].sample(t).q for t in res.stamp]
+    np.testing.assert_array_equal(res.q_d, np.array(want))
 
 
 def test_limits_model_options_and_a_noisy_step_disturbance(fe: ModuleType) -> None:
