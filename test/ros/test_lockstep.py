@@ -13,11 +13,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from rosproc import Nodes, Probe
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from arm2dof_control import ros_interface as ifc
+from arm2dof_control.apps.excite import excite_main
+from arm2dof_control.core.reference import Fourier
+from arm2dof_sim.offline import engine, scenarios
 from arm2dof_sim.offline.engine import RunResult, default_scenario, run
 
 pytestmark = pytest.mark.ros
@@ -56,12 +60,19 @@ class Streams:
 
 
 def run_lockstep(
-    nodes: Nodes, probe: Probe, preset: str, duration: float, *sim_args: str
+    nodes: Nodes,
+    probe: Probe,
+    preset: str,
+    duration: float,
+    *sim_args: str,
+    controller_files: tuple[str, ...] = (),
 ) -> Streams:
-    """One lockstep run of the default scenario with ``preset``; returns the streams."""
+    """One lockstep run of the default scenario with ``preset`` (and ``controller_files``
+    laid over it on the controller); returns the streams."""
     streams = Streams(probe)
+    layers = [a for f in controller_files for a in ("--params-file", f)]
     nodes.controller(
-        "--params-file", SCENARIO, "--params-file", str(CONFIG / f"{preset}.yaml"),
+        "--params-file", SCENARIO, "--params-file", str(CONFIG / f"{preset}.yaml"), *layers,
         "-p", "rate_hz:=0.0", "-p", "use_sim_time:=true",
     )  # fmt: skip
     streams.wait_controller(probe)
@@ -126,6 +137,20 @@ def assert_equal_to_engine(s: Streams, r: RunResult) -> None:
 def test_lockstep_equals_the_offline_engine(nodes: Nodes, probe: Probe, preset: str) -> None:
     s = run_lockstep(nodes, probe, preset, 0.5)  # torque via /effort_controller/commands
     assert_equal_to_engine(s, run(default_scenario(*PRESETS[preset], duration=0.5)))
+
+
+def test_an_excite_file_drives_the_lockstep_loop_as_it_drives_the_engine(
+    nodes: Nodes, probe: Probe, tmp_path: Path
+) -> None:
+    # arm2dof excite's output as the controller node's parameter file (issue 20): the node
+    # runs the Fourier reference, the same numbers as the offline engine's compiled tick.
+    exc = tmp_path / "excite.yaml"
+    assert excite_main(["--out", str(exc), "--iterations", "50"]) == 0
+    s = run_lockstep(nodes, probe, "smc", 0.5, controller_files=(str(exc),))
+    sections = {k: v["ros__parameters"] for k, v in yaml.safe_load(exc.read_text()).items()}
+    sc = scenarios.build("smc", sections, {"duration": 0.5})
+    assert type(sc.controller.reference) is Fourier and engine.compiled_available(sc)
+    assert_equal_to_engine(s, run(sc))
 
 
 @pytest.mark.parametrize("preset", ["smc", "nismc_b", "hnismc_b"])
