@@ -19,6 +19,7 @@ from arm2dof_control.apps.identify import identify_main
 from arm2dof_control.core import regressor as rg
 from arm2dof_control.core.controller_params import controller_config
 from arm2dof_control.core.reference import Fourier
+from arm2dof_control.drive.canopen.node_config import drive_config
 from arm2dof_sim.offline import engine, recording, scenarios
 from arm2dof_sim.offline.engine import Scenario
 from arm2dof_sim.sim_params import sim_config
@@ -165,6 +166,24 @@ def test_bad_input_is_one_line_and_writes_nothing(work: Path, capsys) -> None:
     assert err.startswith("arm2dof identify:") and "\n" not in err
     assert excite_main(["--out", str(work / "x.yaml"), "--margin", "2"]) == 1
     assert not (work / "x.yaml").exists()
+
+
+def test_the_drive_node_section_of_excite_selects_the_same_fourier_reference(
+    tmp_path: Path,
+) -> None:
+    # `arm2dof excite --node drive` is the real arm's parameter file: the drive node's own
+    # parameter set (its controller core) takes it, with the controller node's numbers.
+    refs = []
+    for node, name in (("controller", ifc.CONTROLLER_NODE), ("drive", ifc.DRIVE_NODE)):
+        out = tmp_path / f"{node}.yaml"
+        assert excite_main(["--out", str(out), "--iterations", "50", "--node", node]) == 0
+        vals = yaml.safe_load(out.read_text())[name]["ros__parameters"]
+        build = drive_config if node == "drive" else controller_config
+        core = build(vals).core
+        assert core.law.switching.function.value == "tanh"
+        refs.append(core.reference)
+    assert type(refs[0]) is Fourier and refs[0] == refs[1]
+    assert refs[0] != Fourier()  # the file's coefficients, not the defaults
 
 
 #: Disturbance-noise seeds of the tracking comparison: one run's RMSE moves by tens of
