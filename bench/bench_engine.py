@@ -188,7 +188,9 @@ def main(argv: list[str] | None = None) -> int:
         if not np.array_equal(a, py.arrays()[name]):
             raise AssertionError(f"compiled and Python paths differ in {name}")
     py_wall = min(py_walls)
+    cpu0 = time.process_time()
     base = scipy_run(scenario, args.rtol, args.atol)
+    base_cpu = time.process_time() - cpu0
     if base.t.shape != result.t.shape or not np.array_equal(base.t, result.t):
         raise AssertionError("baseline and engine ticks differ")
     dq = float(np.max(np.abs(base.q_true - result.q_true)))
@@ -222,6 +224,14 @@ def main(argv: list[str] | None = None) -> int:
             common.goal("ratio >= 1000"),
             note=f"baseline: solve_ivp RK45 rtol {args.rtol:g} atol {args.atol:g}",
         ),
+        common.Figure(
+            f"engine CPU-time factor vs scipy's ({args.law}, {duration:g} s)",
+            duration / min(cpus),
+            "x real time",
+            duration / base_cpu,
+            note="both CPU times of this process on one core: less moved by other work on "
+            "the machine than the wall times (the goal is the wall-time ratio's)",
+        ),
         common.Figure("engine wall time", wall, "s", base.wall_time),
         common.Figure(
             "engine cost per plant sub-step",
@@ -253,6 +263,7 @@ def main(argv: list[str] | None = None) -> int:
         "engine_cpu_s": cpus,
         "python_path_wall_s": py_walls,
         "scipy_wall_s": base.wall_time,
+        "scipy_cpu_s": base_cpu,
         "scipy_rhs_calls": base.rhs_calls,
         "scipy_segments": base.segments,
         "scipy_rhs_calls_per_segment": base.rhs_calls / base.segments,
