@@ -13,13 +13,13 @@ so RK4 stays accurate) and disturbance ``d`` (sinusoid + step + seeded noise; th
 
 The arithmetic is in module-level functions of plain floats (:func:`friction_torque`,
 :func:`held_torque`, :func:`sine_torque`, :func:`sine_torques`, :func:`turned`,
-:func:`rk4_step`, :func:`plant_substep`) that the classes call and :mod:`arm2dof_sim.kernel`
-compiles with numba, so both paths share every formula. A sub-step takes the sin and cos
-of each joint angle and of each disturbance phase at its start from the previous sub-step's
-end (:data:`Trig`, carried with the state), or from libm at the first sub-step of every
-:data:`ANCHOR_NS` interval and whenever the carried values belong to another angle; its
-later RK4 stages and its end turn them by their small angle increments
-(docs/architecture.md, "The plant's trig").
+:func:`nudged`, :func:`rk4_step`, :func:`plant_substep`) that the classes call and
+:mod:`arm2dof_sim.kernel` compiles with numba, so both paths share every formula. A
+sub-step takes the sin and cos of each joint angle and of each disturbance phase at its
+start from the previous sub-step's end (:data:`Trig`, carried with the state), or from libm
+at the first sub-step of every :data:`ANCHOR_NS` interval and whenever the carried values
+belong to another angle; its later RK4 stages and its end turn them by their small angle
+increments (docs/architecture.md, "The plant's trig").
 """
 
 from __future__ import annotations
@@ -217,9 +217,9 @@ def rk4_step(
 
     ``arm`` is :func:`~arm2dof_control.core.model.scalar_args`; ``u`` is held over the step and
     ``s`` is given at its start (``s0``), middle (``sm``) and end (``s1``). ``sa, ca`` and
-    ``sb, cb`` are the sin and cos of ``q1`` and ``q2``; the later stages and the end turn
-    them by their angle increment (:func:`turned`), and ``sin(q1 + q2)`` is the angle sum of
-    the two.
+    ``sb, cb`` are the sin and cos of ``q1`` and ``q2``; the k2 angle and ``q + h v`` are
+    turned from them (:func:`turned`), the k3 angle from the k2 one and the k4 angle and the
+    end from ``q + h v`` (:func:`nudged`), and ``sin(q1 + q2)`` is the angle sum of the two.
     """
     fc1, fc2, fv1, fv2, fs1, fs2, rs1, rs2, rv = fr
     # k1
