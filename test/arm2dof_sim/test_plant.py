@@ -10,6 +10,7 @@ import pytest
 from arm2dof_control.core.model import ArmParams, CoriolisForm
 from arm2dof_sim.actuator import DriveParams
 from arm2dof_sim.plant import (
+    ANCHOR_NS,
     DisturbanceParams,
     FrictionParams,
     NoiseSequence,
@@ -170,3 +171,37 @@ def test_invalid_parameters_are_rejected() -> None:
         DisturbanceParams(sine_frequency=(0.0, 1.0))
     with pytest.raises(PlantError):
         Plant(PlantParams(), (0.0, math.nan), (0.0, 0.0))
+
+
+SINE = DisturbanceParams(sine_amplitude=(0.3, 0.2), sine_frequency=(0.7, 1.1))
+H_NS = 50_000
+
+
+def test_the_carried_trig_stays_within_a_few_ulp_of_libm_between_anchors() -> None:
+    p = Plant(PlantParams(disturbance=SINE), (0.4, -0.3), (2.0, -3.0))
+    worst = 0.0
+    for k in range(2 * ANCHOR_NS // H_NS):  # two anchor intervals
+        p.step(1.0, -0.5, k * H_NS, H_NS)
+        qa, sa, ca, qb, sb, cb = p.trig[:6]
+        assert (qa, qb) == p.q  # each pair belongs to the angle it carries
+        for s, c, q in ((sa, ca, qa), (sb, cb, qb)):
+            worst = max(worst, abs(s - math.sin(q)), abs(c - math.cos(q)))
+        t_end, sx1, cx1 = p.trig[6:9]
+        x1 = p.disturbance_args[2] * t_end * 1e-9 + p.disturbance_args[4]
+        worst = max(worst, abs(sx1 - math.sin(x1)), abs(cx1 - math.cos(x1)))
+    assert 0.0 < worst < 2e-15  # turned, not libm; and no drift over 20 sub-steps
+
+
+def test_a_carried_pair_is_used_only_for_its_angle() -> None:
+    # A state set from outside (as the kernel's unpack or a test does) takes libm, so the
+    # run equals a fresh plant's from that state at the same (non-anchor) sub-step.
+    moved = Plant(PlantParams(disturbance=SINE), (0.4, -0.3), (2.0, -3.0))
+    for k in range(3):
+        moved.step(1.0, -0.5, k * H_NS, H_NS)
+    moved.q1, moved.v1 = 0.9, 0.5
+    fresh = Plant(PlantParams(disturbance=SINE), (0.9, moved.q2), (0.5, moved.v2))
+    fresh.trig = (*fresh.trig[:6], *moved.trig[6:])  # the same disturbance pairs
+    for k in range(3, 6):
+        moved.step(1.0, -0.5, k * H_NS, H_NS)
+        fresh.step(1.0, -0.5, k * H_NS, H_NS)
+    assert moved.q == fresh.q and moved.qd == fresh.qd
