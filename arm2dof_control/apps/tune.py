@@ -62,6 +62,9 @@ SUMMARY = "summary.json"
 ATTR_CONSTRAINTS = "constraints"
 ATTR_FAILED = "failed"
 ATTR_INTERRUPTED = "interrupted"
+#: The preset header line saying what a preset was tuned on (``key=value`` words after it,
+#: read back by :func:`tuning_record`): ``arm2dof study --presets`` checks its seeds.
+TUNING_TAG = "tuning:"
 
 
 @dataclass(frozen=True)
@@ -96,6 +99,10 @@ class TuneConfig:
             raise TuneError(f"--laws must name distinct laws, got {list(self.laws)}")
         for law in self.laws:
             search_space(law)
+
+    def seed_list(self) -> list[int]:
+        """The disturbance seeds of every trial's runs: ``1..seeds``."""
+        return list(range(1, self.seeds + 1))
 
 
 # --- one run -----------------------------------------------------------------------------
@@ -186,7 +193,7 @@ def plan_runs(cfg: TuneConfig, law: str, gains: Mapping[str, Any]) -> list[RunSp
     runs: list[RunSpec] = []
     for name, path in sets[cfg.scenario_set].items():
         sections = load_scenario_file(path)
-        for seed in range(1, cfg.seeds + 1):
+        for seed in cfg.seed_list():
             overrides = {"duration": cfg.duration, **gains, "disturbance.seed": seed}
             runs.append(
                 RunSpec(
@@ -356,13 +363,42 @@ def preset_values_for(law: str, gains: Mapping[str, Any]) -> dict[str, Any]:
     return law_preset_values(controller_config(values).core.law)
 
 
-def preset_text(law: str, gains: Mapping[str, Any], note: str) -> str:
-    """A preset file (the format of ``config/smc.yaml``) with the tuned gains."""
+def tuning_line(cfg: TuneConfig, commit_id: str, best: Mapping[str, Any]) -> str:
+    """The preset header line (:data:`TUNING_TAG`) naming seed, budget, scenario set,
+    seeds, run length, commit and the best trial."""
+    words = {
+        "seed": cfg.seed,
+        "trials": cfg.trials,
+        "set": cfg.scenario_set,
+        "seeds": ",".join(str(s) for s in cfg.seed_list()),
+        "duration": f"{cfg.duration:g}",
+        "transient": f"{cfg.transient:g}",
+        "commit": commit_id,
+        "best_trial": best["number"],
+        "best_mrad": f"{best['value'] * 1e3:.4g}",
+    }
+    return " ".join([TUNING_TAG, *(f"{k}={v}" for k, v in words.items())])
+
+
+def tuning_record(text: str) -> dict[str, str] | None:
+    """The ``key=value`` words of a preset's :data:`TUNING_TAG` header line, else None."""
+    for line in text.splitlines():
+        body = line.lstrip("#").strip()
+        if line.startswith("#") and body.startswith(TUNING_TAG):
+            words = body[len(TUNING_TAG) :].split()
+            return dict(w.split("=", 1) for w in words if "=" in w)
+    return None
+
+
+def preset_text(law: str, gains: Mapping[str, Any], note: str, tuning: str = "") -> str:
+    """A preset file (the format of ``config/smc.yaml``) with the tuned gains; ``tuning``:
+    the :func:`tuning_line` for its header."""
     from arm2dof_control import ros_interface, schema
 
     header = (
         f"Controller preset {law}, tuned by `arm2dof tune` ({note}).\n"
-        f"Use: controller_node --ros-args --params-file {law}.yaml"
+        + (f"{tuning}\n" if tuning else "")
+        + f"Use: controller_node --ros-args --params-file {law}.yaml"
     )
     sections = {ros_interface.CONTROLLER_NODE: preset_values_for(law, gains)}
     return schema.yaml_text(sections, header)
@@ -391,7 +427,7 @@ def summary(cfg: TuneConfig, studies: Mapping[str, Any]) -> dict[str, Any]:
         "trials_per_law": cfg.trials,
         "scenario_set": cfg.scenario_set,
         "scenarios": sorted(scenario_sets().get(cfg.scenario_set, {})),
-        "seeds": list(range(1, cfg.seeds + 1)),
+        "seeds": cfg.seed_list(),
         "duration_s": cfg.duration,
         "transient_s": cfg.transient,
         "objective": f"mean over runs of {OBJECTIVE} (rad)",
@@ -421,7 +457,8 @@ def write_outputs(cfg: TuneConfig, studies: Mapping[str, Any], out: Path) -> dic
             f"{cfg.seeds} seeds, commit {doc['commit']}; best trial {best['number']}: "
             f"{best['value'] * 1e3:.4g} mrad"
         )
-        path.write_text(preset_text(law, best["gains"], note))
+        tuning = tuning_line(cfg, doc["commit"], best)
+        path.write_text(preset_text(law, best["gains"], note, tuning))
     tmp = out / f".{SUMMARY}.tmp"
     tmp.write_text(json.dumps(doc, indent=2, sort_keys=False) + "\n")
     os.replace(tmp, out / SUMMARY)
@@ -611,4 +648,6 @@ __all__ = [
     "run_tune",
     "summary",
     "tune_main",
+    "tuning_line",
+    "tuning_record",
 ]

@@ -130,6 +130,11 @@ def test_presets_load_into_the_controller_parameters(tuned: tuple[Path, dict[str
         assert best["value"] == min(t["value"] for t in res["trials"] if t["feasible"])
         text = (out / f"{law}.yaml").read_text()
         assert "arm2dof tune" in text and f"seed {CFG.seed}" in text
+        rec = tune.tuning_record(text)
+        assert rec is not None
+        assert (rec["seed"], rec["trials"], rec["set"]) == (str(CFG.seed), "4", "main")
+        assert rec["seeds"] == "1" and rec["commit"] == doc["commit"]
+        assert rec["best_trial"] == str(best["number"])
         vals = yaml.safe_load(text)[ros_interface.CONTROLLER_NODE]["ros__parameters"]
         assert set(vals) <= names
         cfg = controller_config(vals)
