@@ -153,6 +153,8 @@ def write_study_figures(
         box_plot(key, sc, out / name, formats)
         figs[f"box:{key}"] = name
     hm = summary["heatmaps"]
+    if hm is None:
+        return figs
     for law in ("smc", "nismc_a"):
         cell = hm[law]
         if not cell["values"]:

@@ -17,7 +17,17 @@ from pathlib import Path
 from typing import Any
 
 from arm2dof_control.analysis.report import json_safe
-from arm2dof_control.analysis.study_verdicts import CLAIMS, CONTRADICTED, HOLDS, METRIC
+from arm2dof_control.analysis.study_verdicts import (
+    CLAIMS,
+    CONTRADICTED,
+    HOLDS,
+    LAWS,
+    METRIC,
+    READING_LAWS,
+)
+
+#: The label of the one reading shown when NISMC and HNISMC run tuned gains.
+TUNED = "tuned"
 
 
 def _mrad(ci: Mapping[str, Any]) -> str:
@@ -52,6 +62,28 @@ def verdict_text(v: Mapping[str, Any]) -> dict[str, str]:
     }
 
 
+def shown_readings(summary: Mapping[str, Any]) -> dict[str, str]:
+    """Gain reading -> its label in the tables: both readings, or, when NISMC and HNISMC
+    run tuned presets (both readings then hold the same gains), reading b as "tuned"."""
+    tuned = summary["config"].get("tuned") or {}
+    if {"nismc", "hnismc"} <= set(tuned):
+        return {"b": TUNED}
+    return {r: r for r in READING_LAWS}
+
+
+def shown_laws(summary: Mapping[str, Any]) -> dict[str, str]:
+    """Law preset -> its label in the per-law table (the presets of the shown readings)."""
+    readings = shown_readings(summary)
+    presets = [p for p in LAWS if any(p in READING_LAWS[r] for r in readings)]
+    if TUNED in readings.values():
+        return {p: p.split("_", 1)[0].upper() for p in presets}
+    out: dict[str, str] = {}
+    for p in presets:
+        law, _, reading = p.partition("_")
+        out[p] = f"{law.upper()} ({reading})" if reading else law.upper()
+    return out
+
+
 def cells_csv(summary: Mapping[str, Any]) -> str:
     """cells.csv: one row per scenario and law, mean and interval of each statistic."""
     buf = io.StringIO()
@@ -84,8 +116,10 @@ def html_text(
     descriptions = descriptions or {}
 
     rows = []
+    readings = shown_readings(summary)
     for key, sc in summary["scenarios"].items():
-        for reading, v in sc["verdicts"].items():
+        for reading, label in readings.items():
+            v = sc["verdicts"][reading]
             t = verdict_text(v)
             cells = "".join(
                 f"<td>{_badge(v[c]['verdict'])}<br>"
@@ -93,7 +127,7 @@ def html_text(
                 for c in CLAIMS
             )
             rows.append(
-                f"<tr><td>{esc(key)}</td><td>{reading}</td><td><small>{esc(t['rmse'])}</small>"
+                f"<tr><td>{esc(key)}</td><td>{label}</td><td><small>{esc(t['rmse'])}</small>"
                 f"</td>{cells}</tr>"
             )
     claim_head = "".join(f"<th>{c}: {esc(text)}</th>" for c, text in CLAIMS.items())
@@ -126,6 +160,28 @@ def html_text(
         if k in figures
     )
     hm = summary["heatmaps"]
+    heat_section = (
+        ""
+        if hm is None
+        else f"""<h2>Heatmaps over two swept parameters ({esc(hm["scenario"])}, {hm["seeds"]} seeds
+per cell)</h2>
+<p>Mean RMSE after the transient over the velocity filter's omega0 and the law's velocity gain
+(SMC lambda; NISMC beta with alpha 50), with the sampled-loop stability boundary
+(<code>arm2dof stability</code>, spectral radius 1) drawn on them; and HNISMC's xi = xi1 = xi2
+against its sign option (errata E11), as the mean paired difference HNISMC − NISMC (reading b).</p>
+{heat_imgs}"""
+    )
+    seeds = cfg.get("seed_list") or list(range(1, cfg["seeds"] + 1))
+    if cfg.get("tuned"):
+        gains = (
+            "Gains: the tuned presets (<code>arm2dof tune</code>) of "
+            f"{esc(', '.join(cfg['tuned']))}; the others the paper's."
+        )
+    else:
+        gains = (
+            "Reading a: NISMC alpha 50, beta 800; reading b: alpha 800, beta 50 (errata E5); "
+            "HNISMC adds xi1 = xi2 = 0.05 with the paper's sign."
+        )
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>arm2dof reproduction study</title>
 <style>
@@ -136,32 +192,45 @@ th {{ background: #eee; }}
 img {{ max-width: 100%; }}
 </style></head><body>
 <h1>arm2dof: does the paper's ordering of SMC, NISMC and HNISMC come out?</h1>
-<p>{cfg["seeds"]} disturbance seeds per law and scenario (the same seeds for every law),
+<p>{cfg["seeds"]} disturbance seeds per law and scenario ({seeds[0]}-{seeds[-1]}, the same seeds
+for every law),
 {cfg["duration_s"]:g} s runs, verdicts on the RMSE of the true tracking error over both joints
 after t ≥ {cfg["transient_s"]:g} s (<code>{esc(cfg["metric"])}</code>), mean and 95% interval
 in mrad. A difference is called only when the 95% interval of the mean paired difference (seed by
 seed) excludes 0, otherwise it is <i>within noise</i>. "Much better": the interval of the mean
-paired ratio NISMC/SMC lies below {cfg["much"]:g}. Reading a: NISMC alpha 50, beta 800; reading b:
-alpha 800, beta 50 (errata E5); HNISMC adds xi1 = xi2 = 0.05 with the paper's sign.</p>
+paired ratio NISMC/SMC lies below {cfg["much"]:g}. {gains}</p>
 <h2>Verdicts per scenario and gain reading</h2>
 <table><tr><th>scenario</th><th>reading</th><th>RMSE after the transient, mean [95% CI]</th>
 {claim_head}</tr>{"".join(rows)}</table>
 <h2>Per scenario: every law, box plots over seeds</h2>
 {"".join(details)}
-<h2>Heatmaps over two swept parameters ({esc(hm["scenario"])}, {hm["seeds"]} seeds per cell)</h2>
-<p>Mean RMSE after the transient over the velocity filter's omega0 and the law's velocity gain
-(SMC lambda; NISMC beta with alpha 50), with the sampled-loop stability boundary
-(<code>arm2dof stability</code>, spectral radius 1) drawn on them; and HNISMC's xi = xi1 = xi2
-against its sign option (errata E11), as the mean paired difference HNISMC − NISMC (reading b).</p>
-{heat_imgs}
+{heat_section}
 <p>Numbers: <a href="summary.json">summary.json</a>, <a href="cells.csv">cells.csv</a>; every run:
 <code>runs.parquet/</code> (when kept).</p>
 </body></html>
 """
 
 
+def law_table(summary: Mapping[str, Any]) -> str:
+    """Markdown: per law (rows) and scenario (columns) the RMSE after the transient."""
+    keys = list(summary["scenarios"])
+    lines = [
+        "| law | " + " | ".join(keys) + " |",
+        "|---|" + "---|" * len(keys),
+    ]
+    for law, label in shown_laws(summary).items():
+        cells = [
+            _mrad(summary["scenarios"][k]["stats"][law][METRIC])
+            if law in summary["scenarios"][k]["stats"]
+            else "n/a"
+            for k in keys
+        ]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def markdown(summary: Mapping[str, Any]) -> str:
-    """The verdict table as Markdown (docs/study.md)."""
+    """The verdict table and the per-law table as Markdown (docs/study.md)."""
     cfg = summary["config"]
     lines = [
         "| scenario | reading | RMSE after the transient (mrad) | "
@@ -169,18 +238,22 @@ def markdown(summary: Mapping[str, Any]) -> str:
         + " |",
         "|---|---|---|" + "---|" * len(CLAIMS),
     ]
+    readings = shown_readings(summary)
     for key, sc in summary["scenarios"].items():
-        for reading, v in sc["verdicts"].items():
-            t = verdict_text(v)
+        for reading, label in readings.items():
+            t = verdict_text(sc["verdicts"][reading])
             cells = " | ".join(
                 f"**{t[c].split(': ', 1)[0]}**: {t[c].split(': ', 1)[1]}" for c in CLAIMS
             )
-            lines.append(f"| {key} | {reading} | {t['rmse']} | {cells} |")
+            lines.append(f"| {key} | {label} | {t['rmse']} | {cells} |")
+    seeds = cfg.get("seed_list") or list(range(1, cfg["seeds"] + 1))
     head = (
-        f"{cfg['seeds']} seeds per law and scenario, {cfg['duration_s']:g} s runs, RMSE of the "
-        f"true error over both joints after t >= {cfg['transient_s']:g} s, mean [95% interval]."
+        f"{cfg['seeds']} seeds per law and scenario ({seeds[0]}-{seeds[-1]}), "
+        f"{cfg['duration_s']:g} s runs, RMSE of the true error over both joints after "
+        f"t >= {cfg['transient_s']:g} s, mean [95% interval]."
     )
-    return head + "\n\n" + "\n".join(lines) + "\n"
+    tail = "RMSE after the transient per law (mrad), mean [95% interval]:"
+    return head + "\n\n" + "\n".join(lines) + "\n\n" + tail + "\n\n" + law_table(summary)
 
 
 def write_report(

@@ -62,6 +62,27 @@ class StudyConfig:
     stability_points: int = 12
     #: Per law (``smc``, ``nismc``, ...), the gain parameters laid over its runs (tuned).
     tuned: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
+    #: The first disturbance seed: the runs use ``first_seed .. first_seed + seeds - 1``.
+    first_seed: int = 1
+    #: Run the heatmaps (False: the verdicts only).
+    heatmaps: bool = True
+    #: Per tuned law, its preset's tuning record (:func:`arm2dof_control.apps.tune.tuning_record`).
+    tuning: tuple[tuple[str, tuple[tuple[str, str], ...]], ...] = ()
+
+    def seed_list(self) -> list[int]:
+        """The disturbance seeds of every law and scenario."""
+        return list(range(self.first_seed, self.first_seed + self.seeds))
+
+    def in_sample(self) -> dict[str, list[int]]:
+        """Per tuned law whose preset names its tuning seeds, the seeds of this study it was
+        tuned on (empty: held out)."""
+        mine = set(self.seed_list())
+        out: dict[str, list[int]] = {}
+        for law, rec in self.tuning:
+            seeds = dict(rec).get("seeds")
+            if seeds is not None:
+                out[law] = sorted(mine & {int(x) for x in seeds.split(",") if x.strip()})
+        return out
 
     def tuned_gains(self, preset: str) -> dict[str, Any]:
         """The tuned gain parameters for a law preset's runs (empty: the paper's gains)."""
@@ -130,7 +151,7 @@ def plan(cfg: StudyConfig) -> list[RunSpec]:
     if missing:
         raise SweepError(f"no scenario set {', '.join(missing)} (have {', '.join(sets)})")
     runs: list[RunSpec] = []
-    seeds = list(range(1, cfg.seeds + 1))
+    seeds = cfg.seed_list()
     point = 0
     for set_name in cfg.sets:
         for name, path in sets[set_name].items():
@@ -140,9 +161,11 @@ def plan(cfg: StudyConfig) -> list[RunSpec]:
                     f"{set_name}/{name}", sections, law, seeds, {}, {}, cfg, len(runs), point
                 )
             point += 1
+    if not cfg.heatmaps:
+        return runs
     heat = cfg.heat_scenario
     sections = load_scenario_file(scenario_path(heat))
-    hseeds = list(range(1, cfg.heat_seeds + 1))
+    hseeds = list(range(cfg.first_seed, cfg.first_seed + cfg.heat_seeds))
     for w0 in cfg.omega0:
         for lam in cfg.lam:
             sw = {"sensors.filter_omega0": w0, "smc.lambda": lam}  # type: dict[str, Any]
@@ -181,15 +204,18 @@ def summarise(rows: Sequence[Mapping[str, Any]], cfg: StudyConfig) -> dict[str, 
         "config": {
             "sets": list(cfg.sets),
             "seeds": cfg.seeds,
+            "seed_list": cfg.seed_list(),
             "duration_s": cfg.duration,
             "transient_s": cfg.transient,
             "metric": METRIC,
             "much": MUCH,
             "tuned": {law: dict(gains) for law, gains in cfg.tuned},
+            "tuning": {law: dict(rec) for law, rec in cfg.tuning},
+            "in_sample": cfg.in_sample(),
         },
         "claims": CLAIMS,
         "scenarios": scenarios,
-        "heatmaps": _heatmaps(heat, verdict_rows, cfg),
+        "heatmaps": _heatmaps(heat, verdict_rows, cfg) if cfg.heatmaps else None,
     }
 
 
@@ -293,6 +319,35 @@ def descriptions(summary: Mapping[str, Any]) -> dict[str, str]:
 # --- tuned presets ---------------------------------------------------------------------------
 
 
+def load_tuning(folder: Path) -> tuple[tuple[str, tuple[tuple[str, str], ...]], ...]:
+    """Per ``<law>.yaml`` preset in ``folder`` with a tuning header line, its record
+    (seed, trials, set, seeds, ..., :func:`arm2dof_control.apps.tune.tuning_record`)."""
+    from arm2dof_control.apps.tune import tuning_record
+    from arm2dof_control.core.laws import law_names
+
+    out: list[tuple[str, tuple[tuple[str, str], ...]]] = []
+    for law in law_names():
+        path = folder / f"{law}.yaml"
+        rec = tuning_record(path.read_text()) if path.is_file() else None
+        if rec is not None:
+            out.append((law, tuple(rec.items())))
+    return tuple(out)
+
+
+def parse_seeds(text: str) -> tuple[int, int]:
+    """``--seeds``: ``N`` (seeds 1..N) or ``A-B`` (seeds A..B) as (first seed, count)."""
+    first, sep, last = text.strip().partition("-")
+    try:
+        a, b = (int(first), int(last)) if sep else (1, int(first))
+    except ValueError:
+        raise SweepError(f"--seeds must be N or A-B (integers), got {text!r}") from None
+    if a < 0 or b - a + 1 < 2:
+        raise SweepError(
+            f"--seeds must give >= 2 seeds >= 0 (an interval needs two), got {text!r}"
+        )
+    return a, b - a + 1
+
+
 def load_presets(folder: Path) -> tuple[tuple[str, tuple[tuple[str, Any], ...]], ...]:
     """The gain parameters of every ``<law>.yaml`` preset in ``folder`` (each checked by the
     controller's parameter validation), for :attr:`StudyConfig.tuned`."""
@@ -378,7 +433,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", default="study", metavar="DIR", help="report folder (default study/)")
     p.add_argument("--sets", default=",".join(StudyConfig().sets), help="comma-separated sets")
-    p.add_argument("--seeds", type=int, default=None, help="seeds per cell (default 8)")
+    p.add_argument(
+        "--seeds",
+        default=None,
+        metavar="N|A-B",
+        help="disturbance seeds per cell: N (1..N, default 8) or A-B (held-out seeds for "
+        "tuned presets)",
+    )
     p.add_argument("--duration", type=float, default=None, help="s per run (default 10)")
     p.add_argument("--transient", type=float, default=None, help="s (default 1)")
     p.add_argument("--small", action="store_true", help="the CI-sized form")
@@ -389,6 +450,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="tuned presets (DIR/<law>.yaml, from arm2dof tune) instead of the paper's gains",
     )
+    p.add_argument(
+        "--no-heatmaps", action="store_true", help="the verdicts only (no swept heatmaps)"
+    )
     p.add_argument("--svg", action="store_true", help="figures as SVG too")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     return p
@@ -398,7 +462,7 @@ def study_main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``arm2dof study``: 0 done, 1 error (one line), 2 bad command line."""
     from dataclasses import replace
 
-    from arm2dof_control.analysis.study_report import verdict_text
+    from arm2dof_control.analysis.study_report import shown_readings, verdict_text
     from arm2dof_control.apps.sweep import missing_extra
 
     args = build_parser().parse_args(list(sys.argv[1:] if argv is None else argv))
@@ -408,18 +472,28 @@ def study_main(argv: Sequence[str] | None = None) -> int:
         return 2
     cfg = StudyConfig.small() if args.small else StudyConfig()
     cfg = replace(cfg, sets=tuple(s.strip() for s in args.sets.split(",") if s.strip()))
-    for name in ("seeds", "duration", "transient"):
+    for name in ("duration", "transient"):
         if getattr(args, name) is not None:
             cfg = replace(cfg, **{name: getattr(args, name)})
-    if args.presets:
-        try:
-            cfg = replace(cfg, tuned=load_presets(Path(args.presets)))
-        except (OSError, ValueError) as exc:
-            print(f"{PROG}: error: {' '.join(str(exc).split())}", file=sys.stderr)
-            return 2
-    if cfg.seeds < 2:
-        print(f"{PROG}: error: --seeds must be >= 2 (an interval needs two)", file=sys.stderr)
+    if args.no_heatmaps:
+        cfg = replace(cfg, heatmaps=False)
+    try:
+        if args.seeds is not None:
+            first, count = parse_seeds(args.seeds)
+            cfg = replace(cfg, first_seed=first, seeds=count)
+        if args.presets:
+            folder = Path(args.presets)
+            cfg = replace(cfg, tuned=load_presets(folder), tuning=load_tuning(folder))
+    except (OSError, ValueError) as exc:
+        print(f"{PROG}: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
+    for law, seeds in cfg.in_sample().items():
+        if seeds:
+            print(
+                f"{PROG}: warning: {law} was tuned on seed(s) {', '.join(map(str, seeds))} of "
+                "this study: its numbers are in-sample (give held-out seeds, --seeds A-B)",
+                file=sys.stderr,
+            )
     try:
         res = run_study(
             cfg,
@@ -432,10 +506,11 @@ def study_main(argv: Sequence[str] | None = None) -> int:
     except (OSError, ValueError) as exc:
         print(f"{PROG}: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 1
+    readings = shown_readings(res.summary)
     for key, sc in res.summary["scenarios"].items():
-        for reading, v in sc["verdicts"].items():
-            t = verdict_text(v)
-            print(f"{key} ({reading}): {t['rmse']}")
+        for reading, label in readings.items():
+            t = verdict_text(sc["verdicts"][reading])
+            print(f"{key} ({label}): {t['rmse']}")
             for c in CLAIMS:
                 print(f"  {c} {t[c]}")
     print(

@@ -16,6 +16,28 @@ from arm2dof_control.apps import study
 from arm2dof_control.apps.sweep import describe, scenario_path
 
 
+@pytest.mark.parametrize(
+    ("text", "want"), [("8", (1, 8)), ("101-108", (101, 8)), (" 0-1 ", (0, 2))]
+)
+def test_seeds_are_a_count_or_a_range(text: str, want: tuple[int, int]) -> None:
+    assert study.parse_seeds(text) == want
+
+
+@pytest.mark.parametrize("text", ["1", "5-5", "8-3", "x", "1-b", "-3"])
+def test_seeds_that_give_no_interval_are_refused(text: str) -> None:
+    with pytest.raises(ValueError, match="--seeds"):
+        study.parse_seeds(text)
+
+
+def test_held_out_seeds_and_no_heatmaps_change_the_plan() -> None:
+    cfg = replace(study.StudyConfig.small(), first_seed=101, heatmaps=False, sets=("main",))
+    runs = study.plan(cfg)
+    assert {r.seed for r in runs} == {101, 102, 103} and not any(r.swept for r in runs)
+    assert {r.overrides["disturbance.seed"] for r in runs} == {101, 102, 103}
+    tuning = (("smc", (("seeds", "1,2,3"),)), ("nismc", (("seeds", "3,101"),)))
+    assert replace(cfg, tuning=tuning).in_sample() == {"smc": [], "nismc": [101]}
+
+
 def test_plan_covers_every_set_scenario_law_and_seed() -> None:
     cfg = study.StudyConfig.small()
     runs = study.plan(cfg)

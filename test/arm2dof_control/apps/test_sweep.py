@@ -204,3 +204,23 @@ def test_cli_runs_a_spec_and_reports_errors_in_one_line(
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "unknown law preset" in err
     assert sweep.sweep_main([str(spec), "--scheduler", "10.0.0.1:8786"]) == 2
+
+
+def test_the_model_error_set_scales_the_plant_and_keeps_the_model() -> None:
+    from arm2dof_sim.offline.engine import Scenario
+    from arm2dof_sim.offline.scenarios import build
+
+    def built(key: str) -> Scenario:
+        return build("nismc_b", sweep.load_scenario_file(sweep.scenario_path(key)))
+
+    base = built("main/rig")
+    arm = base.sim.plant.arm
+    for key, k in (("minus20", 0.8), ("nominal", 1.0), ("plus20", 1.2)):
+        sc = built(f"model_error/{key}")
+        got = sc.sim.plant.arm
+        assert got.m1 == pytest.approx(k * arm.m1, rel=1e-12)
+        assert got.m2 == pytest.approx(k * arm.m2, rel=1e-12)
+        assert got.rotor_inertia == pytest.approx([k * x for x in arm.rotor_inertia], rel=1e-12)
+        assert (got.l1, got.l2, got.g) == (arm.l1, arm.l2, arm.g)
+        assert sc.controller.law.model == base.controller.law.model  # the nominal model
+        assert sc.controller.reference == base.controller.reference

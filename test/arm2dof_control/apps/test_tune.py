@@ -250,3 +250,31 @@ def test_a_trial_left_running_is_not_counted_and_changes_no_trial(
     assert [t[2:] for t in _trials(more, "smc")] == [t[2:] for t in _trials(doc, "smc")]
     states = [t.state.name for t in optuna.load_study(study_name="smc", storage=store).trials]
     assert states == ["COMPLETE", "COMPLETE", "FAIL", "COMPLETE", "COMPLETE"]
+
+
+def test_the_study_of_tuned_presets_knows_held_out_from_tuning_seeds(
+    tuned: tuple[Path, dict[str, Any]], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out, doc = tuned
+    argv = ["study", "--presets", str(out), "--sets", "main", "--duration", "0.6"]
+    argv += ["--transient", "0.2", "--no-heatmaps", "--workers", "1", "--quiet"]
+    assert main([*argv, "--seeds", "2-3", "--out", str(tmp_path / "held")]) == 0
+    captured = capsys.readouterr()
+    assert "warning" not in captured.err
+    assert "main/rig (tuned):" in captured.out and "(a)" not in captured.out
+    held = json.loads((tmp_path / "held" / "summary.json").read_text())
+    cfg = held["config"]
+    assert cfg["seed_list"] == [2, 3] and held["heatmaps"] is None
+    assert cfg["in_sample"] == {"smc": [], "nismc": [], "hnismc": []}
+    assert cfg["tuning"]["smc"]["seeds"] == "1" and cfg["tuning"]["smc"]["commit"] == doc["commit"]
+    assert not list((tmp_path / "held").glob("heat_*"))
+    table = (tmp_path / "held" / "summary.md").read_text()
+    assert "| main/rig | tuned |" in table and "| main/rig | a |" not in table
+    assert "| HNISMC |" in table
+
+    assert main([*argv, "--seeds", "1-2", "--out", str(tmp_path / "in")]) == 0
+    err = capsys.readouterr().err
+    for law in ("smc", "nismc", "hnismc"):
+        assert f"warning: {law} was tuned on seed(s) 1 of this study" in err
+    inside = json.loads((tmp_path / "in" / "summary.json").read_text())
+    assert inside["config"]["in_sample"]["smc"] == [1]
