@@ -199,9 +199,12 @@ def summarise(rows: Sequence[Mapping[str, Any]], cfg: StudyConfig) -> dict[str, 
             "verdicts": {reading: judge(rs, reading) for reading in READING_LAWS},
             "values": {law: law_values(rs, law) for law in LAWS},
         }
+    from arm2dof_control.apps.tune import commit
+
     heat = [r for r in rows if _swept(r)]
     return {
         "config": {
+            "commit": commit(),
             "sets": list(cfg.sets),
             "seeds": cfg.seeds,
             "seed_list": cfg.seed_list(),

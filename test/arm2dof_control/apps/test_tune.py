@@ -265,6 +265,7 @@ def test_the_study_of_tuned_presets_knows_held_out_from_tuning_seeds(
     held = json.loads((tmp_path / "held" / "summary.json").read_text())
     cfg = held["config"]
     assert cfg["seed_list"] == [2, 3] and held["heatmaps"] is None
+    assert cfg["commit"] == doc["commit"]  # the study's source tree, as the tuning's
     assert cfg["in_sample"] == {"smc": [], "nismc": [], "hnismc": []}
     assert cfg["tuning"]["smc"]["seeds"] == "1" and cfg["tuning"]["smc"]["commit"] == doc["commit"]
     assert not list((tmp_path / "held").glob("heat_*"))
