@@ -442,6 +442,35 @@ def summary(cfg: TuneConfig, studies: Mapping[str, Any]) -> dict[str, Any]:
     }
 
 
+def gains_table(doc: Mapping[str, Any]) -> str:
+    """Markdown: per law of a tuning summary its trials, best trial, objective and the
+    tuned gains (joint 1, joint 2), 4 significant digits (docs/study.md)."""
+    lines = [
+        "| law | trials (feasible) | best trial | objective (mrad) "
+        "| tuned gains (joint 1, joint 2) |",
+        "|---|---|---|---|---|",
+    ]
+    for law, res in doc["laws"].items():
+        best = res["best"]
+        if best is None:
+            lines.append(f"| {law.upper()} | {res['n_trials']} (0) | none feasible | | |")
+            continue
+        gains = "; ".join(
+            f"{name.split('.', 1)[1]} {', '.join(f'{v:.4g}' for v in _list(x))}"
+            for name, x in best["gains"].items()
+        )
+        lines.append(
+            f"| {law.upper()} | {res['n_trials']} ({res['n_feasible']}) | {best['number']} | "
+            f"{best['value'] * 1e3:.4g} | {gains} |"
+        )
+    head = (
+        f"Set {doc['scenario_set']}, seed {doc['seed']}, {doc['trials_per_law']} trials per law, "
+        f"tuning seeds {', '.join(map(str, doc['seeds']))}, {doc['duration_s']:g} s runs, "
+        f"commit {doc['commit']}:"
+    )
+    return head + "\n\n" + "\n".join(lines) + "\n"
+
+
 def write_outputs(cfg: TuneConfig, studies: Mapping[str, Any], out: Path) -> dict[str, Any]:
     """Write ``summary.json`` and one preset per law with a best trial; the summary."""
     doc = summary(cfg, studies)
@@ -643,6 +672,7 @@ def tune_main(argv: Sequence[str] | None = None) -> int:
 __all__ = [
     "TuneConfig",
     "execute",
+    "gains_table",
     "plan_runs",
     "preset_text",
     "run_tune",

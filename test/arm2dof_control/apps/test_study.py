@@ -102,3 +102,32 @@ def test_the_committed_report_and_its_table_in_docs_agree() -> None:
     assert summary["config"]["seeds"] == 8 and summary["config"]["duration_s"] == 10.0
     assert set(summary["config"]["sets"]) == {"main", "robustness", "sensors", "paper"}
     assert (root / "docs" / "study" / "index.html").is_file()
+
+
+def test_the_committed_tuned_studies_are_held_out_and_their_tables_are_in_docs() -> None:
+    from arm2dof_control.apps.tune import gains_table
+
+    root = Path(__file__).resolve().parents[3]
+    doc = (root / "docs" / "study.md").read_text()
+    tuned_on = {"model_error": "main", "transfer": "main"}  # else the study's own set
+    studies = sorted((root / "docs" / "study" / "tuned").glob("*/summary.json"))
+    names = {p.parent.name for p in studies}
+    assert names >= {"main", "robustness", "sensors", "paper", "model_error"}
+    for path in studies:
+        name = path.parent.name
+        summary = json.loads(path.read_text())
+        table = markdown(summary)
+        assert (path.parent / "summary.md").read_text() == table
+        assert table in doc, name
+        cfg = summary["config"]
+        assert set(cfg["tuned"]) == {"smc", "nismc", "hnismc"}
+        assert cfg["in_sample"] == {law: [] for law in cfg["tuned"]}  # held-out seeds only
+        source = tuned_on.get(name, name)
+        assert {rec["set"] for rec in cfg["tuning"].values()} == {source}
+        if name not in tuned_on:
+            assert cfg["sets"] == [name]
+        presets = dict(study.load_presets(root / "config" / "tuned" / source))
+        for law, gains in cfg["tuned"].items():  # the committed presets are what ran
+            assert gains == {k: list(v) if isinstance(v, tuple) else v for k, v in presets[law]}
+    for path in sorted((root / "config" / "tuned").glob("*/summary.json")):
+        assert gains_table(json.loads(path.read_text())) in doc, path
