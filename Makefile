@@ -12,12 +12,13 @@ SRC    := $(shell find arm2dof_control arm2dof_sim -name '*.py') setup.py setup.
 export AMENT_PREFIX_PATH ?= $(abspath $(VENV))
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: help venv install run-env demo test lint typecheck pytest bench lock clean
+.PHONY: help venv install run-env demo test lint typecheck pytest bench tuned-study lock clean
 
 help:
 	@echo "make demo   - set up .venv with what running needs, run SMC vs NISMC vs HNISMC"
 	@echo "make test   - set up .venv with the dev tools too, then ruff, mypy and the whole pytest suite"
 	@echo "make bench  - run every benchmark under bench/ (writes bench/results/*.json)"
+	@echo "make tuned-study - tune every law per scenario set, study them on held-out seeds (docs/study.md)"
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -69,6 +70,23 @@ test: lint typecheck pytest
 
 bench: install
 	$(BIN)/python bench/run_all.py $(BENCH_ARGS)
+
+# docs/study.md, "Under equal tuning": every law tuned with the same budget on each scenario
+# set (tuning seeds 1-3), then studied on held-out seeds; TUNED_ARGS e.g. --workers 1 --quiet.
+TUNED_SETS ?= main robustness sensors paper
+HELD_OUT   ?= 101-116
+tuned-study: install
+	for s in $(TUNED_SETS); do \
+	  $(BIN)/arm2dof tune --trials 200 --set $$s --seeds 3 --seed 0 --out config/tuned/$$s $(TUNED_ARGS) || exit 1; \
+	done
+	for s in $(TUNED_SETS); do \
+	  $(BIN)/arm2dof study --presets config/tuned/$$s --sets $$s --seeds $(HELD_OUT) --no-heatmaps \
+	    --out docs/study/tuned/$$s $(TUNED_ARGS) || exit 1; \
+	done
+	$(BIN)/arm2dof study --presets config/tuned/main --sets model_error --seeds $(HELD_OUT) \
+	  --no-heatmaps --out docs/study/tuned/model_error $(TUNED_ARGS)
+	$(BIN)/arm2dof study --presets config/tuned/main --sets main,robustness,sensors,paper \
+	  --seeds $(HELD_OUT) --no-heatmaps --out docs/study/tuned/transfer $(TUNED_ARGS)
 
 lock:
 	rm -rf /tmp/arm2dof-lock && $(PYTHON) -m venv /tmp/arm2dof-lock
