@@ -338,17 +338,11 @@ def load_tuning(folder: Path) -> tuple[tuple[str, tuple[tuple[str, str], ...]], 
 
 
 def parse_seeds(text: str) -> tuple[int, int]:
-    """``--seeds``: ``N`` (seeds 1..N) or ``A-B`` (seeds A..B) as (first seed, count)."""
-    first, sep, last = text.strip().partition("-")
-    try:
-        a, b = (int(first), int(last)) if sep else (1, int(first))
-    except ValueError:
-        raise SweepError(f"--seeds must be N or A-B (integers), got {text!r}") from None
-    if a < 0 or b - a + 1 < 2:
-        raise SweepError(
-            f"--seeds must give >= 2 seeds >= 0 (an interval needs two), got {text!r}"
-        )
-    return a, b - a + 1
+    """``--seeds``: ``N`` (seeds 1..N) or ``A-B`` (seeds A..B) as (first seed, count), at
+    least two (an interval needs two)."""
+    from arm2dof_control.apps.sweep import seed_range
+
+    return seed_range(text, least=2)
 
 
 def load_presets(folder: Path) -> tuple[tuple[str, tuple[tuple[str, Any], ...]], ...]:

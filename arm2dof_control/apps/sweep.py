@@ -168,6 +168,19 @@ def _seeds(x: Any) -> list[int]:
     raise SweepError(f"seeds: a count or a list of seeds >= 0, got {x!r}")
 
 
+def seed_range(text: str, least: int = 1) -> tuple[int, int]:
+    """A ``--seeds`` option: ``N`` (seeds 1..N) or ``A-B`` (seeds A..B) as (first seed,
+    count), at least ``least`` seeds, none negative."""
+    first, sep, last = text.strip().partition("-")
+    try:
+        a, b = (int(first), int(last)) if sep else (1, int(first))
+    except ValueError:
+        raise SweepError(f"--seeds must be N or A-B (integers), got {text!r}") from None
+    if a < 0 or b - a + 1 < least:
+        raise SweepError(f"--seeds must give >= {least} seeds, none < 0, got {text!r}")
+    return a, b - a + 1
+
+
 def _random_points(rnd: Mapping[str, Any]) -> list[dict[str, Any]]:
     import numpy as np
 

@@ -3,7 +3,7 @@
 For every law (default: all registered) a study of ``--trials`` trials over the law's search
 space (:func:`arm2dof_control.core.tuning.search_space`: the ranges declared once on the
 gain fields, log scale where they span decades). A trial runs every scenario of the
-scenario set ``config/scenarios/<set>/`` with seeds ``1..--seeds`` on the offline engine
+scenario set ``config/scenarios/<set>/`` with the seeds ``--seeds`` on the offline engine
 (:mod:`arm2dof_sim.offline.engine`); its value is the mean RMSE of the true error over both
 joints after the transient, its constraints (torque demand and motor current within their
 limits, clipped share under ``--max-saturation``, torque total variation under
@@ -75,6 +75,8 @@ class TuneConfig:
     trials: int = 50
     scenario_set: str = "main"
     seeds: int = 3
+    #: The first disturbance seed: the runs use ``first_seed .. first_seed + seeds - 1``.
+    first_seed: int = 1
     duration: float = 10.0
     transient: float = 1.0
     tv_bound: float = 5000.0
@@ -85,8 +87,8 @@ class TuneConfig:
         """Raise :class:`TuneError` naming the first bad field."""
         if self.trials < 1:
             raise TuneError(f"--trials must be >= 1, got {self.trials}")
-        if self.seeds < 1:
-            raise TuneError(f"--seeds must be >= 1, got {self.seeds}")
+        if self.seeds < 1 or self.first_seed < 0:
+            raise TuneError(f"--seeds must give >= 1 seeds >= 0, got {self.seed_list()}")
         if not (self.duration > self.transient >= 0.0 and math.isfinite(self.duration)):
             raise TuneError(
                 f"need duration > transient >= 0, got {self.duration} and {self.transient}"
@@ -101,8 +103,8 @@ class TuneConfig:
             search_space(law)
 
     def seed_list(self) -> list[int]:
-        """The disturbance seeds of every trial's runs: ``1..seeds``."""
-        return list(range(1, self.seeds + 1))
+        """The disturbance seeds of every trial's runs."""
+        return list(range(self.first_seed, self.first_seed + self.seeds))
 
 
 # --- one run -----------------------------------------------------------------------------
@@ -483,7 +485,8 @@ def write_outputs(cfg: TuneConfig, studies: Mapping[str, Any], out: Path) -> dic
             continue
         note = (
             f"seed {cfg.seed}, {cfg.trials} trials, scenario set {cfg.scenario_set}, "
-            f"{cfg.seeds} seeds, commit {doc['commit']}; best trial {best['number']}: "
+            f"seeds {cfg.seed_list()[0]}-{cfg.seed_list()[-1]}, commit {doc['commit']}; "
+            f"best trial {best['number']}: "
             f"{best['value'] * 1e3:.4g} mrad"
         )
         tuning = tuning_line(cfg, doc["commit"], best)
@@ -562,7 +565,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--laws", default=",".join(d.laws), help="comma-separated laws")
     p.add_argument("--trials", type=int, default=d.trials, help=f"per law ({d.trials})")
     p.add_argument("--set", default=d.scenario_set, help=f"scenario set ({d.scenario_set})")
-    p.add_argument("--seeds", type=int, default=d.seeds, help=f"seeds per scenario ({d.seeds})")
+    p.add_argument(
+        "--seeds",
+        default=str(d.seeds),
+        metavar="N|A-B",
+        help=f"disturbance seeds per scenario: N (1..N, default {d.seeds}) or A-B",
+    )
     p.add_argument("--duration", type=float, default=d.duration, help="s per run (10)")
     p.add_argument("--transient", type=float, default=d.transient, help="s (1)")
     p.add_argument(
@@ -612,12 +620,20 @@ def tune_main(argv: Sequence[str] | None = None) -> int:
     if why:
         print(f"{PROG}: {why}", file=sys.stderr)
         return 2
+    from arm2dof_control.apps.sweep import seed_range
+
+    try:
+        seeds = seed_range(args.seeds)
+    except SweepError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
     cfg = replace(
         TuneConfig(),
         laws=tuple(s.strip() for s in args.laws.split(",") if s.strip()),
         trials=args.trials,
         scenario_set=args.set,
-        seeds=args.seeds,
+        seeds=seeds[1],
+        first_seed=seeds[0],
         duration=args.duration,
         transient=args.transient,
         tv_bound=args.tv_bound,

@@ -87,6 +87,25 @@ def test_every_trial_lists_its_constraints(tuned: tuple[Path, dict[str, Any]]) -
             assert t["peak_demand_ratio"] > 0.0
 
 
+def test_tuning_seeds_can_start_elsewhere_and_the_header_says_which() -> None:
+    cfg = tune.TuneConfig(**{**CFG.__dict__, "seeds": 2, "first_seed": 11})
+    runs = tune.plan_runs(cfg, "smc", {})
+    assert [r.seed for r in runs] == [11, 12] == cfg.seed_list()
+    assert [r.overrides["disturbance.seed"] for r in runs] == [11, 12]
+    line = tune.tuning_line(cfg, "abc", {"number": 3, "value": 2e-4})
+    assert tune.tuning_record("# " + line) == {
+        "seed": "7",
+        "trials": "4",
+        "set": "main",
+        "seeds": "11,12",
+        "duration": "0.6",
+        "transient": "0.2",
+        "commit": "abc",
+        "best_trial": "3",
+        "best_mrad": "0.2",
+    }
+
+
 def test_the_same_seed_gives_the_same_trials_and_another_seed_others(
     tuned: tuple[Path, dict[str, Any]], tmp_path: Path
 ) -> None:
@@ -187,6 +206,7 @@ def test_constraints_not_met_are_said_and_give_no_preset(
         (["--laws", "nope"], "unknown law 'nope'"),
         (["--tv-bound", "0"], "--tv-bound must be > 0"),
         (["--scheduler", "127.0.0.1:1"], "--scheduler must be tcp://"),
+        (["--seeds", "5-4"], "--seeds must give >= 1 seeds"),
     ],
 )
 def test_bad_options_give_one_line_and_exit_2(
