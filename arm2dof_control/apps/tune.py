@@ -3,7 +3,7 @@
 For every law (default: all registered) a study of ``--trials`` trials over the law's search
 space (:func:`arm2dof_control.core.tuning.search_space`: the ranges declared once on the
 gain fields, log scale where they span decades). A trial runs every scenario of the
-scenario set ``config/scenarios/<set>/`` with seeds ``1..--seeds`` on the offline engine
+scenario set ``config/scenarios/<set>/`` with the seeds ``--seeds`` on the offline engine
 (:mod:`arm2dof_sim.offline.engine`); its value is the mean RMSE of the true error over both
 joints after the transient, its constraints (torque demand and motor current within their
 limits, clipped share under ``--max-saturation``, torque total variation under
@@ -62,6 +62,9 @@ SUMMARY = "summary.json"
 ATTR_CONSTRAINTS = "constraints"
 ATTR_FAILED = "failed"
 ATTR_INTERRUPTED = "interrupted"
+#: The preset header line saying what a preset was tuned on (``key=value`` words after it,
+#: read back by :func:`tuning_record`): ``arm2dof study --presets`` checks its seeds.
+TUNING_TAG = "tuning:"
 
 
 @dataclass(frozen=True)
@@ -72,6 +75,8 @@ class TuneConfig:
     trials: int = 50
     scenario_set: str = "main"
     seeds: int = 3
+    #: The first disturbance seed: the runs use ``first_seed .. first_seed + seeds - 1``.
+    first_seed: int = 1
     duration: float = 10.0
     transient: float = 1.0
     tv_bound: float = 5000.0
@@ -82,8 +87,8 @@ class TuneConfig:
         """Raise :class:`TuneError` naming the first bad field."""
         if self.trials < 1:
             raise TuneError(f"--trials must be >= 1, got {self.trials}")
-        if self.seeds < 1:
-            raise TuneError(f"--seeds must be >= 1, got {self.seeds}")
+        if self.seeds < 1 or self.first_seed < 0:
+            raise TuneError(f"--seeds must give >= 1 seeds >= 0, got {self.seed_list()}")
         if not (self.duration > self.transient >= 0.0 and math.isfinite(self.duration)):
             raise TuneError(
                 f"need duration > transient >= 0, got {self.duration} and {self.transient}"
@@ -96,6 +101,10 @@ class TuneConfig:
             raise TuneError(f"--laws must name distinct laws, got {list(self.laws)}")
         for law in self.laws:
             search_space(law)
+
+    def seed_list(self) -> list[int]:
+        """The disturbance seeds of every trial's runs."""
+        return list(range(self.first_seed, self.first_seed + self.seeds))
 
 
 # --- one run -----------------------------------------------------------------------------
@@ -186,7 +195,7 @@ def plan_runs(cfg: TuneConfig, law: str, gains: Mapping[str, Any]) -> list[RunSp
     runs: list[RunSpec] = []
     for name, path in sets[cfg.scenario_set].items():
         sections = load_scenario_file(path)
-        for seed in range(1, cfg.seeds + 1):
+        for seed in cfg.seed_list():
             overrides = {"duration": cfg.duration, **gains, "disturbance.seed": seed}
             runs.append(
                 RunSpec(
@@ -356,13 +365,42 @@ def preset_values_for(law: str, gains: Mapping[str, Any]) -> dict[str, Any]:
     return law_preset_values(controller_config(values).core.law)
 
 
-def preset_text(law: str, gains: Mapping[str, Any], note: str) -> str:
-    """A preset file (the format of ``config/smc.yaml``) with the tuned gains."""
+def tuning_line(cfg: TuneConfig, commit_id: str, best: Mapping[str, Any]) -> str:
+    """The preset header line (:data:`TUNING_TAG`) naming seed, budget, scenario set,
+    seeds, run length, commit and the best trial."""
+    words = {
+        "seed": cfg.seed,
+        "trials": cfg.trials,
+        "set": cfg.scenario_set,
+        "seeds": ",".join(str(s) for s in cfg.seed_list()),
+        "duration": f"{cfg.duration:g}",
+        "transient": f"{cfg.transient:g}",
+        "commit": commit_id,
+        "best_trial": best["number"],
+        "best_mrad": f"{best['value'] * 1e3:.4g}",
+    }
+    return " ".join([TUNING_TAG, *(f"{k}={v}" for k, v in words.items())])
+
+
+def tuning_record(text: str) -> dict[str, str] | None:
+    """The ``key=value`` words of a preset's :data:`TUNING_TAG` header line, else None."""
+    for line in text.splitlines():
+        body = line.lstrip("#").strip()
+        if line.startswith("#") and body.startswith(TUNING_TAG):
+            words = body[len(TUNING_TAG) :].split()
+            return dict(w.split("=", 1) for w in words if "=" in w)
+    return None
+
+
+def preset_text(law: str, gains: Mapping[str, Any], note: str, tuning: str = "") -> str:
+    """A preset file (the format of ``config/smc.yaml``) with the tuned gains; ``tuning``:
+    the :func:`tuning_line` for its header."""
     from arm2dof_control import ros_interface, schema
 
     header = (
         f"Controller preset {law}, tuned by `arm2dof tune` ({note}).\n"
-        f"Use: controller_node --ros-args --params-file {law}.yaml"
+        + (f"{tuning}\n" if tuning else "")
+        + f"Use: controller_node --ros-args --params-file {law}.yaml"
     )
     sections = {ros_interface.CONTROLLER_NODE: preset_values_for(law, gains)}
     return schema.yaml_text(sections, header)
@@ -391,7 +429,7 @@ def summary(cfg: TuneConfig, studies: Mapping[str, Any]) -> dict[str, Any]:
         "trials_per_law": cfg.trials,
         "scenario_set": cfg.scenario_set,
         "scenarios": sorted(scenario_sets().get(cfg.scenario_set, {})),
-        "seeds": list(range(1, cfg.seeds + 1)),
+        "seeds": cfg.seed_list(),
         "duration_s": cfg.duration,
         "transient_s": cfg.transient,
         "objective": f"mean over runs of {OBJECTIVE} (rad)",
@@ -406,6 +444,35 @@ def summary(cfg: TuneConfig, studies: Mapping[str, Any]) -> dict[str, Any]:
     }
 
 
+def gains_table(doc: Mapping[str, Any]) -> str:
+    """Markdown: per law of a tuning summary its trials, best trial, objective and the
+    tuned gains (joint 1, joint 2), 4 significant digits (docs/study.md)."""
+    lines = [
+        "| law | trials (feasible) | best trial | objective (mrad) "
+        "| tuned gains (joint 1, joint 2) |",
+        "|---|---|---|---|---|",
+    ]
+    for law, res in doc["laws"].items():
+        best = res["best"]
+        if best is None:
+            lines.append(f"| {law.upper()} | {res['n_trials']} (0) | none feasible | | |")
+            continue
+        gains = "; ".join(
+            f"{name.split('.', 1)[1]} {', '.join(f'{v:.4g}' for v in _list(x))}"
+            for name, x in best["gains"].items()
+        )
+        lines.append(
+            f"| {law.upper()} | {res['n_trials']} ({res['n_feasible']}) | {best['number']} | "
+            f"{best['value'] * 1e3:.4g} | {gains} |"
+        )
+    head = (
+        f"Set {doc['scenario_set']}, seed {doc['seed']}, {doc['trials_per_law']} trials per law, "
+        f"tuning seeds {', '.join(map(str, doc['seeds']))}, {doc['duration_s']:g} s runs, "
+        f"commit {doc['commit']}:"
+    )
+    return head + "\n\n" + "\n".join(lines) + "\n"
+
+
 def write_outputs(cfg: TuneConfig, studies: Mapping[str, Any], out: Path) -> dict[str, Any]:
     """Write ``summary.json`` and one preset per law with a best trial; the summary."""
     doc = summary(cfg, studies)
@@ -418,10 +485,12 @@ def write_outputs(cfg: TuneConfig, studies: Mapping[str, Any], out: Path) -> dic
             continue
         note = (
             f"seed {cfg.seed}, {cfg.trials} trials, scenario set {cfg.scenario_set}, "
-            f"{cfg.seeds} seeds, commit {doc['commit']}; best trial {best['number']}: "
+            f"seeds {cfg.seed_list()[0]}-{cfg.seed_list()[-1]}, commit {doc['commit']}; "
+            f"best trial {best['number']}: "
             f"{best['value'] * 1e3:.4g} mrad"
         )
-        path.write_text(preset_text(law, best["gains"], note))
+        tuning = tuning_line(cfg, doc["commit"], best)
+        path.write_text(preset_text(law, best["gains"], note, tuning))
     tmp = out / f".{SUMMARY}.tmp"
     tmp.write_text(json.dumps(doc, indent=2, sort_keys=False) + "\n")
     os.replace(tmp, out / SUMMARY)
@@ -496,7 +565,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--laws", default=",".join(d.laws), help="comma-separated laws")
     p.add_argument("--trials", type=int, default=d.trials, help=f"per law ({d.trials})")
     p.add_argument("--set", default=d.scenario_set, help=f"scenario set ({d.scenario_set})")
-    p.add_argument("--seeds", type=int, default=d.seeds, help=f"seeds per scenario ({d.seeds})")
+    p.add_argument(
+        "--seeds",
+        default=str(d.seeds),
+        metavar="N|A-B",
+        help=f"disturbance seeds per scenario: N (1..N, default {d.seeds}) or A-B",
+    )
     p.add_argument("--duration", type=float, default=d.duration, help="s per run (10)")
     p.add_argument("--transient", type=float, default=d.transient, help="s (1)")
     p.add_argument(
@@ -546,12 +620,20 @@ def tune_main(argv: Sequence[str] | None = None) -> int:
     if why:
         print(f"{PROG}: {why}", file=sys.stderr)
         return 2
+    from arm2dof_control.apps.sweep import seed_range
+
+    try:
+        seeds = seed_range(args.seeds)
+    except SweepError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
     cfg = replace(
         TuneConfig(),
         laws=tuple(s.strip() for s in args.laws.split(",") if s.strip()),
         trials=args.trials,
         scenario_set=args.set,
-        seeds=args.seeds,
+        seeds=seeds[1],
+        first_seed=seeds[0],
         duration=args.duration,
         transient=args.transient,
         tv_bound=args.tv_bound,
@@ -606,9 +688,12 @@ def tune_main(argv: Sequence[str] | None = None) -> int:
 __all__ = [
     "TuneConfig",
     "execute",
+    "gains_table",
     "plan_runs",
     "preset_text",
     "run_tune",
     "summary",
     "tune_main",
+    "tuning_line",
+    "tuning_record",
 ]

@@ -87,6 +87,25 @@ def test_every_trial_lists_its_constraints(tuned: tuple[Path, dict[str, Any]]) -
             assert t["peak_demand_ratio"] > 0.0
 
 
+def test_tuning_seeds_can_start_elsewhere_and_the_header_says_which() -> None:
+    cfg = tune.TuneConfig(**{**CFG.__dict__, "seeds": 2, "first_seed": 11})
+    runs = tune.plan_runs(cfg, "smc", {})
+    assert [r.seed for r in runs] == [11, 12] == cfg.seed_list()
+    assert [r.overrides["disturbance.seed"] for r in runs] == [11, 12]
+    line = tune.tuning_line(cfg, "abc", {"number": 3, "value": 2e-4})
+    assert tune.tuning_record("# " + line) == {
+        "seed": "7",
+        "trials": "4",
+        "set": "main",
+        "seeds": "11,12",
+        "duration": "0.6",
+        "transient": "0.2",
+        "commit": "abc",
+        "best_trial": "3",
+        "best_mrad": "0.2",
+    }
+
+
 def test_the_same_seed_gives_the_same_trials_and_another_seed_others(
     tuned: tuple[Path, dict[str, Any]], tmp_path: Path
 ) -> None:
@@ -130,6 +149,11 @@ def test_presets_load_into_the_controller_parameters(tuned: tuple[Path, dict[str
         assert best["value"] == min(t["value"] for t in res["trials"] if t["feasible"])
         text = (out / f"{law}.yaml").read_text()
         assert "arm2dof tune" in text and f"seed {CFG.seed}" in text
+        rec = tune.tuning_record(text)
+        assert rec is not None
+        assert (rec["seed"], rec["trials"], rec["set"]) == (str(CFG.seed), "4", "main")
+        assert rec["seeds"] == "1" and rec["commit"] == doc["commit"]
+        assert rec["best_trial"] == str(best["number"])
         vals = yaml.safe_load(text)[ros_interface.CONTROLLER_NODE]["ros__parameters"]
         assert set(vals) <= names
         cfg = controller_config(vals)
@@ -182,6 +206,7 @@ def test_constraints_not_met_are_said_and_give_no_preset(
         (["--laws", "nope"], "unknown law 'nope'"),
         (["--tv-bound", "0"], "--tv-bound must be > 0"),
         (["--scheduler", "127.0.0.1:1"], "--scheduler must be tcp://"),
+        (["--seeds", "5-4"], "--seeds must give >= 1 seeds"),
     ],
 )
 def test_bad_options_give_one_line_and_exit_2(
@@ -245,3 +270,32 @@ def test_a_trial_left_running_is_not_counted_and_changes_no_trial(
     assert [t[2:] for t in _trials(more, "smc")] == [t[2:] for t in _trials(doc, "smc")]
     states = [t.state.name for t in optuna.load_study(study_name="smc", storage=store).trials]
     assert states == ["COMPLETE", "COMPLETE", "FAIL", "COMPLETE", "COMPLETE"]
+
+
+def test_the_study_of_tuned_presets_knows_held_out_from_tuning_seeds(
+    tuned: tuple[Path, dict[str, Any]], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out, doc = tuned
+    argv = ["study", "--presets", str(out), "--sets", "main", "--duration", "0.6"]
+    argv += ["--transient", "0.2", "--no-heatmaps", "--workers", "1", "--quiet"]
+    assert main([*argv, "--seeds", "2-3", "--out", str(tmp_path / "held")]) == 0
+    captured = capsys.readouterr()
+    assert "warning" not in captured.err
+    assert "main/rig (tuned):" in captured.out and "(a)" not in captured.out
+    held = json.loads((tmp_path / "held" / "summary.json").read_text())
+    cfg = held["config"]
+    assert cfg["seed_list"] == [2, 3] and held["heatmaps"] is None
+    assert cfg["commit"] == doc["commit"]  # the study's source tree, as the tuning's
+    assert cfg["in_sample"] == {"smc": [], "nismc": [], "hnismc": []}
+    assert cfg["tuning"]["smc"]["seeds"] == "1" and cfg["tuning"]["smc"]["commit"] == doc["commit"]
+    assert not list((tmp_path / "held").glob("heat_*"))
+    table = (tmp_path / "held" / "summary.md").read_text()
+    assert "| main/rig | tuned |" in table and "| main/rig | a |" not in table
+    assert "| HNISMC |" in table
+
+    assert main([*argv, "--seeds", "1-2", "--out", str(tmp_path / "in")]) == 0
+    err = capsys.readouterr().err
+    for law in ("smc", "nismc", "hnismc"):
+        assert f"warning: {law} was tuned on seed(s) 1 of this study" in err
+    inside = json.loads((tmp_path / "in" / "summary.json").read_text())
+    assert inside["config"]["in_sample"]["smc"] == [1]
