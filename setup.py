@@ -73,6 +73,10 @@ setup(
             (f"share/{PACKAGE}/{d}", sorted(glob(f"{d}/*.yaml")))
             for d in sorted(glob("config/scenarios/*"))
         ),
+        *(
+            (f"share/{PACKAGE}/{d}", sorted(glob(f"{d}/*.yaml")))
+            for d in sorted(glob("config/tuned/*"))
+        ),
         (f"share/{PACKAGE}/launch", sorted(glob("launch/*.py"))),
         (f"share/{PACKAGE}/urdf", sorted(glob("urdf/*.urdf"))),
     ],

@@ -352,6 +352,8 @@ def test_colcon_build_installs_where_ros2_run_looks(tmp_path: Path) -> None:
         assert (prefix / "share" / "arm2dof" / "launch" / f"{launch_file}.launch.py").is_file()
     assert (prefix / "share" / "arm2dof" / "urdf" / "arm2dof.urdf").is_file()
     assert (prefix / "share" / "arm2dof" / "config" / "ros2_controllers.yaml").is_file()
+    for preset in sorted((ROOT / "config" / "tuned").glob("*/*.yaml")):
+        assert (prefix / "share" / "arm2dof" / preset.relative_to(ROOT)).is_file(), preset
     # What `ros2 run arm2dof X` does: prefix from the ament index, then lib/<pkg>/X.
     run_env = clean_env(AMENT_PREFIX_PATH=f"{prefix}{os.pathsep}{sys.prefix}")
     found = subprocess.run(
