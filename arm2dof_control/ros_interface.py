@@ -88,6 +88,13 @@ RECORDER_PROGRESS = _private(RECORDER_NODE, "progress", CLOCK_TYPE)
 ROBOT_DESCRIPTION = Topic("robot_description", STRING_TYPE)
 #: The controller's input of joint trajectories (subscribed; joint_trajectory_controller's name).
 JOINT_TRAJECTORY = _private(CONTROLLER_NODE, "joint_trajectory", JOINT_TRAJECTORY_TYPE)
+#: The drive node's twin of it (subscribed; taken with ``control: internal`` only).
+DRIVE_JOINT_TRAJECTORY = _private(DRIVE_NODE, "joint_trajectory", JOINT_TRAJECTORY_TYPE)
+#: Each node that takes joint trajectories, by name, and its input.
+TRAJECTORY_INPUTS: dict[str, Topic] = {
+    CONTROLLER_NODE: JOINT_TRAJECTORY,
+    DRIVE_NODE: DRIVE_JOINT_TRAJECTORY,
+}
 #: A service, not a topic (same naming rules): unlatch the controller's output fault.
 CLEAR_FAULT = _private(CONTROLLER_NODE, "clear_fault", TRIGGER_TYPE)
 #: Services of the drive node: acknowledge the drives' faults (CiA 402 fault reset) ...

@@ -1,11 +1,14 @@
-"""``arm2dof goto`` and ``arm2dof trajectory``: publish one JointTrajectory to the controller.
+"""``arm2dof goto`` and ``arm2dof trajectory``: publish one JointTrajectory to a node.
 
 For users without other tools (rqt_joint_trajectory_controller, a planner's executor):
-one ``trajectory_msgs/JointTrajectory`` on ``/arm2dof_controller/joint_trajectory``
-(header stamp 0 = start now). The topic has no answer: the controller logs ``trajectory
-accepted`` or one ``trajectory refused`` line and counts both on /diagnostics.
+one ``trajectory_msgs/JointTrajectory`` (header stamp 0 = start now) on the
+``~/joint_trajectory`` of the node ``--node`` names (``arm2dof_controller``, the default, or
+``arm2dof_drive``, the drive node's internal control; :data:`ros_interface.TRAJECTORY_INPUTS`)
+or on ``--topic``. The topic has no answer: the node logs ``trajectory accepted`` or one
+``trajectory refused`` line and counts both on /diagnostics.
 
     arm2dof goto 0.3 -0.2 --time 2
+    arm2dof goto 0.3 -0.2 --node arm2dof_drive
     arm2dof trajectory moves.yaml
 
 A trajectory file (YAML)::
@@ -32,7 +35,7 @@ from typing import Any
 from arm2dof_control import ros_interface as ifc
 from arm2dof_control.errors import Arm2dofError
 
-#: Longest wait (s) for the controller's subscription by default.
+#: Longest wait (s) for the node's subscription by default.
 DEFAULT_TIMEOUT_S = 10.0
 FIELDS = ("positions", "velocities", "accelerations")
 
@@ -49,6 +52,17 @@ class Point:
     positions: tuple[float, ...]
     velocities: tuple[float, ...] = ()
     accelerations: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
+class Request:
+    """What a command line asks to publish: joint names, points, the topic and the wait for
+    its subscriber (s)."""
+
+    names: tuple[str, ...]
+    points: tuple[Point, ...]
+    topic: str
+    timeout: float
 
 
 def _numbers(where: str, x: object, n: int) -> tuple[float, ...]:
@@ -144,7 +158,7 @@ def publish(msg: Any, topic: str, timeout: float) -> int:
         pub.publish(msg)
         pub.wait_for_all_acked(RclDuration(seconds=max(deadline - time.monotonic(), 1.0)))
         print(
-            f"published {len(msg.points)} point(s) on {topic}; the controller logs whether it "
+            f"published {len(msg.points)} point(s) on {topic}; the node logs whether it "
             "accepted them"
         )
         return 0
@@ -154,12 +168,26 @@ def publish(msg: Any, topic: str, timeout: float) -> int:
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--topic", default=ifc.JOINT_TRAJECTORY.path, help="default %(default)s")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument(
+        "--node",
+        choices=tuple(ifc.TRAJECTORY_INPUTS),
+        default=ifc.CONTROLLER_NODE,
+        help="publish on this node's ~/joint_trajectory (default %(default)s; "
+        f"{ifc.DRIVE_NODE}: the drive node's internal control)",
+    )
+    where.add_argument("--topic", help="publish on this topic instead")
     p.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT_S, help="s (default 10)")
 
 
-def goto_main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``arm2dof goto Q1 Q2 [--time T]``."""
+def _topic(args: argparse.Namespace) -> str:
+    """``--topic``, else the ``~/joint_trajectory`` of ``--node``."""
+    return str(args.topic or ifc.TRAJECTORY_INPUTS[args.node].path)
+
+
+def goto_request(argv: Sequence[str] | None = None) -> Request:
+    """What ``arm2dof goto Q1 Q2 [--time T] [--node N | --topic T]`` publishes (a bad
+    command line exits 2 with argparse's message)."""
     p = argparse.ArgumentParser(
         prog="arm2dof goto",
         description="Move to (Q1, Q2) rad in T s, arriving at rest (one JointTrajectory point).",
@@ -173,11 +201,19 @@ def goto_main(argv: Sequence[str] | None = None) -> int:
         points = goto_points((args.q1, args.q2), args.time)
     except TrajectoryFileError as exc:
         p.error(str(exc))
-    return publish(message(ifc.DEFAULT_JOINTS, points), args.topic, args.timeout)
+    return Request(tuple(ifc.DEFAULT_JOINTS), points, _topic(args), args.timeout)
 
 
-def trajectory_main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``arm2dof trajectory FILE.yaml``."""
+def goto_main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``arm2dof goto Q1 Q2 [--time T]``."""
+    req = goto_request(argv)
+    return publish(message(req.names, req.points), req.topic, req.timeout)
+
+
+def trajectory_request(argv: Sequence[str] | None = None) -> Request:
+    """What ``arm2dof trajectory FILE.yaml [--node N | --topic T]`` publishes;
+    TrajectoryFileError naming the file and the fault (a bad command line exits 2 with
+    argparse's message)."""
     import yaml
 
     p = argparse.ArgumentParser(
@@ -192,6 +228,15 @@ def trajectory_main(argv: Sequence[str] | None = None) -> int:
     try:
         names, points = parse(yaml.safe_load(args.file.read_text()))
     except (OSError, yaml.YAMLError, TrajectoryFileError) as exc:
-        print(f"arm2dof trajectory: {args.file}: {str(exc).splitlines()[0]}", file=sys.stderr)
+        raise TrajectoryFileError(f"{args.file}: {str(exc).splitlines()[0]}") from exc
+    return Request(names, points, _topic(args), args.timeout)
+
+
+def trajectory_main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``arm2dof trajectory FILE.yaml``."""
+    try:
+        req = trajectory_request(argv)
+    except TrajectoryFileError as exc:
+        print(f"arm2dof trajectory: {exc}", file=sys.stderr)
         return 2
-    return publish(message(names, points), args.topic, args.timeout)
+    return publish(message(req.names, req.points), req.topic, req.timeout)

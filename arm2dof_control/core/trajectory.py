@@ -315,6 +315,37 @@ class Waypoints:
         return self._traj.sample(t)
 
 
+def replacing(
+    current: Reference,
+    t_last: float | None,
+    t_start: float | None,
+    times: Sequence[float],
+    positions: Sequence[Pair],
+    velocities: Sequence[Pair] = (),
+    accelerations: Sequence[Pair] = (),
+) -> Trajectory:
+    """The trajectory through the points that replaces ``current`` (the reference in force,
+    last stepped at law time ``t_last``; None: not stepped yet, law time 0) from ``t_start``
+    (None, or a time already past: now, ``t_last``). It starts from ``current``'s position,
+    velocity and acceleration there, so the next step sees no jump, and ``current`` stays
+    the reference before it (a trajectory already under way drops its own prior: one level
+    deep). ReferenceSpecError if the points are malformed."""
+    now = t_last if t_last is not None else 0.0
+    t0 = now if t_start is None else max(t_start, now)
+    prior = current
+    if isinstance(current, Trajectory) and t_last is not None and t_last >= current.t0:
+        prior = current.without_prior()
+    return Trajectory(
+        t0,
+        current.sample(t0),
+        tuple(times),
+        tuple(positions),
+        tuple(velocities),
+        tuple(accelerations),
+        prior,
+    )
+
+
 #: Every reference type by its ``reference.type`` name: the analytic ones
 #: (:data:`~arm2dof_control.core.reference.REFERENCE_TYPES`) and ``trajectory``.
 ALL_REFERENCE_TYPES: dict[str, type] = {**REFERENCE_TYPES, "trajectory": Waypoints}

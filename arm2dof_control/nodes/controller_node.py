@@ -23,16 +23,11 @@ that same one safe command before it exits, and waits (at most :data:`FINAL_ACK_
 its readers have it.
 
 Trajectories (``trajectory_msgs/JointTrajectory`` on ``~/joint_trajectory``, only while
-active; :mod:`arm2dof_control.core.trajectory`): joint names matched by name in any order;
-``header.stamp`` 0 = now, else the ROS time of the start (one in the past = now). The new
-spline starts from the reference in force at its start (the law time of the last stepped
-sample, for "now"), so the next step sees no jump, and it replaces the rest of the old one.
-It is checked as a whole before anything of it is tracked (positions, velocities,
-nominal torque with ``trajectory.torque_margin``); a refused one leaves the reference
-unchanged and logs one line naming the point and the limit. An empty trajectory aborts: the
-reference holds the latest measured position at rest; so does a law restart (activation,
-an input gap) or a fault clear while a trajectory was in force. After its last point a
-trajectory holds its goal. Tolerances (``trajectory.*``) are judged and reported on /diagnostics.
+active): :class:`arm2dof_control.ros.trajectory_input.TrajectoryInput` takes, refuses or
+aborts them and judges the tolerances (``trajectory.*``, on /diagnostics); the node is its
+host (time origin: the stamp of the first accepted sample). A law restart (activation, an
+input gap) or a fault clear while a trajectory or hold was in force holds the latest
+measured position at rest. After its last point a trajectory holds its goal.
 
 Law time is ``t = (stamp_ns - origin_ns) * 1e-9`` with ``origin_ns`` the stamp of the first
 accepted sample, exactly as in the offline engine (docs/architecture.md, "Time base").
@@ -71,7 +66,6 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
-from trajectory_msgs.msg import JointTrajectory
 
 from arm2dof_control import ros
 from arm2dof_control import ros_interface as ifc
@@ -80,11 +74,11 @@ from arm2dof_control.core import controller_params as params
 from arm2dof_control.core.controller import (
     CONTROL_PERIOD_NS,
     Controller,
+    ControllerConfig,
     ControlStep,
     InputRejected,
     is_law_switch,
 )
-from arm2dof_control.core.reference import Hold, ReferenceSpecError
 from arm2dof_control.core.supervision import (
     Change,
     StampGate,
@@ -93,13 +87,8 @@ from arm2dof_control.core.supervision import (
     nonfinite,
     safe_command,
 )
-from arm2dof_control.core.trajectory import (
-    Trajectory,
-    TrajectoryMonitor,
-    TrajectoryRefused,
-)
-from arm2dof_control.core.trajectory import check as check_trajectory
 from arm2dof_control.ros import INPUT_QOS, PUB_QOS
+from arm2dof_control.ros.trajectory_input import TrajectoryInput
 
 #: Reasons a joint-state sample is rejected (diagnostics keys ``rejected_<reason>``).
 REJECT_REASONS: tuple[str, ...] = (
@@ -172,10 +161,6 @@ class ControllerNode(LifecycleNode):
         self.pub_reference = pub(JointState, ifc.REFERENCE.private, PUB_QOS)
         self.pub_state = pub(Float64MultiArray, ifc.STATE.private, PUB_QOS)
         self.srv_clear = self.create_service(Trigger, ifc.CLEAR_FAULT.private, self._on_clear)
-        self.trajectory = TrajectoryMonitor(cfg.trajectory)
-        self.sub_trajectory = self.create_subscription(
-            JointTrajectory, ifc.JOINT_TRAJECTORY.private, self._on_trajectory, 10
-        )
 
         # Per-step work, preallocated once: the node clock, the joint names, and one message
         # per output whose double arrays are overwritten in place before each publish
@@ -202,6 +187,14 @@ class ControllerNode(LifecycleNode):
             )
             watch = min(0.01, cfg.input_timeout / 4.0)
             self.timer = self.create_timer(watch, self._check_stale)
+        self.trajectory = TrajectoryInput(
+            self,
+            self,
+            ifc.JOINT_TRAJECTORY,
+            self.joints,
+            cfg.trajectory,
+            self._period or CONTROL_PERIOD_NS * 1e-9,
+        )
         self.diagnostics = ros.Diagnostics(self, "control loop", "arm2dof", self._diagnose)
         mode = f"{cfg.rate_hz:g} Hz timer" if cfg.rate_hz > 0 else "every new sample"
         self.get_logger().info(
@@ -245,7 +238,7 @@ class ControllerNode(LifecycleNode):
         old = self.cfg
         self.cfg = cfg
         self.supervisor.reconfigure(cfg)
-        self.trajectory.cfg = cfg.trajectory
+        self.trajectory.reconfigure(cfg.trajectory)
         if cfg.core == old.core:
             return
         self.controller.reconfigure(cfg.core)
@@ -419,101 +412,28 @@ class ControllerNode(LifecycleNode):
         self.controller.reset()
         self.controller.fault = fault
         if held:
-            self._hold_measured("law restarted")
+            self.trajectory.hold_measured("law restarted")
 
     # ---------------------------------------------------------------- trajectories
-    def _hold_measured(self, why: str) -> None:
-        """Hold the latest measured position at rest (the reference's position if no sample
-        came yet)."""
-        c = self.controller
-        last = self._latest
-        q = last.q if last is not None else c.reference.sample(c.t_last or 0.0).q
-        try:
-            c.set_reference(Hold(q))
-        except ReferenceSpecError as exc:  # |q| beyond the reference's own bound
-            self.get_logger().error(f"{why}: cannot hold {list(q)}: {exc}")
-            return
-        if self.trajectory.traj is not None:
-            self.trajectory.abort()
-        self.get_logger().info(f"{why}: holding the measured position {list(q)} at rest")
+    def trajectory_refusal(self) -> str | None:
+        """Trajectories are taken only while active (TrajectoryHost)."""
+        return None if self._active else f"the node is {ros.lifecycle_state(self)}, not active"
 
-    def _on_trajectory(self, msg: JointTrajectory) -> None:
-        """``~/joint_trajectory``: accept a whole trajectory, abort (empty) or refuse it."""
-        if not self._active:
-            return self._refuse(f"the node is {ros.lifecycle_state(self)}, not active")
-        if not msg.points:
-            self._hold_measured("trajectory aborted (no points)")
-            return None
-        try:
-            tr = self._trajectory_from(msg)
-            cfg = self.cfg
-            check_trajectory(
-                tr,
-                cfg.core.law.model,
-                cfg.core.position_limit,
-                cfg.core.velocity_limit,
-                cfg.core.torque_limits,
-                cfg.trajectory.torque_margin,
-                self._period or CONTROL_PERIOD_NS * 1e-9,
-            )
-        except (ReferenceSpecError, TrajectoryRefused) as exc:
-            return self._refuse(str(exc))
-        self.controller.set_reference(tr)
-        self.trajectory.start(tr)
-        self.get_logger().info(
-            f"trajectory accepted: {len(tr.times)} points from t = {tr.t0:.6f} s to "
-            f"{tr.t_end:.6f} s (law time), goal {list(tr.goal)}"
-        )
-        return None
+    def controller_core(self) -> Controller:
+        """The controller core (TrajectoryHost)."""
+        return self.controller
 
-    def _refuse(self, why: str) -> None:
-        line = why if why.startswith("trajectory refused") else f"trajectory refused: {why}"
-        line = ros.short_reason(line)
-        self.trajectory.refuse(line)
-        self.get_logger().error(line)
+    def measured_position(self) -> Pair | None:
+        """The latest accepted sample's position (TrajectoryHost)."""
+        return self._latest.q if self._latest is not None else None
 
-    def _trajectory_from(self, msg: JointTrajectory) -> Trajectory:
-        """The spline of ``msg`` from the reference in force (ReferenceSpecError if
-        malformed)."""
-        names = list(msg.joint_names)
-        if len(names) != 2 or set(names) != set(self.joints):
-            raise ReferenceSpecError(f"joint names {names}, expected {list(self.joints)}")
-        idx = (names.index(self.joints[0]), names.index(self.joints[1]))
-        times: list[float] = []
-        rows: dict[str, list[Pair]] = {"positions": [], "velocities": [], "accelerations": []}
-        for k, p in enumerate(msg.points):
-            d = p.time_from_start
-            # ns / 1e9: the double nearest to the time given (0.6 s is 0.6, as in a file)
-            times.append((d.sec * 1_000_000_000 + d.nanosec) / 1e9)
-            for name, out in rows.items():
-                arr = getattr(p, name)
-                if len(arr) == 0 and name != "positions":
-                    continue
-                if len(arr) != 2:
-                    raise ReferenceSpecError(f"point {k}: {len(arr)} {name} for 2 joints")
-                out.append((float(arr[idx[0]]), float(arr[idx[1]])))
-        n = len(times)
-        for name in ("velocities", "accelerations"):
-            if rows[name] and len(rows[name]) != n:
-                raise ReferenceSpecError(f"{name} given for {len(rows[name])} of {n} points")
-        c = self.controller
-        now = c.t_last if c.t_last is not None else 0.0
-        st = ros.stamp_ns(msg)
-        origin = self.stamps.origin_ns
-        t0 = now if st == 0 or origin is None else max((st - origin) * 1e-9, now)
-        cur = c.reference
-        prior = cur
-        if isinstance(cur, Trajectory) and c.t_last is not None and c.t_last >= cur.t0:
-            prior = cur.without_prior()
-        return Trajectory(
-            t0,
-            cur.sample(t0),
-            tuple(times),
-            tuple(rows["positions"]),
-            tuple(rows["velocities"]),
-            tuple(rows["accelerations"]),
-            prior,
-        )
+    def stamp_origin_ns(self) -> int | None:
+        """The stamp of law time 0 (TrajectoryHost)."""
+        return self.stamps.origin_ns
+
+    def core_config(self) -> ControllerConfig:
+        """The configured controller core (TrajectoryHost)."""
+        return self.cfg.core
 
     def _check_stale(self) -> bool:
         """Publish the safe torque if the input is stale; return True while stale.
@@ -578,8 +498,7 @@ class ControllerNode(LifecycleNode):
             self._reject("bounds", str(exc))
             return
         self._publish_step(sample, step)
-        if self.trajectory.traj is not None:
-            self.trajectory.update(step.t, step.law.e)
+        self.trajectory.update(step)
 
     def _publish_step(self, sample: Sample, step: ControlStep) -> None:
         self.steps += 1
@@ -687,7 +606,7 @@ class ControllerNode(LifecycleNode):
             response.message = f"output fault cleared: {ros.short_reason(why or '')}"
             self.get_logger().warning(response.message)
             if self.controller.override is not None:
-                self._hold_measured("output fault cleared")
+                self.trajectory.hold_measured("output fault cleared")
         else:
             response.message = "no output fault latched"
         return response

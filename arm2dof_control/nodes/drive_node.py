@@ -29,6 +29,15 @@ again whenever a live parameter change alters that text.
   quick stop, the node stays active (phase done; deactivate disables).
 - each cycle (its own thread): ``/joint_states`` (the sim's contract; stamp = activation
   time + k SYNC periods) and, internal, ``~/command``, ``~/reference``, ``~/state``.
+- ``~/joint_trajectory`` (trajectory_msgs/JointTrajectory): with ``control: internal``
+  and the cycle running, taken, refused or aborted as by controller_node
+  (:class:`arm2dof_control.ros.trajectory_input.TrajectoryInput`; law time 0 = the
+  activation's stamp), tolerances judged on every cycle and reported on /diagnostics; with
+  ``control: external`` every trajectory is refused with that reason (the law runs in the
+  node that sends the commands). An activation (also after a fault and ``~/recover``) while
+  a trajectory or hold was in force holds the position measured in its first cycle, at
+  rest (:class:`~arm2dof_control.drive.canopen.loop.DriveLoop` ``hold_start``), not where
+  the trajectory would be by now.
 - deactivate: the cycle ends, quick stop, disable voltage, the statusword read back (the
   states are on /diagnostics); cleanup: close the bus.
 - a fault (EMCY, heartbeat, NMT, statusword, missed PDOs, position limit, enable): target 0
@@ -56,12 +65,13 @@ from std_srvs.srv import Trigger
 
 from arm2dof_control import ros as rosnode
 from arm2dof_control import ros_interface as ifc
-from arm2dof_control.core.controller import Controller
+from arm2dof_control.core.controller import Controller, ControllerConfig
 from arm2dof_control.drive.canopen.bus import connect, open_bus
 from arm2dof_control.drive.canopen.loop import (
     CURRENT,
     DONE,
     FAULTED,
+    RUNNING,
     STOPPED,
     TORQUE,
     Cycle,
@@ -79,6 +89,7 @@ from arm2dof_control.drive.eds import eds_path
 from arm2dof_control.progress import sim_time_line
 from arm2dof_control.ros import PUB_QOS, SUB_QOS
 from arm2dof_control.ros.step_publisher import StepPublisher
+from arm2dof_control.ros.trajectory_input import TrajectoryInput
 
 OK = TransitionCallbackReturn.SUCCESS
 FAILURE = TransitionCallbackReturn.FAILURE
@@ -100,6 +111,7 @@ class DriveNode(LifecycleNode):
         self.master: Master | None = None
         self.loop: DriveLoop | None = None
         self.controller: Controller | None = None
+        self._hold_next = False  # the next activation holds (a trajectory was in force)
         self._thread: threading.Thread | None = None
         self.fault: Fault | None = None
         self.problem = ""  # the last configure/activate failure
@@ -120,6 +132,14 @@ class DriveNode(LifecycleNode):
         self.sub = None
         if cfg.control == "external":
             self.sub = self._subscribe(cfg.command_input)
+        self.trajectory = TrajectoryInput(
+            self,
+            self,
+            ifc.DRIVE_JOINT_TRAJECTORY,
+            cfg.joints,
+            cfg.trajectory,
+            cfg.sync_period_ns * 1e-9,
+        )
         self.diagnostics = rosnode.Diagnostics(self, "drives", "arm2dof_drive", self._diagnose)
         # The cycle's timing as its own status, as ros2_control's controller manager reports
         # periodicity and execution time apart from the hardware's state: a slow cycle is
@@ -171,6 +191,7 @@ class DriveNode(LifecycleNode):
             rosnode.publish_robot_description(self, text, self.pub_description)
         if self.controller is not None and cfg.core != old.core:
             self.controller.reconfigure(cfg.core)
+        self.trajectory.reconfigure(cfg.trajectory)
         loop = self.loop
         running = loop is not None and loop.phase not in (FAULTED, DONE, STOPPED)
         if loop is not None and running:
@@ -210,6 +231,40 @@ class DriveNode(LifecycleNode):
         self.pub_js.publish(rosnode.fill_joint_state(self._js, st, c.q, c.qd, c.effort))
         if c.step is not None:
             self.steps.publish(st, c.step)
+            self.trajectory.update(c.step)
+
+    # ---------------------------------------------------------------- trajectories
+    def trajectory_refusal(self) -> str | None:
+        """Trajectories are taken with internal control while the cycle runs
+        (TrajectoryHost)."""
+        if self.cfg.control == "external":
+            return (
+                "control: external: the law runs in the node that sends the commands (send "
+                f"it to {ifc.JOINT_TRAJECTORY.path})"
+            )
+        if rosnode.lifecycle_state(self) != "active":
+            return f"the node is {rosnode.lifecycle_state(self)}, not active"
+        loop = self.loop
+        if loop is None or loop.phase != RUNNING:
+            return f"the cycle is {loop.phase if loop is not None else 'not started'}"
+        return None
+
+    def controller_core(self) -> Controller | None:
+        """The controller core of this activation (TrajectoryHost)."""
+        return self.controller
+
+    def measured_position(self) -> tuple[float, float] | None:
+        """The latest cycle's joint position (TrajectoryHost)."""
+        last = self.loop.last if self.loop is not None else None
+        return last.q if last is not None else None
+
+    def stamp_origin_ns(self) -> int | None:
+        """The stamp of law time 0: the activation's (TrajectoryHost)."""
+        return self._t0_ns if self.loop is not None else None
+
+    def core_config(self) -> ControllerConfig:
+        """The configured controller core (TrajectoryHost)."""
+        return self.cfg.core
 
     # ---------------------------------------------------------------- lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -253,6 +308,10 @@ class DriveNode(LifecycleNode):
         cfg, m = self.cfg, self.master
         assert m is not None
         self.fault, self.problem = None, ""
+        # A trajectory or hold in force before (deactivate, a fault): hold where the arm is
+        # at the first cycle, not where the trajectory would be by now (ros2_control #674).
+        if self.controller is not None and self.controller.override is not None:
+            self._hold_next = True
         try:
             m.start()
             m.refuse_faults()  # a latched fault is acknowledged only by ~/recover
@@ -264,9 +323,20 @@ class DriveNode(LifecycleNode):
             self._safe_disable()
             m.stop_operational()
             return self._refuse("activate", str(exc))
+        hold, self._hold_next = self._hold_next and self.controller is not None, False
         self.loop = DriveLoop(
-            m, cfg.loop_config(), cfg.sensors, self.controller, on_cycle=self._on_cycle
+            m,
+            cfg.loop_config(),
+            cfg.sensors,
+            self.controller,
+            on_cycle=self._on_cycle,
+            hold_start=hold,
         )
+        if hold:
+            self.trajectory.end()
+            self.get_logger().info(
+                "law restarted: holding the position measured in the first cycle at rest"
+            )
         self._done_logged = False
         self._t0_ns = int(self.get_clock().now().nanoseconds)
         self._thread = threading.Thread(target=self._run_loop, name="drive-cycle", daemon=True)
@@ -442,6 +512,7 @@ class DriveNode(LifecycleNode):
             "lifecycle": rosnode.lifecycle_state(self),
             "control": self.cfg.control,
             "rejected_commands": str(self.rejected),
+            **self.trajectory.values(),
         }
         loop = self.loop
         if loop is not None:

@@ -6,8 +6,9 @@
 - :mod:`.qos`: the QoS profiles; :mod:`.realtime`: SCHED_FIFO and CPU affinity;
 - :mod:`.lifecycle`: lifecycle state and autostart; :mod:`.diagnostics`: /diagnostics and
   throttled logging; :mod:`.messages`: message helpers;
-- :mod:`.start_barrier`, :mod:`.step_publisher`: the run's start barrier and the controller
-  step's topics (imported by their own paths: they load more than the plumbing).
+- :mod:`.start_barrier`, :mod:`.step_publisher`, :mod:`.trajectory_input`: the run's start
+  barrier, the controller step's topics and ``~/joint_trajectory`` (imported by their own
+  paths: they load more than the plumbing).
 
 The names below are the public API; nodes import them from here.
 """

@@ -14,9 +14,10 @@ Per cycle ``k`` (``t_ns = k * period``, the SYNC period):
    drives disabled, waiting for a command or stopped) is :attr:`DriveLoop.outside` only;
    the sample's time is the SYNC count times the period (a missed cycle is a gap);
 4. the command: ``internal`` steps the :class:`~arm2dof_control.core.controller.Controller`
-   on the sample (no DDS hop); ``external`` takes the latest command given to
-   :meth:`DriveLoop.command` if it is younger than ``command_timeout``, else target 0 and
-   quick stop (and, unless ``reenable``, the drives stay stopped);
+   on the sample (no DDS hop; with ``hold_start`` its reference is, from cycle 0 on, a
+   hold of the position measured in cycle 0, at rest); ``external`` takes the latest
+   command given to :meth:`DriveLoop.command` if it is younger than ``command_timeout``,
+   else target 0 and quick stop (and, unless ``reenable``, the drives stay stopped);
 5. limits (the controller's torque limit, the drive's current limit as per mille), RPDO1
    (targets) and, on change, RPDO2 (controlwords); ``on_cycle`` gets everything;
 6. with ``pace`` the next SYNC waits for its wall-clock time (a sleep: no busy-wait, which
@@ -43,6 +44,7 @@ from dataclasses import dataclass
 
 from arm2dof_control.core.controller import Controller, ControlStep, InputRejected
 from arm2dof_control.core.estimator import JointSensor, SensorParams
+from arm2dof_control.core.reference import Hold, ReferenceSpecError
 from arm2dof_control.drive import cia402
 from arm2dof_control.drive.canopen.master import Fault, Master
 from arm2dof_control.drive.cia402 import State
@@ -150,10 +152,13 @@ class DriveLoop:
         sensors: SensorParams,
         controller: Controller | None,
         on_cycle: Callable[[Cycle], None] | None = None,
+        hold_start: bool = False,
     ) -> None:
         self.master = master
         self.cfg = cfg
         self.controller = controller
+        #: Internal: the reference holds the position measured in cycle 0 (module docstring).
+        self.hold_start = hold_start
         self.on_cycle = on_cycle
         self.units = master.units
         period = cfg.period_ns * 1e-9
@@ -325,8 +330,10 @@ class DriveLoop:
             return self._fail(Fault("enable", bad, 0, text))
         if self.controller is not None:
             try:
+                if self.k == 0 and self.hold_start:
+                    self.controller.set_reference(Hold(qm))
                 step = self.controller.step(t_ns * 1e-9, qm, qd)
-            except InputRejected as exc:
+            except (InputRejected, ReferenceSpecError) as exc:
                 return self._fail(Fault("input", None, 0, str(exc)))
             tau = step.tau
             targets = (u0.per_mille_for_torque(tau[0]), u1.per_mille_for_torque(tau[1]))

@@ -5,9 +5,10 @@
 estimate (:class:`~arm2dof_control.core.estimator.SensorParams`, ``sensors.*``, the sim's defaults)
 and the controller core (:class:`~arm2dof_control.core.controller.ControllerConfig`, hoisted:
 the same law, gain, model, reference and ``drive.*`` parameters as controller_node, used by
-``control: internal``; its ``drive.*`` constants convert units in both modes). Only the
-controller core's parameters and the cycle's timeouts (:data:`LIVE_LOOP`) change at run
-time; the rest is read-only. The parameter
+``control: internal``; its ``drive.*`` constants convert units in both modes) with the
+trajectory margin and tolerances (``trajectory.*``, as controller_node's). Only the
+controller core's parameters, ``trajectory.*`` and the cycle's timeouts (:data:`LIVE_LOOP`)
+change at run time; the rest is read-only. The parameter
 file ``config/epos4_ec45.yaml`` and the doc table are generated from it
 (:mod:`arm2dof_control.apps.paramfiles`). No ROS.
 """
@@ -22,6 +23,7 @@ from arm2dof_control.core import urdf
 from arm2dof_control.core.controller import ControllerConfig
 from arm2dof_control.core.controller_params import RealTime, executor_param, frame_id_param
 from arm2dof_control.core.estimator import SensorParams
+from arm2dof_control.core.trajectory import TrajectoryConfig
 from arm2dof_control.drive import pdo
 from arm2dof_control.drive.canopen.loop import LoopConfig
 from arm2dof_control.drive.profile import DriveProfile, drive_limits
@@ -126,6 +128,7 @@ class DriveNodeConfig:
     watchdog: WatchdogConfig = schema.group(WatchdogConfig)
     sensors: SensorParams = schema.group(SensorParams)
     core: ControllerConfig = schema.group(ControllerConfig, name="")
+    trajectory: TrajectoryConfig = schema.group(TrajectoryConfig)
     executor: str = executor_param()
     realtime: RealTime = schema.group(RealTime, name="")
 
@@ -195,13 +198,15 @@ LIVE_LOOP: tuple[str, ...] = (
 
 
 def _core_names() -> frozenset[str]:
-    return frozenset(s.name for s in schema.specs(ControllerConfig()))
+    """The controller core's parameters and the trajectory group's (``trajectory.*``)."""
+    core = {s.name for s in schema.specs(ControllerConfig())}
+    return frozenset(core | {f"trajectory.{s.name}" for s in schema.specs(TrajectoryConfig())})
 
 
 def drive_params(base: DriveNodeConfig | None = None) -> tuple[ParamSpec, ...]:
-    """The drive node's parameter specs: the controller core's as on controller_node (the
-    drive constants read-only) and the cycle's :data:`LIVE_LOOP` settings live, everything
-    else read-only."""
+    """The drive node's parameter specs: the controller core's and ``trajectory.*`` as on
+    controller_node (the drive constants read-only) and the cycle's :data:`LIVE_LOOP`
+    settings live, everything else read-only."""
     core = _core_names() | frozenset(LIVE_LOOP)
     out = []
     for s in schema.specs(base if base is not None else DriveNodeConfig()):

@@ -157,3 +157,28 @@ def test_monitor_judges_path_and_goal_tolerance() -> None:
     assert m.state == "goal_missed"
     m.abort()
     assert m.values()["trajectory"] == "aborted" and m.values()["trajectories_accepted"] == "2"
+
+
+def test_a_replacing_trajectory_takes_over_where_the_reference_in_force_is() -> None:
+    from arm2dof_control.core.trajectory import replacing
+
+    # Not stepped yet: from law time 0, the reference there at its start, kept before it.
+    first = replacing(SINE, None, None, TIMES, POINTS)
+    assert (first.t0, first.start, first.prior) == (0.0, SINE.sample(0.0), SINE)
+    # Under way, a start already past is now (t_last): no step there, the old one before it
+    # (itself without its own prior: one level deep).
+    old = traj()
+    now = 1.0
+    new = replacing(old, now, 0.2, (0.5,), ((0.0, 0.0),))
+    assert new.t0 == now and new.start == old.sample(now)
+    assert isinstance(new.prior, Trajectory) and new.prior.prior is None
+    assert new.sample(0.9) == old.sample(0.9)
+    assert new.sample(now) == old.sample(now)  # q, q', q'' at the take-over: no step
+    # A start ahead: the old reference until then.
+    later = replacing(old, now, 1.5, (0.5,), ((0.0, 0.0),))
+    assert later.t0 == 1.5 and later.sample(1.4) == old.sample(1.4)
+    # Before the old one began, its prior is kept (nothing of it ran yet).
+    early = replacing(old, 0.1, None, (0.5,), ((0.0, 0.0),))
+    assert early.prior is old
+    with pytest.raises(ReferenceSpecError, match="point 0"):
+        replacing(old, now, None, (0.0,), ((0.0, 0.0),))

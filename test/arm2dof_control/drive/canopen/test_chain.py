@@ -455,3 +455,29 @@ def test_a_paced_cycle_reports_its_period_and_execution_time(chain_factory) -> N
     # Paced at 1 kHz: the mean period is at least the SYNC period (never a burst).
     assert t.period_mean_us >= 999.0 and t.periodicity_mean_hz <= 1001.0
     assert 0.0 < t.execution_time_mean_us < t.period_mean_us
+
+
+def test_hold_start_holds_the_position_of_the_first_cycle_at_rest(chain_factory) -> None:
+    """hold_start (an activation after a trajectory): from cycle 0 the reference is the
+    measured position of cycle 0 at rest, whatever the controller had before, and the law
+    holds it with gravity on."""
+    from arm2dof_control.core.reference import Hold
+
+    scen = default_scenario()
+    q0 = (0.3, -0.2)
+    c = started(chain_factory(sim=replace(scen.sim, q0=q0)))
+    ctrl = Controller(scen.controller)
+    ctrl.set_reference(Hold((1.0, 1.0)))  # what an old trajectory left: not to be tracked
+    out: list[Cycle] = []
+    lc = LoopConfig(period_ns=PERIOD, pace=False, tpdo_timeout=0.5, duration_ns=1000 * PERIOD)
+    loop = DriveLoop(c.master, lc, SensorParams(), ctrl, on_cycle=out.append, hold_start=True)
+    loop.run()
+    assert loop.fault is None and loop.phase == "done" and len(out) == 1001
+    assert scen.sim.plant.arm.g > 9.0
+    first = out[0].q
+    assert np.abs(np.subtract(first, q0)).max() < 0.01  # the emulated arm's start, measured
+    for cy in out:
+        assert cy.step is not None
+        assert cy.step.ref.q == first and cy.step.ref.qd == (0.0, 0.0)
+    err = np.abs(np.array([cy.q for cy in out]) - np.array(first)).max(axis=0)
+    assert (err < 0.02).all(), err  # the default goal (hold) tolerance
