@@ -323,14 +323,16 @@ def replacing(
     positions: Sequence[Pair],
     velocities: Sequence[Pair] = (),
     accelerations: Sequence[Pair] = (),
+    lead: float = 0.0,
 ) -> Trajectory:
     """The trajectory through the points that replaces ``current`` (the reference in force,
     last stepped at law time ``t_last``; None: not stepped yet, law time 0) from ``t_start``
-    (None, or a time already past: now, ``t_last``). It starts from ``current``'s position,
-    velocity and acceleration there, so the next step sees no jump, and ``current`` stays
-    the reference before it (a trajectory already under way drops its own prior: one level
-    deep). ReferenceSpecError if the points are malformed."""
-    now = t_last if t_last is not None else 0.0
+    (None, or a time before ``t_last + lead``: from ``t_last + lead``, "now"). It starts
+    from ``current``'s position, velocity and acceleration there and keeps ``current`` as
+    the reference before it, so a step at any time sees no jump (a trajectory already under
+    way drops its own prior: one level deep). ReferenceSpecError if the points are
+    malformed."""
+    now = (t_last if t_last is not None else 0.0) + lead
     t0 = now if t_start is None else max(t_start, now)
     prior = current
     if isinstance(current, Trajectory) and t_last is not None and t_last >= current.t0:

@@ -54,6 +54,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Mapping, Sequence
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
 from typing import Any
 
@@ -434,6 +435,10 @@ class ControllerNode(LifecycleNode):
     def core_config(self) -> ControllerConfig:
         """The configured controller core (TrajectoryHost)."""
         return self.cfg.core
+
+    def stepping(self) -> AbstractContextManager[object]:
+        """Nothing to wait for: the node steps in its executor's thread (TrajectoryHost)."""
+        return nullcontext()
 
     def _check_stale(self) -> bool:
         """Publish the safe torque if the input is stale; return True while stale.

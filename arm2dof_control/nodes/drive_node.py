@@ -53,6 +53,7 @@ import sys
 import threading
 import time
 from collections.abc import Mapping
+from contextlib import AbstractContextManager, nullcontext
 from typing import Any
 
 import canopen
@@ -247,6 +248,8 @@ class DriveNode(LifecycleNode):
         loop = self.loop
         if loop is None or loop.phase != RUNNING:
             return f"the cycle is {loop.phase if loop is not None else 'not started'}"
+        if loop.last is None:
+            return "the cycle has not run yet"
         return None
 
     def controller_core(self) -> Controller | None:
@@ -265,6 +268,10 @@ class DriveNode(LifecycleNode):
     def core_config(self) -> ControllerConfig:
         """The configured controller core (TrajectoryHost)."""
         return self.cfg.core
+
+    def stepping(self) -> AbstractContextManager[object]:
+        """The cycle's step lock (TrajectoryHost): the core steps in the cycle thread."""
+        return self.loop.step_lock if self.loop is not None else nullcontext()
 
     # ---------------------------------------------------------------- lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:

@@ -18,14 +18,22 @@ also call where they restart the law). The tolerances (``trajectory.*``) are jud
 every step (:meth:`TrajectoryInput.update`) and reported by :meth:`TrajectoryInput.values`.
 
 The subscription callback may run in another thread than the steps (the drive node steps
-in its cycle thread): the monitor's state changes under one lock, and the reference is
-replaced by one assignment (:meth:`Controller.set_reference`).
+in its cycle thread, which goes on while a trajectory is checked). The reference is
+replaced while no step runs (:meth:`TrajectoryHost.stepping`) and only if no step came
+after the new trajectory's start: before its start the new trajectory is the old
+reference (its prior), so whenever the next step comes it sees no jump. If a cycle
+overtook the start while the trajectory was checked, a new try starts it later, by twice
+the law time the check took (law time: right for a paced cycle and a lockstep one); at
+most :data:`ATTEMPTS` tries, then it is refused. A host that steps in the callback's own
+thread (controller_node) always takes the first try, starting now. The monitor's state
+changes under a lock of its own.
 """
 
 from __future__ import annotations
 
 import threading
 from collections.abc import Sequence
+from contextlib import AbstractContextManager
 from typing import Protocol
 
 from rclpy.node import Node
@@ -36,6 +44,7 @@ from arm2dof_control.core.controller import Controller, ControllerConfig, Contro
 from arm2dof_control.core.laws import Pair
 from arm2dof_control.core.reference import Hold, ReferenceSpecError
 from arm2dof_control.core.trajectory import (
+    Trajectory,
     TrajectoryConfig,
     TrajectoryMonitor,
     TrajectoryRefused,
@@ -47,6 +56,8 @@ from arm2dof_control.ros.parameters import short_reason
 
 #: Depth of the trajectory subscription (reliable, volatile).
 DEPTH = 10
+#: Most tries to start a trajectory ahead of a cycle that runs on while it is checked.
+ATTEMPTS = 4
 
 Points = tuple[tuple[float, ...], tuple[Pair, ...], tuple[Pair, ...], tuple[Pair, ...]]
 
@@ -68,6 +79,9 @@ class TrajectoryHost(Protocol):
 
     def core_config(self) -> ControllerConfig:
         """The controller core's configuration a trajectory is checked against."""
+
+    def stepping(self) -> AbstractContextManager[object]:
+        """Held while the controller core steps: entered, no step runs."""
 
 
 def points_of(msg: JointTrajectory, joints: Sequence[str]) -> Points:
@@ -143,27 +157,46 @@ class TrajectoryInput:
             times, pos, vel, acc = points_of(msg, self.joints)
             st, origin = stamp_ns(msg), host.stamp_origin_ns()
             start = None if st == 0 or origin is None else (st - origin) * 1e-9
-            tr = replacing(c.reference, c.t_last, start, times, pos, vel, acc)
-            core = host.core_config()
-            check(
-                tr,
-                core.law.model,
-                core.position_limit,
-                core.velocity_limit,
-                core.torque_limits,
-                self.monitor.cfg.torque_margin,
-                self.period,
-            )
+            lead = 0.0
+            for _ in range(ATTEMPTS):
+                ref, t_last = c.reference, c.t_last
+                tr = replacing(ref, t_last, start, times, pos, vel, acc, lead)
+                self._check(tr)
+                with host.stepping():
+                    now = c.t_last
+                    if c.reference is ref and (now is None or now <= tr.t0):
+                        with self._lock:
+                            c.set_reference(tr)
+                            self.monitor.start(tr)
+                        break
+                # Overtaken: start later, by twice the law time this check took (and at
+                # least twice the last lead), so a slower next check is covered too.
+                elapsed = (now or 0.0) - (t_last or 0.0)
+                lead = 2.0 * max(lead, elapsed) + self.period
+            else:
+                return self.refuse(
+                    f"the control cycle passed its start while it was checked ({ATTEMPTS} tries)"
+                )
         except (ReferenceSpecError, TrajectoryRefused) as exc:
             return self.refuse(str(exc))
-        with self._lock:
-            c.set_reference(tr)
-            self.monitor.start(tr)
         self._node.get_logger().info(
             f"trajectory accepted: {len(tr.times)} points from t = {tr.t0:.6f} s to "
             f"{tr.t_end:.6f} s (law time), goal {list(tr.goal)}"
         )
         return None
+
+    def _check(self, tr: Trajectory) -> None:
+        """TrajectoryRefused if ``tr`` breaks a limit of the host's controller core."""
+        core = self._host.core_config()
+        check(
+            tr,
+            core.law.model,
+            core.position_limit,
+            core.velocity_limit,
+            core.torque_limits,
+            self.monitor.cfg.torque_margin,
+            self.period,
+        )
 
     def refuse(self, why: str) -> None:
         """Count and log one refusal (one line)."""
@@ -187,7 +220,7 @@ class TrajectoryInput:
         except ReferenceSpecError as exc:  # |q| beyond the reference's own bound
             self._node.get_logger().error(f"{why}: cannot hold {list(q)}: {exc}")
             return
-        with self._lock:
+        with self._host.stepping(), self._lock:
             c.set_reference(hold)
             if self.monitor.traj is not None:
                 self.monitor.abort()

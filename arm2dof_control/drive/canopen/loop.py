@@ -159,6 +159,8 @@ class DriveLoop:
         self.controller = controller
         #: Internal: the reference holds the position measured in cycle 0 (module docstring).
         self.hold_start = hold_start
+        #: Held while the controller steps (another thread replaces its reference under it).
+        self.step_lock = threading.Lock()
         self.on_cycle = on_cycle
         self.units = master.units
         period = cfg.period_ns * 1e-9
@@ -330,9 +332,10 @@ class DriveLoop:
             return self._fail(Fault("enable", bad, 0, text))
         if self.controller is not None:
             try:
-                if self.k == 0 and self.hold_start:
-                    self.controller.set_reference(Hold(qm))
-                step = self.controller.step(t_ns * 1e-9, qm, qd)
+                with self.step_lock:
+                    if self.k == 0 and self.hold_start:
+                        self.controller.set_reference(Hold(qm))
+                    step = self.controller.step(t_ns * 1e-9, qm, qd)
             except (InputRejected, ReferenceSpecError) as exc:
                 return self._fail(Fault("input", None, 0, str(exc)))
             tau = step.tau
