@@ -64,8 +64,9 @@ def lines(proc: Process, words: str) -> list[str]:
     return [ln for ln in proc.output().splitlines() if words in ln]
 
 
-def by_stamp(msgs: list[JointState]) -> dict[int, tuple[float, float]]:
-    return {stamp(m): tuple(m.position) for m in msgs}  # type: ignore[misc]
+def by_stamp(msgs: list[JointState]) -> dict[int, tuple[float, ...]]:
+    """Position by header stamp."""
+    return {stamp(m): tuple(m.position) for m in msgs}
 
 
 def test_internal_control_follows_a_trajectory_holds_its_goal_and_refusals_change_nothing(
