@@ -236,8 +236,12 @@ def test_trajectories_are_refused_with_the_reason_when_not_taken(
     assert probe.spin_until(lambda: lines(drive, "trajectory refused"), 20.0), drive.output()
     (line,) = lines(drive, "trajectory refused")
     assert words in line, line
+    (res,) = probe.set_parameters("/" + ifc.DRIVE_NODE, {"trajectory.goal_time": 1.0})
     if control == "external":
         assert ifc.JOINT_TRAJECTORY.path in line  # where to send it instead
+        assert not res.successful and "not used with control: external" in res.reason
+    else:
+        assert res.successful, res.reason  # live, as on controller_node
     status = ifc.DRIVE_NODE + ": drives"
     assert probe.spin_until(
         lambda: diag_of(diag, status).get("trajectories_refused") == "1", 10.0
