@@ -157,8 +157,9 @@ class TrajectoryInput:
             times, pos, vel, acc = points_of(msg, self.joints)
             st, origin = stamp_ns(msg), host.stamp_origin_ns()
             start = None if st == 0 or origin is None else (st - origin) * 1e-9
-            lead = 0.0
+            lead, tries = 0.0, 0
             for _ in range(ATTEMPTS):
+                tries += 1
                 ref, t_last = c.reference, c.t_last
                 tr = replacing(ref, t_last, start, times, pos, vel, acc, lead)
                 self._check(tr)
@@ -182,6 +183,7 @@ class TrajectoryInput:
         self._node.get_logger().info(
             f"trajectory accepted: {len(tr.times)} points from t = {tr.t0:.6f} s to "
             f"{tr.t_end:.6f} s (law time), goal {list(tr.goal)}"
+            + (f" (try {tries}: the cycle ran on during the check)" if tries > 1 else "")
         )
         return None
 

@@ -36,6 +36,9 @@ GOAL_TOL = (0.01, 0.01)
 GOAL_TIME = 0.5
 #: Lockstep: the next SYNC right after each cycle; never skip one.
 LOCKSTEP = ("-p", "pace:=false", "-p", "tpdo_timeout:=2.0")
+#: Paced (1 kHz on the wall clock, the cycle running on while a trajectory is checked); a
+#: late answer of the loaded machine's emulator delays a cycle instead of missing it.
+PACED = ("-p", "pace:=true", "-p", "tpdo_timeout:=0.5", "-p", "max_missed_cycles:=1000")
 TOLERANCES = (
     *("-p", f"trajectory.path_tolerance:=[{PATH_TOL[0]}, {PATH_TOL[1]}]"),
     *("-p", f"trajectory.goal_tolerance:=[{GOAL_TOL[0]}, {GOAL_TOL[1]}]"),
@@ -50,10 +53,12 @@ HELD = 2.0
 ACCEPTED = re.compile(r"trajectory accepted: \d+ points from t = ([0-9.]+) s to ([0-9.]+) s")
 
 
-def start(nodes: Nodes, probe: Probe, tmp_path: Path, *extra: str) -> tuple[Process, Process, Any]:
+def start(
+    nodes: Nodes, probe: Probe, tmp_path: Path, *extra: str, timing: tuple[str, ...] = LOCKSTEP
+) -> tuple[Process, Process, Any]:
     """Emulator and drive node (internal, lockstep, hold reference, the test's tolerances),
     configured; the trajectory publisher matched."""
-    args = (*LOCKSTEP, "-p", "reference.type:=hold", *TOLERANCES, *extra)
+    args = (*timing, "-p", "reference.type:=hold", *TOLERANCES, *extra)
     _, emu, drive = start_chain(nodes, probe, tmp_path, args)
     pub = probe.publisher(JointTrajectory, ifc.DRIVE_JOINT_TRAJECTORY.path)
     assert probe.spin_until(lambda: pub.get_subscription_count() > 0, 20.0), drive.output()
@@ -69,14 +74,15 @@ def by_stamp(msgs: list[JointState]) -> dict[int, tuple[float, ...]]:
     return {stamp(m): tuple(m.position) for m in msgs}
 
 
+@pytest.mark.parametrize("timing", [LOCKSTEP, PACED], ids=["lockstep", "paced"])
 def test_internal_control_follows_a_trajectory_holds_its_goal_and_refusals_change_nothing(
-    nodes: Nodes, probe: Probe, tmp_path: Path
+    nodes: Nodes, probe: Probe, tmp_path: Path, timing: tuple[str, ...]
 ) -> None:
     assert default_scenario().sim.plant.arm.g > 9.0  # gravity on: q = 0 is upright
     js = probe.collect(JointState, ifc.JOINT_STATES.path, depth=50000)
     ref = probe.collect(JointState, ifc.DRIVE_REFERENCE.path, depth=50000)
     diag = probe.collect(DiagnosticArray, ifc.DIAGNOSTICS.path)
-    emu, drive, pub = start(nodes, probe, tmp_path)
+    emu, drive, pub = start(nodes, probe, tmp_path, timing=timing)
 
     def logs() -> str:
         return drive.output() + emu.output()

@@ -125,6 +125,7 @@ def test_a_cycle_that_overtakes_the_start_is_answered_by_a_later_start_without_a
     inp.on_message(message(1.0, (0.2, 0.1)))
     tr = host.core.reference
     assert isinstance(tr, Trajectory) and host.checks == 2, log.lines
+    assert log.lines[-1].endswith("(try 2: the cycle ran on during the check)"), log.lines
     # The second try started after the first's t_last + 30 ms, ahead by 2 x 30 ms + DT: the
     # second check's 30 cycles did not reach it.
     t_last = host.core.t_last
