@@ -3,7 +3,9 @@
 Subscribes ``/joint_states`` and ``~/joint_trajectory``; publishes
 ``/effort_controller/commands``, ``~/command``, ``~/current_commands``, ``~/reference``,
 ``~/state`` and ``/diagnostics``; serves
-``~/clear_fault`` (names and types: :mod:`arm2dof_control.ros_interface`; topic and parameter
+``~/clear_fault`` and, where control_msgs is importable, the action
+``~/follow_joint_trajectory`` (:mod:`arm2dof_control.ros.follow_trajectory`) (names and
+types: :mod:`arm2dof_control.ros_interface`; topic and parameter
 tables: docs/ros_interface.md). Parameters are declared from
 :func:`arm2dof_control.core.controller_params.controller_params` by
 :class:`arm2dof_control.ros.parameters.ParamBinding`: the on-set callback validates the whole new
@@ -24,10 +26,13 @@ its readers have it.
 
 Trajectories (``trajectory_msgs/JointTrajectory`` on ``~/joint_trajectory``, only while
 active): :class:`arm2dof_control.ros.trajectory_input.TrajectoryInput` takes, refuses or
-aborts them and judges the tolerances (``trajectory.*``, on /diagnostics); the node is its
-host (time origin: the stamp of the first accepted sample). A law restart (activation, an
-input gap) or a fault clear while a trajectory or hold was in force holds the latest
-measured position at rest. After its last point a trajectory holds its goal.
+aborts them and judges the tolerances (``trajectory.*``, on /diagnostics with the law times
+of the latest accepted trajectory; a status goes out at once on each acceptance, refusal
+and abort and on a change of the tolerances, so a bag of /diagnostics holds every one of
+them); the node is its host (time origin: the stamp of the first accepted sample). A law
+restart (activation, an input gap) or a fault clear while a trajectory or hold was in
+force holds the latest measured position at rest. After its last point a trajectory holds
+its goal.
 
 Law time is ``t = (stamp_ns - origin_ns) * 1e-9`` with ``origin_ns`` the stamp of the first
 accepted sample, exactly as in the offline engine (docs/architecture.md, "Time base").
@@ -89,6 +94,8 @@ from arm2dof_control.core.supervision import (
     safe_command,
 )
 from arm2dof_control.ros import INPUT_QOS, PUB_QOS
+from arm2dof_control.ros.follow_trajectory import FollowTrajectoryServer
+from arm2dof_control.ros.follow_trajectory import action_type as follow_trajectory_action
 from arm2dof_control.ros.trajectory_input import TrajectoryInput
 
 #: Reasons a joint-state sample is rejected (diagnostics keys ``rejected_<reason>``).
@@ -162,6 +169,29 @@ class ControllerNode(LifecycleNode):
         self.pub_reference = pub(JointState, ifc.REFERENCE.private, PUB_QOS)
         self.pub_state = pub(Float64MultiArray, ifc.STATE.private, PUB_QOS)
         self.srv_clear = self.create_service(Trigger, ifc.CLEAR_FAULT.private, self._on_clear)
+        self._period = 1.0 / cfg.rate_hz if cfg.rate_hz > 0.0 else 0.0
+        self.trajectory = TrajectoryInput(
+            self,
+            self,
+            ifc.JOINT_TRAJECTORY,
+            self.joints,
+            cfg.trajectory,
+            self._period or CONTROL_PERIOD_NS * 1e-9,
+            self._trajectory_changed,
+        )
+        self.follow: FollowTrajectoryServer | None = None
+        action = follow_trajectory_action()
+        if action is not None:  # control_msgs importable (a full ROS install)
+            self.follow = FollowTrajectoryServer(
+                self,
+                action,
+                self.joints,
+                lambda: self.trajectory.monitor,
+                self.trajectory.on_message,
+                lambda: self._active,
+                self._feedback_sample,
+                self.trajectory.hold_measured,
+            )
 
         # Per-step work, preallocated once: the node clock, the joint names, and one message
         # per output whose double arrays are overwritten in place before each publish
@@ -178,24 +208,14 @@ class ControllerNode(LifecycleNode):
         self._msg_state = ros.labelled_array(ifc.STATE_LABELS)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if cfg.rate_hz > 0.0:
-            self._period = 1.0 / cfg.rate_hz
             self.sub = self._polled_input()
             self.timer = self.create_timer(self._period, self._on_timer, clock=steady)
         else:
-            self._period = 0.0
             self.sub = self.create_subscription(
                 JointState, ifc.JOINT_STATES.name, self._on_raw, INPUT_QOS, raw=True
             )
             watch = min(0.01, cfg.input_timeout / 4.0)
             self.timer = self.create_timer(watch, self._check_stale)
-        self.trajectory = TrajectoryInput(
-            self,
-            self,
-            ifc.JOINT_TRAJECTORY,
-            self.joints,
-            cfg.trajectory,
-            self._period or CONTROL_PERIOD_NS * 1e-9,
-        )
         self.diagnostics = ros.Diagnostics(self, "control loop", "arm2dof", self._diagnose)
         mode = f"{cfg.rate_hz:g} Hz timer" if cfg.rate_hz > 0 else "every new sample"
         self.get_logger().info(
@@ -239,7 +259,7 @@ class ControllerNode(LifecycleNode):
         old = self.cfg
         self.cfg = cfg
         self.supervisor.reconfigure(cfg)
-        self.trajectory.reconfigure(cfg.trajectory)
+        self.trajectory.reconfigure(cfg.trajectory)  # (a change reaches /diagnostics, bags)
         if cfg.core == old.core:
             return
         self.controller.reconfigure(cfg.core)
@@ -416,6 +436,10 @@ class ControllerNode(LifecycleNode):
             self.trajectory.hold_measured("law restarted")
 
     # ---------------------------------------------------------------- trajectories
+    def _trajectory_changed(self) -> None:
+        """A trajectory accepted, refused or aborted, or new tolerances: /diagnostics now."""
+        self.diagnostics.publish()
+
     def trajectory_refusal(self) -> str | None:
         """Trajectories are taken only while active (TrajectoryHost)."""
         return None if self._active else f"the node is {ros.lifecycle_state(self)}, not active"
@@ -439,6 +463,13 @@ class ControllerNode(LifecycleNode):
     def stepping(self) -> AbstractContextManager[object]:
         """Nothing to wait for: the node steps in its executor's thread (TrajectoryHost)."""
         return nullcontext()
+
+    def _feedback_sample(self) -> tuple[Any, Any, Pair, Pair] | None:
+        """The action's feedback source: the latest reference and measured sample."""
+        last = self._latest
+        if last is None or not self.steps:
+            return None
+        return self._msg_ref.position, self._msg_ref.velocity, last.q, last.qd
 
     def _check_stale(self) -> bool:
         """Publish the safe torque if the input is stale; return True while stale.

@@ -140,6 +140,7 @@ class DriveNode(LifecycleNode):
             cfg.joints,
             cfg.trajectory,
             cfg.sync_period_ns * 1e-9,
+            self._trajectory_changed,
         )
         self.diagnostics = rosnode.Diagnostics(self, "drives", "arm2dof_drive", self._diagnose)
         # The cycle's timing as its own status, as ros2_control's controller manager reports
@@ -235,6 +236,10 @@ class DriveNode(LifecycleNode):
             self.trajectory.update(c.step)
 
     # ---------------------------------------------------------------- trajectories
+    def _trajectory_changed(self) -> None:
+        """A trajectory accepted, refused or aborted, or new tolerances: /diagnostics now."""
+        self.diagnostics.publish()
+
     def trajectory_refusal(self) -> str | None:
         """Trajectories are taken with internal control while the cycle runs
         (TrajectoryHost)."""

@@ -15,7 +15,9 @@ one. It is checked as a whole before anything of it is tracked
 line naming the point and the limit. An empty trajectory aborts: the reference holds the
 latest measured position at rest (:meth:`TrajectoryInput.hold_measured`, which the hosts
 also call where they restart the law). The tolerances (``trajectory.*``) are judged on
-every step (:meth:`TrajectoryInput.update`) and reported by :meth:`TrajectoryInput.values`.
+every step (:meth:`TrajectoryInput.update`) and reported by :meth:`TrajectoryInput.values`;
+``changed`` (the host's /diagnostics publish) is called at once on every acceptance,
+refusal and abort and on a change of the tolerances, so a bag of /diagnostics holds each.
 
 The subscription callback may run in another thread than the steps (the drive node steps
 in its cycle thread, which goes on while a trajectory is checked). The reference is
@@ -32,7 +34,7 @@ changes under a lock of its own.
 from __future__ import annotations
 
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from contextlib import AbstractContextManager
 from typing import Protocol
 
@@ -119,7 +121,8 @@ def points_of(msg: JointTrajectory, joints: Sequence[str]) -> Points:
 
 class TrajectoryInput:
     """The ``topic`` subscription of ``node`` and the trajectory state of its controller
-    core (module docstring); ``period`` (s) is the control period the check samples at."""
+    core (module docstring); ``period`` (s) is the control period the check samples at,
+    ``changed`` is called after each change of the reported state."""
 
     def __init__(
         self,
@@ -129,9 +132,11 @@ class TrajectoryInput:
         joints: Sequence[str],
         cfg: TrajectoryConfig,
         period: float,
+        changed: Callable[[], None] = lambda: None,
     ) -> None:
         self._node = node
         self._host = host
+        self._changed = changed
         self.joints = tuple(joints)
         self.period = period
         self.monitor = TrajectoryMonitor(cfg)
@@ -140,7 +145,9 @@ class TrajectoryInput:
 
     def reconfigure(self, cfg: TrajectoryConfig) -> None:
         """New margin and tolerances (judged from the next step on)."""
-        self.monitor.cfg = cfg
+        if cfg != self.monitor.cfg:
+            self.monitor.cfg = cfg
+            self._changed()
 
     def on_message(self, msg: JointTrajectory) -> None:
         """Accept a whole trajectory, abort (no points) or refuse it."""
@@ -185,6 +192,7 @@ class TrajectoryInput:
             f"{tr.t_end:.6f} s (law time), goal {list(tr.goal)}"
             + (f" (try {tries}: the cycle ran on during the check)" if tries > 1 else "")
         )
+        self._changed()
         return None
 
     def _check(self, tr: Trajectory) -> None:
@@ -207,6 +215,7 @@ class TrajectoryInput:
         with self._lock:
             self.monitor.refuse(line)
         self._node.get_logger().error(line)
+        self._changed()
 
     def hold_measured(self, why: str) -> None:
         """Hold the latest measured position at rest (the reference's position if no sample
@@ -224,15 +233,21 @@ class TrajectoryInput:
             return
         with self._host.stepping(), self._lock:
             c.set_reference(hold)
-            if self.monitor.traj is not None:
+            aborted = self.monitor.traj is not None
+            if aborted:
                 self.monitor.abort()
         self._node.get_logger().info(f"{why}: holding the measured position {list(q)} at rest")
+        if aborted:
+            self._changed()
 
     def end(self) -> None:
         """The trajectory in force (if any) ends aborted: the host set another reference."""
         with self._lock:
-            if self.monitor.traj is not None:
+            aborted = self.monitor.traj is not None
+            if aborted:
                 self.monitor.abort()
+        if aborted:
+            self._changed()
 
     def update(self, step: ControlStep) -> None:
         """Judge the tolerances on ``step`` (nothing while no trajectory is in force)."""
