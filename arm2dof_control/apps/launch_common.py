@@ -53,14 +53,16 @@ EMULATED_DRIVE_TIMEOUTS: dict[str, Any] = {
 EMULATED_CONTROLLER_TIMEOUTS: dict[str, Any] = {"input_timeout": 0.5}
 
 #: What the recorder records with internal control: the drive node's outputs (its twins of
-#: the controller's topics; no sim_node, so no true joint states). Not /diagnostics: the
-#: drive node sends it from its start, before any run, and a recorder that subscribes
-#: later would report those as lost.
+#: the controller's topics; no sim_node, so no true joint states) and its trajectory input.
+#: Not /diagnostics: the drive node sends it from its start, before any run, and a recorder
+#: that subscribes later would report those as lost (so the tolerances in force are in the
+#: drive node's parameters, not in such a bag).
 INTERNAL_RECORDED_TOPICS: tuple[ifc.Topic, ...] = (
     ifc.JOINT_STATES,
     ifc.DRIVE_COMMAND,
     ifc.DRIVE_REFERENCE,
     ifc.DRIVE_CONTROL_STATE,
+    ifc.DRIVE_JOINT_TRAJECTORY,
 )
 
 
