@@ -12,7 +12,8 @@ import pytest
 from arm2dof_control.drive import cia402
 from arm2dof_control.drive.cia402 import State
 from arm2dof_control.drive.profile import QUICK_STOP_OFFERED, REST_POSE, DriveProfile, ProfileError
-from arm2dof_sim.drive_emulator import QUICK_STOP_MODELLED, quick_stop_sag
+from arm2dof_sim.drive_emulator import quick_stop_sag
+from arm2dof_sim.emulated_drive import QUICK_STOP_MODELLED
 
 WORK = (0.3, 0.0)
 HORIZONTAL = (math.pi / 2, 0.0)
