@@ -4,13 +4,14 @@ kernel (numba, optional), the simulator's parameters and the emulated CANopen dr
 
 Only the simulator's own modules and :mod:`arm2dof_control.apps` import this package. It
 imports none of its modules (importing it loads nothing; ``kernel`` needs numba,
-``drive_emulator`` python-canopen); :mod:`.offline` runs whole scenarios without ROS,
-:mod:`.nodes` is the ROS node.
+``drive_emulator`` and ``emulated_drive`` python-canopen); :mod:`.offline` runs whole
+scenarios without ROS, :mod:`.nodes` is the ROS node.
 """
 
 __all__ = [
     "actuator",
     "drive_emulator",
+    "emulated_drive",
     "kernel",
     "nodes",
     "offline",

@@ -1,33 +1,19 @@
 """Two emulated CiA 402 drives on a CAN bus, with the simulated arm behind them.
 
-Console script ``drive_emulator``. Each drive is a :class:`canopen.LocalNode` whose object
+Console script ``drive_emulator``. Each drive is an
+:class:`~arm2dof_sim.emulated_drive.EmulatedDrive`, a :class:`canopen.LocalNode` whose object
 dictionary is loaded from a vendor description (``--od-file``, EDS or DCF; default the EDS
-made from maxon's EPOS4 dictionaries, :mod:`arm2dof_control.drive.eds`), so it refuses an
-object, type or access a real EPOS4 lacks (SDO abort); preset as EPOS Studio would leave it
-for the profile's motor (motor data 0x3001, Hall sensors 0x3000, rated torque 0x6076,
-identity). It is an SDO server, NMT slave,
-heartbeat producer (0x1017) and EMCY producer. The emulator honours the PDO mapping the
-master wrote (it reads 0x1600/0x1A00 back when the node goes operational), so a wrong
-mapping breaks the chain as it would on a drive. Behind the drives is
-:class:`arm2dof_sim.simulator.Simulator`, the same physics as sim_node:
-
-- on each SYNC (but the first after going operational) the simulator advances by the
-  communication cycle period (0x60C2, written by the master): time is SYNC-driven, so a run
-  is deterministic whatever the wall clock does; then the drives report TPDO1 (statusword,
-  the Hall position of the true motor angle, torque actual) and, every TPDO2 period,
-  TPDO2 (velocity, current actual);
-- a target torque or controlword on a synchronous RPDO (transmission type 1..240, as the
-  master maps them) is latched and takes effect at the next SYNC, after the arm has
-  advanced to it (an asynchronous one, 255, at once), as motor current
-  ``pm / 1000 * rated current`` limited to the output current limit 0x3001:02; a drive that
-  is not *Operation enabled* (CiA 402, :func:`cia402.transition`) or not in CST gives 0 A;
-- quick stop (controlword 0x02, or the abort connection reaction) by the quick stop option
-  code the master wrote (0x605A; :data:`QUICK_STOP_MODELLED`): 0 switches the power stage off
-  at once; 2 and 6 slow the motor down on the quick-stop ramp (:data:`QUICK_STOP_DECELERATION`)
-  with a velocity controller (:data:`VELOCITY_KP`, :data:`VELOCITY_KI`, limited to the output
-  current limit), then 2 switches off (*switch on disabled*) and 6 stays in *Quick stop
-  active*, holding zero velocity; the EPOS4's own CST behaviour is unchecked
-  (docs/hardware.md, "Quick stop and gravity").
+made from maxon's EPOS4 dictionaries, :mod:`arm2dof_control.drive.eds`), preset as EPOS
+Studio would leave it for the profile's motor (motor data 0x3001, Hall sensors 0x3000, rated
+torque 0x6076, identity); what a drive does (SDO, PDO mapping, RPDOs, quick stop, heartbeat
+consumer, faults) is :mod:`arm2dof_sim.emulated_drive`'s. Behind the drives is
+:class:`arm2dof_sim.simulator.Simulator`, the same physics as sim_node: on each SYNC (but the
+first after going operational) the simulator advances by the communication cycle period
+(0x60C2, written by the master): time is SYNC-driven, so a run is deterministic whatever the
+wall clock does; then the drives apply the RPDO values latched since the last SYNC and report
+TPDO1 (statusword, the Hall position of the true motor angle, torque actual) and, every TPDO2
+period, TPDO2 (velocity, current actual). With ``--clock wall`` the arm runs on its own clock
+instead, holding the last target.
 
 The arm starts at rest in ``--q0`` (default: the rig's rest pose,
 :data:`~arm2dof_control.drive.profile.REST_POSE`, hanging; a run that reproduces an offline
@@ -322,6 +308,11 @@ class DriveEmulator:
     def apply_currents(self) -> None:
         """Give the simulator the drives' currents, effective at its current time."""
         self.sim.set_current_command([d.current() for d in self.drives], self.sim.t_ns)
+
+    def target_received(self, j: int) -> None:
+        """Record the arrival of a target torque for joint ``j`` (with ``timing``)."""
+        if self.timing is not None:
+            self.timing.rpdo.append((self.syncs, j, time.perf_counter()))
 
     def _on_nmt(self, can_id: int, data: bytearray, timestamp: float) -> None:
         with self.lock:

@@ -1,11 +1,38 @@
-"""One emulated CiA 402 drive of :mod:`arm2dof_sim.drive_emulator`."""
+"""One emulated CiA 402 drive (an EPOS4 in CST) of :mod:`arm2dof_sim.drive_emulator`.
+
+The drive is a :class:`canopen.LocalNode` (SDO server, NMT slave, heartbeat and EMCY
+producer) whose object dictionary the emulator loaded from a vendor description, so it
+refuses an object, type or access a real EPOS4 lacks (SDO abort), and a PDO mapping entry
+for an object that is missing, not mappable or of another size. It honours the PDO mapping
+the master wrote (it reads 0x1600/0x1A00 back when the node goes operational), so a wrong
+mapping breaks the chain as it would on a drive. What it does, on the simulated arm of its
+host (:class:`DriveHost`):
+
+- a target torque or controlword on a synchronous RPDO (transmission type 1..240, as the
+  master maps them) is latched and takes effect at the next SYNC, after the arm has
+  advanced to it (an asynchronous one, 255, at once), as motor current
+  ``pm / 1000 * rated current`` limited to the output current limit 0x3001:02; a drive that
+  is not *Operation enabled* (CiA 402, :func:`cia402.transition`) or not in CST gives 0 A;
+  on each SYNC it sends its synchronous TPDOs (statusword, the Hall position of the true
+  motor angle, torque actual; velocity, current actual);
+- quick stop (controlword 0x02, or the abort connection reaction) by the quick stop option
+  code the master wrote (0x605A; :data:`QUICK_STOP_MODELLED`): 0 switches the power stage off
+  at once; 2 and 6 slow the motor down on the quick-stop ramp (:data:`QUICK_STOP_DECELERATION`)
+  with a velocity controller (:data:`VELOCITY_KP`, :data:`VELOCITY_KI`, limited to the output
+  current limit), then 2 switches off (*switch on disabled*) and 6 stays in *Quick stop
+  active*, holding zero velocity; the EPOS4's own CST behaviour is unchecked
+  (docs/hardware.md, "Quick stop and gravity");
+- heartbeat consumer (0x1016:1): the watched producer's silence for the timeout is EMCY
+  0x8130 and the abort connection option code's reaction (0x6007);
+- an injected fault (:data:`EMCY_FAULTS`) is its EMCY, logged in 0x1003, and *Fault*.
+"""
 
 from __future__ import annotations
 
 import math
 import struct
-import time
-from typing import TYPE_CHECKING
+from contextlib import AbstractContextManager
+from typing import Protocol
 
 import canopen
 
@@ -13,9 +40,43 @@ from arm2dof_control.drive import cia402, pdo
 from arm2dof_control.drive.cia402 import OBJECTS, Command, ObjectInfo, State
 from arm2dof_control.drive.profile import JointUnits
 from arm2dof_control.drive.watchdog import ABORT_OPTIONS, EMCY_HEARTBEAT, parse_consumer
+from arm2dof_sim.simulator import Simulator
 
-if TYPE_CHECKING:
-    from arm2dof_sim.drive_emulator import DriveEmulator
+
+class DriveHost(Protocol):
+    """What a drive needs of the emulator it is part of
+    (:class:`arm2dof_sim.drive_emulator.DriveEmulator`)."""
+
+    #: The communication cycle period (ns; 0x60C2, as the master writes it).
+    period_ns: int
+
+    @property
+    def lock(self) -> AbstractContextManager[object]:
+        """The one lock of the drives and the simulator (the bus and clock threads)."""
+
+    @property
+    def sim(self) -> Simulator:
+        """The simulated arm behind the drives."""
+
+    @property
+    def network(self) -> canopen.Network:
+        """The bus the drives are on."""
+
+    def apply_currents(self) -> None:
+        """Give the simulator the drives' currents now."""
+
+    def operational(self, d: EmulatedDrive) -> bool:
+        """True if drive ``d`` is NMT operational."""
+
+    def publish_od(self, d: EmulatedDrive) -> None:
+        """Statusword and torque actual of drive ``d`` into its dictionary."""
+
+    def watch_heartbeat(self, producer: int) -> None:
+        """Receive node ``producer``'s heartbeat for the drives' consumers."""
+
+    def target_received(self, j: int) -> None:
+        """A target torque for joint ``j`` arrived (for the timing record)."""
+
 
 #: Injections that make a drive send an EMCY and go to Fault, with their EMCY code.
 EMCY_FAULTS: dict[str, int] = {
@@ -52,7 +113,7 @@ _Rx = tuple[struct.Struct, tuple[str, ...], int]  # layout, names, transmission 
 class EmulatedDrive:
     """One CiA 402 slave (node ``node_id``) of joint ``j``."""
 
-    def __init__(self, emu: DriveEmulator, j: int, node: canopen.LocalNode, units: JointUnits):
+    def __init__(self, emu: DriveHost, j: int, node: canopen.LocalNode, units: JointUnits):
         self.emu = emu
         self.j = j
         self.node = node
@@ -306,8 +367,8 @@ class EmulatedDrive:
             return
         layout, names, ttype = self._rpdo[can_id]
         values = dict(zip(names, layout.unpack_from(data), strict=True))
-        if "target_torque" in values and self.emu.timing is not None:
-            self.emu.timing.rpdo.append((self.emu.syncs, self.j, time.perf_counter()))
+        if "target_torque" in values:
+            self.emu.target_received(self.j)
         if 1 <= ttype <= 240:  # synchronous: takes effect at the next SYNC (CiA 301)
             self._latched.update(values)
         else:

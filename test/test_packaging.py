@@ -252,6 +252,7 @@ DRIVE_PATH = (
     "arm2dof_control/drive",
     "arm2dof_control/nodes/drive_node.py",
     "arm2dof_sim/drive_emulator.py",
+    "arm2dof_sim/emulated_drive.py",
 )
 
 

@@ -10,7 +10,7 @@ checked on a real drive yet (docs/hardware.md).
 
 Both sides use this module: the master (:mod:`arm2dof_control.drive.canopen.master`) decodes
 statuswords and chooses the next controlword on the way to *Operation enabled*; the
-emulated drive (:mod:`arm2dof_sim.drive_emulator`) applies controlwords with
+emulated drive (:mod:`arm2dof_sim.emulated_drive`) applies controlwords with
 :func:`transition` and reports :func:`statusword`. The tests check both tables against the
 standard's bit patterns written out by hand.
 """
