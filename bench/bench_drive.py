@@ -47,13 +47,9 @@ import common
 import numpy as np
 
 from arm2dof_control import ros_interface as ifc
-from arm2dof_control import schema
 from arm2dof_control.apps.processes import ProcessGroup
-from arm2dof_control.core.controller_params import preset_values
 from arm2dof_control.drive import pdo
-from arm2dof_control.drive.canopen.bus import UDP_MULTICAST, private_channel
-from arm2dof_sim.offline.engine import default_scenario
-from arm2dof_sim.sim_params import scenario_values
+from arm2dof_control.drive.canopen.bus import private_channel
 
 BENCH = "drive"
 PERIOD = 1e-3
@@ -198,13 +194,6 @@ def run_bare(domain: int, settle: float, window: float, tmp: Path, rt: int) -> C
     return out
 
 
-def params_file(path: Path, node: str) -> Path:
-    """The default scenario's controller section and SMC's preset, for ``node``."""
-    values = {**scenario_values(default_scenario())[ifc.CONTROLLER_NODE], **preset_values("smc")}
-    path.write_text(schema.yaml_text({node: values}))
-    return path
-
-
 class Ros:
     """The bench's own rclpy node on ``domain``: lifecycle calls, /diagnostics of the drive."""
 
@@ -277,83 +266,39 @@ def run_chain(
     timing = d / "timing.npz"
     ros = Ros(domain)
     try:
-        with ProcessGroup(d) as group:
-            url = fresh_channel()
-            emu = group.add(
-                common.Proc(
-                    "emulator",
-                    common.python_argv(
-                        "arm2dof_sim.drive_emulator",
-                        "--channel",
-                        url,
-                        "--timing",
-                        str(timing),
-                        # Paced: the arm moves on its own clock, as a real one.
-                        "--clock",
-                        "wall",
-                        "--rt-priority",
-                        str(rt),
-                        *("--q0", "0", "0"),  # the default scenario's start, not the rest pose
-                    ),
-                    env,
-                    d / "emulator.log",
-                )
+        external = "control:=external" in drive_args
+        between = []
+        if external:
+            ctrl_yaml = common.params_file(d / "ctrl.yaml", ifc.CONTROLLER_NODE)
+            argv = common.python_argv(
+                "arm2dof_control.nodes.controller_node",
+                *("--ros-args", "--params-file", str(ctrl_yaml)),
+                *("-p", "rate_hz:=0.0", "-p", f"rt_priority:={rt}"),
             )
-            emu.wait_ready(log_line="drive_emulator: ready", timeout=60.0)
-            procs = [emu]
-            external = "control:=external" in drive_args
-            if external:
-                ctrl = group.add(
-                    common.Proc(
-                        "controller",
-                        common.python_argv(
-                            "arm2dof_control.nodes.controller_node",
-                            "--ros-args",
-                            "--params-file",
-                            str(params_file(d / "ctrl.yaml", ifc.CONTROLLER_NODE)),
-                            "-p",
-                            "rate_hz:=0.0",
-                            "-p",
-                            f"rt_priority:={rt}",
-                        ),
-                        env,
-                        d / "controller.log",
-                    )
-                )
-                procs.append(ctrl)
-            drive = group.add(
-                common.Proc(
-                    "drive",
-                    common.python_argv(
-                        "arm2dof_control.nodes.drive_node",
-                        "--ros-args",
-                        "--params-file",
-                        str(params_file(d / "drive.yaml", ifc.DRIVE_NODE)),
-                        "-p",
-                        f"can.interface:={UDP_MULTICAST}",
-                        "-p",
-                        f"can.channel:={url}",
-                        # A stall of the shared machine is counted, not a fault: missed
-                        # cycles, and the emulator's heartbeat thread (0.36 s gaps seen
-                        # without SCHED_FIFO, over the 0.35 s timeout).
-                        "-p",
-                        "max_missed_cycles:=1000",
-                        "-p",
-                        "profile.heartbeat_timeout:=2.0",
-                        # The same for the drives' watchdog of the master (bench_watchdog.py
-                        # measures the default).
-                        "-p",
-                        "watchdog.consumer_timeout_ms:=2000",
-                        "-p",
-                        f"rt_priority:={rt}",
-                        *drive_args,
-                    ),
-                    env,
-                    d / "drive.log",
-                )
-            )
-            procs.append(drive)
-            drive.wait_ready(log_line="; unconfigured", timeout=60.0)
+            between.append(("controller", argv))
+        with common.drive_chain(
+            d,
+            env,
+            fresh_channel(),
+            rt,
+            emulator_args=(
+                *("--timing", str(timing)),
+                *("--q0", "0", "0"),  # the default scenario's start, not the rest pose
+            ),
+            drive_args=(
+                # A stall of the shared machine is counted, not a fault: the emulator's
+                # heartbeat thread (0.36 s gaps seen without SCHED_FIFO, over the 0.35 s
+                # timeout).
+                *("-p", "profile.heartbeat_timeout:=2.0"),
+                # The same for the drives' watchdog of the master (bench_watchdog.py
+                # measures the default).
+                *("-p", "watchdog.consumer_timeout_ms:=2000"),
+                *("-p", f"rt_priority:={rt}"),
+                *drive_args,
+            ),
+            between=between,
+        ) as chain:
+            emu, drive, procs = chain.emulator, chain.drive, chain.procs
             if external:
                 ok = ros.spin_until(
                     lambda: ros.node.count_subscribers(ifc.JOINT_STATES.path) >= 1, 60.0

@@ -24,10 +24,8 @@ from pathlib import Path
 
 import canopen
 import common
-from bench_drive import Ros, params_file
+from bench_drive import Ros
 
-from arm2dof_control import ros_interface as ifc
-from arm2dof_control.apps.processes import ProcessGroup
 from arm2dof_control.drive import cia402
 from arm2dof_control.drive.canopen.bus import UDP_MULTICAST, connect, open_bus, private_channel
 from arm2dof_control.drive.cia402 import OBJECTS, State
@@ -84,44 +82,8 @@ def trial(k: int, domain: int, tmp: Path, ros: Ros, rt: int) -> dict[str, object
     env = common.ros_env(domain, d)
     channel = private_channel(k)
     out: dict[str, object] = {"trial": k}
-    with ProcessGroup(d) as group:
-        emu = group.add(
-            common.Proc(
-                "emulator",
-                common.python_argv(
-                    "arm2dof_sim.drive_emulator",
-                    "--channel",
-                    channel,
-                    "--clock",
-                    "wall",
-                    "--rt-priority",
-                    str(rt),
-                ),
-                env,
-                d / "emulator.log",
-            )
-        )
-        emu.wait_ready(log_line="drive_emulator: ready", timeout=60.0)
-        drive = group.add(
-            common.Proc(
-                "drive",
-                common.python_argv(
-                    "arm2dof_control.nodes.drive_node",
-                    "--ros-args",
-                    "--params-file",
-                    str(params_file(d / "drive.yaml", ifc.DRIVE_NODE)),
-                    "-p",
-                    f"can.interface:={UDP_MULTICAST}",
-                    "-p",
-                    f"can.channel:={channel}",
-                    "-p",
-                    "max_missed_cycles:=1000",
-                ),
-                env,
-                d / "drive.log",
-            )
-        )
-        drive.wait_ready(log_line="; unconfigured", timeout=60.0)
+    with common.drive_chain(d, env, channel, rt) as chain:
+        drive = chain.drive
         witness = Witness(channel)
         try:
             ros.transition("configure")

@@ -37,7 +37,11 @@ RESULTS_DIR = BENCH_DIR / "results"
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from arm2dof_control.apps.processes import Process, module_argv  # noqa: E402 (after the path)
+from arm2dof_control.apps.processes import (  # noqa: E402 (after the path)
+    Process,
+    ProcessGroup,
+    module_argv,
+)
 
 SCHEMA_KEYS: tuple[str, ...] = ("name", "value", "unit", "baseline", "ratio", "goal", "met")
 _OPS: dict[str, Callable[[float, float], bool]] = {
@@ -460,3 +464,85 @@ def python_argv(script_or_module: str, *args: str) -> list[str]:
     if script_or_module.endswith(".py"):
         return [sys.executable, script_or_module, *args]
     return module_argv(script_or_module, *args)
+
+
+def params_file(path: Path, node: str) -> Path:
+    """The default scenario's controller section and SMC's preset, for ``node``."""
+    from arm2dof_control import ros_interface as ifc
+    from arm2dof_control import schema
+    from arm2dof_control.core.controller_params import preset_values
+    from arm2dof_sim.offline.engine import default_scenario
+    from arm2dof_sim.sim_params import scenario_values
+
+    values = {**scenario_values(default_scenario())[ifc.CONTROLLER_NODE], **preset_values("smc")}
+    path.write_text(schema.yaml_text({node: values}))
+    return path
+
+
+@dataclass
+class DriveChain:
+    """The processes :func:`drive_chain` started: the emulator, those started between, the
+    drive node."""
+
+    emulator: Proc
+    between: list[Proc]
+    drive: Proc
+
+    @property
+    def procs(self) -> list[Proc]:
+        """Every process of the chain, in start order."""
+        return [self.emulator, *self.between, self.drive]
+
+
+@contextlib.contextmanager
+def drive_chain(
+    d: Path,
+    env: dict[str, str],
+    channel: str,
+    rt: int,
+    emulator_args: Sequence[str] = (),
+    drive_args: Sequence[str] = (),
+    between: Sequence[tuple[str, Sequence[str]]] = (),
+) -> Iterator[DriveChain]:
+    """``drive_emulator --clock wall`` (the arm on its own clock, as a real one) and
+    ``drive_node`` (the default scenario's SMC, a stall of the shared machine counted as
+    missed cycles, not a fault) on the loopback multicast bus ``channel``, each at
+    SCHED_FIFO ``rt`` (0: the default scheduler), logs and parameter file in ``d``; the
+    ``(name, argv)`` processes of ``between`` are started after the emulator is ready and
+    before the drive node. Yields once the drive node is ready (unconfigured); every
+    process is ended (by PID, newest first) on leaving."""
+    from arm2dof_control import ros_interface as ifc
+    from arm2dof_control.drive.canopen.bus import UDP_MULTICAST
+
+    with ProcessGroup(d) as group:
+        emu = group.add(
+            Proc(
+                "emulator",
+                python_argv(
+                    "arm2dof_sim.drive_emulator",
+                    *("--channel", channel, "--clock", "wall", "--rt-priority", str(rt)),
+                    *emulator_args,
+                ),
+                env,
+                d / "emulator.log",
+            )
+        )
+        emu.wait_ready(log_line="drive_emulator: ready", timeout=60.0)
+        others = [group.add(Proc(name, argv, env, d / f"{name}.log")) for name, argv in between]
+        drive = group.add(
+            Proc(
+                "drive",
+                python_argv(
+                    "arm2dof_control.nodes.drive_node",
+                    "--ros-args",
+                    *("--params-file", str(params_file(d / "drive.yaml", ifc.DRIVE_NODE))),
+                    *("-p", f"can.interface:={UDP_MULTICAST}", "-p", f"can.channel:={channel}"),
+                    *("-p", "max_missed_cycles:=1000"),
+                    *drive_args,
+                ),
+                env,
+                d / "drive.log",
+            )
+        )
+        drive.wait_ready(log_line="; unconfigured", timeout=60.0)
+        yield DriveChain(emu, others, drive)
