@@ -344,23 +344,6 @@ def _start_kernel(pkg: Path, cache: Path) -> tuple[int, int]:
     return int(hits), int(misses)
 
 
-@pytest.mark.slow
-def test_editing_a_callee_source_recompiles_the_kernel(kernel: ModuleType, tmp_path: Path) -> None:
-    # numba alone would load advance_substeps from its cache after model.py changes (its own
-    # file, _fast.py, did not), with the old model code linked in; the stamp must prevent it.
-    pkg, cache = tmp_path / "pkg", tmp_path / "cache"
-    for name in ("arm2dof_control", "arm2dof_sim"):
-        shutil.copytree(ROOT / name, pkg / name, ignore=shutil.ignore_patterns("__pycache__"))
-    assert _start_kernel(pkg, cache) == (0, 1)  # cold: compiled
-    assert _start_kernel(pkg, cache) == (1, 0)  # loaded from the cache
-    with (pkg / "arm2dof_control" / "core" / "model.py").open("a") as f:
-        f.write("# edited\n")
-    assert _start_kernel(pkg, cache) == (0, 1)  # a callee's source changed: compiled again
-    # NUMBA_CACHE_DIR holds the whole cache and the stamp; nothing lands in the package.
-    assert len(list(cache.rglob(kernel.STAMP_NAME))) == 1
-    assert not list(pkg.rglob("*.nbi"))
-
-
 def _start_tick(pkg: Path, cache: Path) -> tuple[int, int]:
     """(cache hits, cache misses) of the compiled tick's ``run_loop`` in a fresh process on
     ``pkg``, the kernel warmed up first (as a fast ``Simulator`` does before any offline run)."""
@@ -388,17 +371,31 @@ def _start_tick(pkg: Path, cache: Path) -> tuple[int, int]:
 
 
 @pytest.mark.slow
-def test_editing_a_plant_source_recompiles_the_compiled_tick(tmp_path: Path) -> None:
-    # The kernel's stamp is fresh once the kernel is recompiled, before the tick is imported;
-    # without the tick's own stamp numba loads run_loop with the old plant linked in.
+def test_editing_a_callee_source_recompiles_the_kernel_and_the_compiled_tick(
+    kernel: ModuleType, tmp_path: Path
+) -> None:
+    # One package copy and one cache for both (a cold kernel compile less).
     pkg, cache = tmp_path / "pkg", tmp_path / "cache"
     for name in ("arm2dof_control", "arm2dof_sim"):
         shutil.copytree(ROOT / name, pkg / name, ignore=shutil.ignore_patterns("__pycache__"))
+    # numba alone would load advance_substeps from its cache after model.py changes (its own
+    # file, _fast.py, did not), with the old model code linked in; the stamp must prevent it.
+    assert _start_kernel(pkg, cache) == (0, 1)  # cold: compiled
+    assert _start_kernel(pkg, cache) == (1, 0)  # loaded from the cache
+    with (pkg / "arm2dof_control" / "core" / "model.py").open("a") as f:
+        f.write("# edited\n")
+    assert _start_kernel(pkg, cache) == (0, 1)  # a callee's source changed: compiled again
+    # NUMBA_CACHE_DIR holds the whole cache and the stamp; nothing lands in the package.
+    assert len(list(cache.rglob(kernel.STAMP_NAME))) == 1
+    assert not list(pkg.rglob("*.nbi"))
+    # The kernel's stamp is fresh once the kernel is recompiled, before the tick is imported;
+    # without the tick's own stamp numba loads run_loop with the old plant linked in.
     assert _start_tick(pkg, cache) == (0, 1)  # cold: compiled
     assert _start_tick(pkg, cache) == (1, 0)  # loaded from the cache
     with (pkg / "arm2dof_sim" / "plant.py").open("a") as f:
         f.write("# edited\n")
     assert _start_tick(pkg, cache) == (0, 1)  # a callee's source changed: compiled again
+    assert not list(pkg.rglob("*.nbi"))
 
 
 # --- the existing simulator tests, on the Python path -------------------------------------------

@@ -67,42 +67,6 @@ def demo_argv(out: Path, domain: str, *extra: str) -> list[str]:
     ]
 
 
-def test_lockstep_demo_records_and_reports(tmp_path: Path, ros_env: dict[str, str]) -> None:
-    res = subprocess.run(
-        demo_argv(tmp_path, ros_env["ROS_DOMAIN_ID"], "--duration", "0.5", "--laws", "smc,hnismc"),
-        env=ros_env,
-        capture_output=True,
-        text=True,
-        timeout=240,
-        check=False,
-    )
-    assert res.returncode == 0, res.stdout + res.stderr
-    run_dir = (tmp_path / "latest").resolve()
-    assert sorted(p.name for p in (run_dir / "bags").iterdir()) == ["hnismc", "smc"]
-    assert (run_dir / "bags" / "smc" / "metadata.yaml").is_file()
-    metrics = json.loads((run_dir / "report" / "metrics.json").read_text())
-    assert sorted(r["law"] for r in metrics["runs"]) == ["hnismc", "smc"]
-    assert (run_dir / "report" / "index.html").is_file()
-    assert processes_mentioning(str(tmp_path)) == []
-    # One time base: log times are sim time as the header stamps (the recorder runs with
-    # use_sim_time). A sample is stamped at its sensor time, at most 1 ms before its tick's
-    # /clock; a message whose tick's /clock had not reached the recorder yet gets the
-    # previous tick's (1.25 ms earlier).
-    from arm2dof_control import bag
-    from arm2dof_control.bag import cdr
-
-    for law in ("smc", "hnismc"):
-        with bag.read_bag(run_dir / "bags" / law) as r:
-            msgs = list(r.messages(["/joint_states", "/arm2dof_controller/command"]))
-        offsets = [m.log_time_ns - cdr.time_to_ns(m.message.header.stamp) for m in msgs]
-        assert len(offsets) > 700 and all(-1_250_000 <= d < 1_000_000 for d in offsets), (
-            law, min(offsets), max(offsets),
-        )  # fmt: skip
-        ticks = [-(-cdr.time_to_ns(m.message.header.stamp) // 1_250_000) * 1_250_000 for m in msgs]
-        exact = sum(m.log_time_ns == t for m, t in zip(msgs, ticks, strict=True))
-        print(f"{law}: {exact} of {len(msgs)} log times are their tick's sim time exactly")
-
-
 def test_interrupted_demo_leaves_no_process(tmp_path: Path, ros_env: dict[str, str]) -> None:
     # SIGINT as a terminal delivers it: a runner that started pytest in the background (a
     # shell without job control) leaves SIGINT ignored, and an ignored signal stays ignored
@@ -186,35 +150,70 @@ def _sequence_counts(bag_path: Path) -> dict:
         return sequence.decode(r.metadata[sequence.METADATA])
 
 
-def test_ten_lockstep_demos_record_every_message_and_equal_the_offline_metrics(
+#: The lockstep demos of the ten-run test: ten law runs (each law's recorder, controller and
+#: sim are processes of their own), four of SMC and three each of NISMC and HNISMC, in demos
+#: of one and of three laws.
+LOCKSTEP_DEMOS: tuple[tuple[str, ...], ...] = (("smc", "nismc", "hnismc"),) * 3 + (("smc",),)
+
+
+def _assert_one_time_base(bag_path: Path, law: str) -> None:
+    """Log times are sim time as the header stamps (the recorder runs with use_sim_time): a
+    sample is stamped at its sensor time, at most 1 ms before its tick's /clock; a message
+    whose tick's /clock had not reached the recorder yet gets the previous tick's (1.25 ms
+    earlier)."""
+    from arm2dof_control import bag
+    from arm2dof_control.bag import cdr
+
+    with bag.read_bag(bag_path) as r:
+        msgs = list(r.messages(["/joint_states", "/arm2dof_controller/command"]))
+    offsets = [m.log_time_ns - cdr.time_to_ns(m.message.header.stamp) for m in msgs]
+    assert len(offsets) > 700 and all(-1_250_000 <= d < 1_000_000 for d in offsets), (
+        law, min(offsets), max(offsets),
+    )  # fmt: skip
+    ticks = [-(-cdr.time_to_ns(m.message.header.stamp) // 1_250_000) * 1_250_000 for m in msgs]
+    exact = sum(m.log_time_ns == t for m, t in zip(msgs, ticks, strict=True))
+    print(f"{law}: {exact} of {len(msgs)} log times are their tick's sim time exactly")
+
+
+def test_ten_lockstep_runs_record_every_message_and_equal_the_offline_metrics(
     tmp_path: Path, ros_env: dict[str, str]
 ) -> None:
     # Issue 13: the recorder matched /arm2dof_sim/true_joint_states up to 120 ms after the
     # others and the lockstep sim started stepping before, so 7-129 of its first samples
-    # were missing in 4 of 6 bags. The start barrier must make every bag complete.
-    laws = ("smc", "nismc", "hnismc")
+    # were missing in 4 of 6 bags. The start barrier must make every bag complete. Each
+    # demo also records one bag per law and reports, on one time base, and leaves no process.
     _demo(tmp_path / "off", ros_env, "--mode", "offline", "--duration", "0.5")
     offline = _runs((tmp_path / "off" / "latest").resolve())
     rows = []
-    for i in range(10):
-        law = laws[i % 3]
-        out = tmp_path / f"ls{i}"
-        res = _demo(out, ros_env, "--duration", "0.5", "--laws", law)
+    i = 0
+    for k, laws in enumerate(LOCKSTEP_DEMOS):
+        out = tmp_path / f"ls{k}"
+        res = _demo(out, ros_env, "--duration", "0.5", "--laws", ",".join(laws))
         assert "warning" not in res.stderr, res.stderr
         run_dir = (out / "latest").resolve()
-        got, want = _runs(run_dir)[law], offline[law]
-        counts = {t: v["count"] for t, v in got["topics"].items()}
-        rows.append((i, law, counts))
-        for topic, info in want["topics"].items():
-            if topic != "/diagnostics":
-                assert counts.get(topic) == info["count"], (i, law, topic, counts)
-        _assert_close(got["segments"], want["segments"], f"demo {i} ({law})")
-        seq = _sequence_counts(run_dir / "bags" / law)
-        for topic, c in seq.items():
-            assert c.complete or (topic == "/diagnostics" and not c.checked), (i, topic, c)
+        assert sorted(p.name for p in (run_dir / "bags").iterdir()) == sorted(laws)
+        assert (run_dir / "report" / "index.html").is_file()
+        runs = _runs(run_dir)
+        assert sorted(runs) == sorted(laws)
+        assert processes_mentioning(str(tmp_path)) == []
+        for law in laws:
+            assert (run_dir / "bags" / law / "metadata.yaml").is_file()
+            got, want = runs[law], offline[law]
+            counts = {t: v["count"] for t, v in got["topics"].items()}
+            rows.append((i, law, counts))
+            for topic, info in want["topics"].items():
+                if topic != "/diagnostics":
+                    assert counts.get(topic) == info["count"], (i, law, topic, counts)
+            _assert_close(got["segments"], want["segments"], f"run {i} ({law})")
+            seq = _sequence_counts(run_dir / "bags" / law)
+            for topic, c in seq.items():
+                assert c.complete or (topic == "/diagnostics" and not c.checked), (i, topic, c)
+            _assert_one_time_base(run_dir / "bags" / law, law)
+            i += 1
+    assert i == 10
     topics = sorted({t for _i, _l, c in rows for t in c})
-    print("\nper-topic message counts of ten consecutive lockstep demos (0.5 s):")
-    print("demo law     " + " ".join(t.rsplit("/", 1)[-1][:12].rjust(12) for t in topics))
+    print("\nper-topic message counts of ten consecutive lockstep runs (0.5 s):")
+    print(" run law     " + " ".join(t.rsplit("/", 1)[-1][:12].rjust(12) for t in topics))
     for i, law, c in rows:
         print(f"{i:>4} {law:<7} " + " ".join(str(c.get(t, 0)).rjust(12) for t in topics))
 
