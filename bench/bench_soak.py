@@ -1,7 +1,7 @@
 """Soak: sim_node (real time) + controller_node (800 Hz timer) for 10 minutes; loop rate,
 late cycles, stale events, faults and memory growth.
 
-Not a test (``make bench`` runs it; ``--quick``: 20 s, what the smoke test runs). The
+Not a test (``make bench`` runs it; ``--quick``: 20 s; the smoke test runs 8 s). The
 default scenario (``config/sim_default.yaml`` with the ``smc`` preset), both nodes with
 their defaults (EventsExecutor); ``bench/output_check.py`` checks every number the
 controller publishes and keeps both nodes' diagnostics. Warm-up: the first 10% of the run

@@ -34,6 +34,14 @@ SCRIPTS = {
     "soak": ("bench_soak.py", True),
     "drive": ("bench_drive.py", True),
 }
+#: Shorter lengths than ``--quick``'s for the benches that take one: this test checks that a
+#: script works end to end and writes valid results, never its numbers.
+SMOKE_ARGS: dict[str, tuple[str, ...]] = {
+    "soak": ("--seconds", "8"),
+    "analysis": ("--seconds", "10"),
+    "drive": ("--seconds", "1"),
+    "realtime": ("--seconds", "1"),
+}
 MACHINE_KEYS = {"cpu", "cores", "python", "numpy", "date", "commit", "platform"}
 
 
@@ -81,7 +89,14 @@ def check_doc(doc: dict[str, Any], bench: str) -> None:
 def test_quick_run_writes_schema_valid_json(bench: str, tmp_path: Path) -> None:
     script, _ = SCRIPTS[bench]
     proc = subprocess.run(
-        [sys.executable, str(BENCH / script), "--quick", "--out", str(tmp_path)],
+        [
+            sys.executable,
+            str(BENCH / script),
+            "--quick",
+            *SMOKE_ARGS.get(bench, ()),
+            "--out",
+            str(tmp_path),
+        ],
         capture_output=True,
         text=True,
         timeout=240,
