@@ -122,7 +122,9 @@ def test_an_abort_holds_the_measured_position_and_a_refusal_changes_nothing(
     nodes: Nodes, probe: Probe
 ) -> None:
     times, points = (2.0, 4.0), ((0.5, 0.3), (0.0, -0.3))
-    duration = 6.5
+    # The abort must land before times[-1] - 2 s and be followed by 2 s of hold: the run
+    # needs to reach times[-1] (0.1 s more against rounding), no further.
+    duration = times[-1] + 0.1
     s = Streams(probe)
     ctrl, pub = start_controller(nodes, probe)
     pub.publish(message(times, points))
