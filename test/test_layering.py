@@ -63,6 +63,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "arm2dof_control.drive.canopen",
         "arm2dof_control.drive.canopen.*",
         "arm2dof_sim.drive_emulator",
+        "arm2dof_sim.emulated_drive",
     ),
     # The bag format and what reads or writes bags without ROS.
     "bag": (
