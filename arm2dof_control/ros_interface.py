@@ -153,10 +153,10 @@ DRIVE_LABELS: tuple[str, ...] = (
     "t",
     "last_command_t",
 )
-#: Labels of ``~/state`` (Float64MultiArray), in order: what
+#: Labels of the controller step's columns of ``~/state``, in order: what
 #: :meth:`arm2dof_control.core.controller.ControlStep.state_vector` fills (docs/ros_interface.md
 #: explains each).
-STATE_LABELS: tuple[str, ...] = (
+STEP_STATE_LABELS: tuple[str, ...] = (
     "e1",
     "e2",
     "ed1",
@@ -183,6 +183,14 @@ STATE_LABELS: tuple[str, ...] = (
     "switch_count",
     "t",
 )
+#: Labels of the trajectory columns of ``~/state``, after the step's: what
+#: :meth:`arm2dof_control.core.trajectory.TrajectoryMonitor.columns` fills (the monitor's
+#: state as its code in :data:`arm2dof_control.core.trajectory.STATE_CODES`, its count of
+#: steps outside the path tolerance).
+TRAJECTORY_STATE_LABELS: tuple[str, ...] = ("trajectory", "path_violations")
+#: Labels of ``~/state`` (Float64MultiArray), in order: the step's, then the trajectory's (a
+#: bag recorded before the trajectory columns has only the step's).
+STATE_LABELS: tuple[str, ...] = STEP_STATE_LABELS + TRAJECTORY_STATE_LABELS
 
 
 def layout_label(labels: Sequence[str]) -> str:

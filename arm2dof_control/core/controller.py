@@ -124,7 +124,8 @@ class ControlStep(NamedTuple):
     fault: bool = False
 
     def state_vector(self) -> list[float]:
-        """Values in :data:`arm2dof_control.ros_interface.STATE_LABELS` order."""
+        """Values in :data:`arm2dof_control.ros_interface.STEP_STATE_LABELS` order (the
+        step's columns of ``~/state``; the trajectory's follow)."""
         o = self.law
         return [
             *o.e,

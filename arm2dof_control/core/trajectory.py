@@ -413,6 +413,15 @@ IDLE, RUNNING, SETTLING, SUCCEEDED, GOAL_MISSED, ABORTED = (
     "goal_missed",
     "aborted",
 )
+#: The number of each state in ``~/state``'s ``trajectory`` column (docs/ros_interface.md).
+STATE_CODES: dict[str, int] = {
+    IDLE: 0,
+    RUNNING: 1,
+    SETTLING: 2,
+    SUCCEEDED: 3,
+    GOAL_MISSED: 4,
+    ABORTED: 5,
+}
 
 
 class TrajectoryMonitor:
@@ -472,6 +481,12 @@ class TrajectoryMonitor:
         elif t > tr.t_end + cfg.goal_time:
             self.state = GOAL_MISSED
 
+    def columns(self) -> tuple[float, float]:
+        """The trajectory columns of ``~/state``
+        (:data:`arm2dof_control.ros_interface.TRAJECTORY_STATE_LABELS`): the state's code in
+        :data:`STATE_CODES` and the count of steps outside the path tolerance."""
+        return float(STATE_CODES[self.state]), float(self.path_violations)
+
     def values(self) -> dict[str, str]:
         """Key/value pairs for /diagnostics (``trajectory_t0``/``trajectory_t_end``: law times
         of the latest accepted trajectory, exact ``repr``; "" before the first)."""
@@ -489,3 +504,40 @@ class TrajectoryMonitor:
             "goal_tolerance": ",".join(f"{x:g}" for x in cfg.goal_tolerance),
             "goal_time": f"{cfg.goal_time:g}",
         }
+
+
+def monitor_columns(
+    t: Sequence[float],
+    e: Sequence[Pair],
+    traj: Trajectory | None,
+    cfg: TrajectoryConfig,
+    t_abort: float = math.inf,
+) -> list[tuple[float, float]]:
+    """The trajectory columns of ``~/state`` (:meth:`TrajectoryMonitor.columns`) of a run
+    whose steps have law times ``t`` and tracking errors ``e``, ``traj`` accepted before the
+    first step (None: no trajectory, the idle columns): a :class:`TrajectoryMonitor` judging
+    every step as a node does, the trajectory aborted before the first step at or after
+    ``t_abort`` (another reference set). A row whose time is not after the previous row's
+    repeats it (a tick that saw no new sample, no step)."""
+    if len(t) != len(e):
+        raise ValueError(f"{len(t)} times for {len(e)} errors")
+    m = TrajectoryMonitor(cfg)
+    if traj is None:
+        return [m.columns()] * len(t)
+    m.start(traj)
+    out: list[tuple[float, float]] = []
+    last = -math.inf
+    cols = m.columns()
+    for k, (tk, ek) in enumerate(zip(t, e, strict=True)):
+        if m.traj is None:  # aborted: nothing changes any more
+            out.extend([cols] * (len(t) - k))
+            break
+        if tk > last:
+            if tk >= t_abort:
+                m.abort()
+            else:
+                m.update(tk, (ek[0], ek[1]))
+            last = tk
+            cols = m.columns()
+        out.append(cols)
+    return out

@@ -37,9 +37,19 @@ def test_layouts_are_the_documented_ones() -> None:
     )
     assert state is not None
     assert tuple(state.group(1).replace("\n", "").split(",")) == ifc.STATE_LABELS
+    # The step's columns first (every index as before the trajectory's), then the trajectory's.
+    assert ifc.STATE_LABELS == ifc.STEP_STATE_LABELS + ifc.TRAJECTORY_STATE_LABELS
+    assert ifc.STEP_STATE_LABELS[-1] == "t" and len(ifc.STEP_STATE_LABELS) == 25
     drive = re.search(r"^\| `/arm2dof_sim/drive_state` \|[^|]*\|[^|]*\| `([^`]+)`", DOC, re.M)
     assert drive is not None and tuple(drive.group(1).split(",")) == ifc.DRIVE_LABELS
     assert ifc.layout_label(ifc.DRIVE_LABELS) == drive.group(1)
+
+
+def test_trajectory_state_codes_are_the_documented_table() -> None:
+    from arm2dof_control.core.trajectory import STATE_CODES
+
+    rows = re.findall(r"^\| (\d+) \| (\w+) \|$", DOC, re.M)
+    assert {name: int(code) for code, name in rows} == STATE_CODES
 
 
 def test_recorded_topics_are_the_documented_default() -> None:

@@ -18,7 +18,7 @@ from arm2dof_control.core.controller import (
 from arm2dof_control.core.laws import LawConfig, law_id, presets
 from arm2dof_control.core.reference import Hold, Sine
 from arm2dof_control.core.transmission import DriveConstants
-from arm2dof_control.ros_interface import STATE_LABELS
+from arm2dof_control.ros_interface import STEP_STATE_LABELS
 
 PRESETS = presets()
 CFG = ControllerConfig(law=PRESETS["smc"], reference=Sine((0.3, 0.3), (0.5, 0.5)))
@@ -36,8 +36,8 @@ def run_steps(c: Controller, n: int, t0: float = 0.0) -> list:
 def test_state_vector_matches_its_labels() -> None:
     s = Controller(CFG).step(0.0, (0.1, 0.2), (0.0, 0.0))
     vec = s.state_vector()
-    assert len(vec) == len(STATE_LABELS)
-    d = dict(zip(STATE_LABELS, vec, strict=True))
+    assert len(vec) == len(STEP_STATE_LABELS)
+    d = dict(zip(STEP_STATE_LABELS, vec, strict=True))
     assert d["law_id"] == law_id("smc") and d["tau1"] == s.tau[0] and d["e2"] == s.law.e[1]
 
 

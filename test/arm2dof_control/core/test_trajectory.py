@@ -159,6 +159,59 @@ def test_monitor_judges_path_and_goal_tolerance() -> None:
     assert m.values()["trajectory"] == "aborted" and m.values()["trajectories_accepted"] == "2"
 
 
+def test_state_codes_are_distinct_for_every_monitor_state_and_columns_carry_them() -> None:
+    from arm2dof_control.core import trajectory as tj
+    from arm2dof_control.ros_interface import TRAJECTORY_STATE_LABELS
+
+    states = (tj.IDLE, tj.RUNNING, tj.SETTLING, tj.SUCCEEDED, tj.GOAL_MISSED, tj.ABORTED)
+    assert set(tj.STATE_CODES) == set(states)
+    assert sorted(tj.STATE_CODES.values()) == list(range(len(states)))
+    m = tj.TrajectoryMonitor(tj.TrajectoryConfig(path_tolerance=(0.01, 0.01)))
+    assert len(m.columns()) == len(TRAJECTORY_STATE_LABELS)
+    assert m.columns() == (tj.STATE_CODES[tj.IDLE], 0.0)
+    m.start(Trajectory(0.0, Hold((0.0, 0.0)).sample(0.0), (1.0,), ((0.3, 0.2),)))
+    m.update(0.1, (0.02, 0.0))
+    assert m.columns() == (tj.STATE_CODES[tj.RUNNING], 1.0)
+    m.abort()
+    assert m.columns() == (tj.STATE_CODES[tj.ABORTED], 1.0)
+
+
+def test_monitor_columns_replay_the_monitor_step_by_step() -> None:
+    from arm2dof_control.core import trajectory as tj
+
+    cfg = tj.TrajectoryConfig(path_tolerance=(0.01, 0.01), goal_tolerance=(0.005, 0.005))
+    tr = traj(prior=None, t0=0.2)
+    n = round((tr.t_end + 1.0) / DT)
+    t = [k * DT for k in range(n)]
+    rng = np.random.default_rng(3)
+    e = [(float(a), float(b)) for a, b in rng.normal(0.0, 0.006, size=(n, 2))]
+    e = [(x, y) if k * DT < tr.t_end + 0.3 else (0.0, 0.0) for k, (x, y) in enumerate(e)]
+    m = tj.TrajectoryMonitor(cfg)
+    m.start(tr)
+    want = []
+    for tk, ek in zip(t, e, strict=True):
+        m.update(tk, ek)
+        want.append(m.columns())
+    got = tj.monitor_columns(t, e, tr, cfg)
+    assert got == want
+    codes = {c for c, _ in got}
+    assert {tj.STATE_CODES[x] for x in (tj.RUNNING, tj.SETTLING, tj.SUCCEEDED)} <= codes
+    assert 0 < got[-1][1] < n  # some steps outside the path tolerance, not all
+    # A repeated row (a tick without a new sample) repeats the columns, counting nothing.
+    dup_t = [t[0], *(x for x in t[1:] for _ in range(2))]
+    dup_e = [e[0], *(x for x in e[1:] for _ in range(2))]
+    dup = tj.monitor_columns(dup_t, dup_e, tr, cfg)
+    assert dup[::2] == got[: len(dup[::2])] and dup[-1] == got[-1]
+    # No trajectory: idle; an abort: aborted from the first step at or after it.
+    assert tj.monitor_columns(t, e, None, cfg) == [(tj.STATE_CODES[tj.IDLE], 0.0)] * n
+    k = n // 3
+    ab = tj.monitor_columns(t, e, tr, cfg, t_abort=t[k])
+    assert ab[:k] == got[:k]
+    assert ab[k:] == [(tj.STATE_CODES[tj.ABORTED], got[k - 1][1])] * (n - k)
+    with pytest.raises(ValueError, match="2 times for 1 errors"):
+        tj.monitor_columns([0.0, 1.0], [(0.0, 0.0)], tr, cfg)
+
+
 def test_a_replacing_trajectory_takes_over_where_the_reference_in_force_is() -> None:
     from arm2dof_control.core.trajectory import replacing
 
