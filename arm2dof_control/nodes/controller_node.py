@@ -533,10 +533,11 @@ class ControllerNode(LifecycleNode):
         except InputRejected as exc:  # a bound lowered between parse and step
             self._reject("bounds", str(exc))
             return
-        self._publish_step(sample, step)
-        self.trajectory.update(step)
+        self._publish_step(sample, step, self.trajectory.update(step))
 
-    def _publish_step(self, sample: Sample, step: ControlStep) -> None:
+    def _publish_step(
+        self, sample: Sample, step: ControlStep, trajectory: tuple[float, float]
+    ) -> None:
         self.steps += 1
         self._steps_window += 1
         sat = step.saturated
@@ -555,7 +556,7 @@ class ControllerNode(LifecycleNode):
         stamp.sec, stamp.nanosec = divmod(st_ns, 1_000_000_000)
         self.pub_reference.publish(ref)
         state = self._msg_state
-        state.data = step.state_vector()
+        state.data = [*step.state_vector(), *trajectory]
         self.pub_state.publish(state)
         if self.controller.fault_count != self._faults_seen:
             self._faults_seen = self.controller.fault_count

@@ -232,8 +232,7 @@ class DriveNode(LifecycleNode):
         st = self._t0_ns + c.t_ns
         self.pub_js.publish(rosnode.fill_joint_state(self._js, st, c.q, c.qd, c.effort))
         if c.step is not None:
-            self.steps.publish(st, c.step)
-            self.trajectory.update(c.step)
+            self.steps.publish(st, c.step, self.trajectory.update(c.step))
 
     # ---------------------------------------------------------------- trajectories
     def _trajectory_changed(self) -> None:

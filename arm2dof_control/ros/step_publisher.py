@@ -22,7 +22,8 @@ from arm2dof_control.ros.qos import PUB_QOS
 
 class StepPublisher:
     """Publishes a :class:`ControlStep` on ``command`` (effort = tau), ``reference``
-    (q_d, q_d') and ``state`` (``~/state`` layout) topics of ``node``."""
+    (q_d, q_d') and ``state`` (``~/state`` layout: the step's columns, then the
+    trajectory's) topics of ``node``."""
 
     def __init__(
         self,
@@ -41,8 +42,9 @@ class StepPublisher:
         self._ref = JointState(name=list(names), position=[0.0, 0.0], velocity=[0.0, 0.0])
         self._state = labelled_array(ifc.STATE_LABELS)
 
-    def publish(self, stamp_ns: int, step: ControlStep) -> None:
-        """Publish ``step`` stamped ``stamp_ns`` (the sample it answers)."""
+    def publish(self, stamp_ns: int, step: ControlStep, trajectory: Sequence[float]) -> None:
+        """Publish ``step`` stamped ``stamp_ns`` (the sample it answers); ``trajectory``: the
+        trajectory columns of its ``~/state`` row (``TrajectoryInput.update``)."""
         sec, nsec = divmod(stamp_ns, 1_000_000_000)
         cmd, ref = self._cmd, self._ref
         a = cmd.effort
@@ -55,7 +57,7 @@ class StepPublisher:
         a[0], a[1] = step.ref.qd
         ref.header.stamp.sec, ref.header.stamp.nanosec = sec, nsec
         self.pub_reference.publish(ref)
-        self._state.data = step.state_vector()
+        self._state.data = [*step.state_vector(), *trajectory]
         self.pub_state.publish(self._state)
 
     def publish_zero_command(self, stamp_ns: int) -> None:

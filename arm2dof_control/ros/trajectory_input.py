@@ -15,7 +15,8 @@ one. It is checked as a whole before anything of it is tracked
 line naming the point and the limit. An empty trajectory aborts: the reference holds the
 latest measured position at rest (:meth:`TrajectoryInput.hold_measured`, which the hosts
 also call where they restart the law). The tolerances (``trajectory.*``) are judged on
-every step (:meth:`TrajectoryInput.update`) and reported by :meth:`TrajectoryInput.values`;
+every step (:meth:`TrajectoryInput.update`, before the step is published: it gives the
+step's trajectory columns of ``~/state``) and reported by :meth:`TrajectoryInput.values`;
 ``changed`` (the host's /diagnostics publish) is called at once on every acceptance,
 refusal and abort and on a change of the tolerances, so a bag of /diagnostics holds each.
 
@@ -249,12 +250,14 @@ class TrajectoryInput:
         if aborted:
             self._changed()
 
-    def update(self, step: ControlStep) -> None:
-        """Judge the tolerances on ``step`` (nothing while no trajectory is in force)."""
-        if self.monitor.traj is None:
-            return
+    def update(self, step: ControlStep) -> tuple[float, float]:
+        """Judge the tolerances on ``step`` (nothing while no trajectory is in force); the
+        trajectory columns of its ``~/state`` row (:meth:`TrajectoryMonitor.columns`)."""
         with self._lock:
-            self.monitor.update(step.t, step.law.e)
+            m = self.monitor
+            if m.traj is not None:
+                m.update(step.t, step.law.e)
+            return m.columns()
 
     def values(self) -> dict[str, str]:
         """The trajectory's key/value pairs for /diagnostics."""

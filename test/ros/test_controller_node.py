@@ -22,8 +22,9 @@ from sensor_msgs.msg import JointState
 from arm2dof_control import ros_interface as ifc
 from arm2dof_control.apps.processes import Process, module_argv
 from arm2dof_control.core import controller_params as params
-from arm2dof_control.core.controller import Controller
+from arm2dof_control.core.controller import Controller, ControlStep
 from arm2dof_control.core.model import mass_matrix_terms
+from arm2dof_control.core.trajectory import IDLE, STATE_CODES
 from arm2dof_control.ros import descriptor
 from arm2dof_control.ros_interface import STATE_LABELS
 
@@ -31,6 +32,12 @@ pytestmark = pytest.mark.ros
 
 NODE = f"/{ifc.CONTROLLER_NODE}"
 IX = {name: i for i, name in enumerate(STATE_LABELS)}
+
+
+def state_row(step: ControlStep) -> list[float]:
+    """The ~/state row of ``step`` with no trajectory taken: the step's columns, then the
+    idle trajectory columns (state idle, no path violations)."""
+    return [*step.state_vector(), float(STATE_CODES[IDLE]), 0.0]
 
 
 def start(nodes: Nodes, *args: str) -> Process:
@@ -78,7 +85,7 @@ def test_outputs_answer_each_sample_by_name_and_stamp(nodes: Nodes, probe: Probe
         assert list(sim.cur[i].data) == list(step.current)
         assert list(sim.ref[i].position) == list(step.ref.q)
         assert list(sim.ref[i].velocity) == list(step.ref.qd)
-        assert list(sim.state[i].data) == step.state_vector()
+        assert list(sim.state[i].data) == state_row(step)
     assert sim.state[0].layout.dim[0].label == ",".join(STATE_LABELS)
     assert sim.state[0].layout.dim[0].size == len(STATE_LABELS)
     assert sim.state[-1].data[IX["t"]] == pytest.approx(29 * PERIOD_NS * 1e-9, abs=1e-15)
@@ -367,7 +374,7 @@ def test_autostart_false_commands_only_while_active(
     # law time 0 at the first sample after activation.
     expected = replay({"controller": "hnismc"}, sim.sent)
     assert [list(m.effort) for m in sim.cmd] == [list(s.tau) for s in expected]
-    assert [list(m.data) for m in sim.state] == [s.state_vector() for s in expected]
+    assert [list(m.data) for m in sim.state] == [state_row(s) for s in expected]
     assert sim.state[0].data[IX["t"]] == 0.0 and sim.state[-1].data[IX["law_id"]] == 3.0
     assert sim.state[-1].data[IX["switch_count"]] == 0.0
 

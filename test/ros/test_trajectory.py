@@ -25,7 +25,13 @@ from arm2dof_control import ros_interface as ifc
 from arm2dof_control.apps.processes import Process
 from arm2dof_control.core.controller_params import ControllerNodeConfig
 from arm2dof_control.core.reference import Hold
-from arm2dof_control.core.trajectory import Trajectory
+from arm2dof_control.core.trajectory import (
+    RUNNING,
+    STATE_CODES,
+    SUCCEEDED,
+    Trajectory,
+    TrajectoryConfig,
+)
 from arm2dof_sim.offline.engine import default_scenario, run
 
 pytestmark = pytest.mark.ros
@@ -35,6 +41,8 @@ TIMES = (0.6, 1.2)
 POINTS = ((0.3, -0.2), (0.4, 0.1))
 #: The hold tolerance: the default goal tolerance.
 HOLD_TOL = ControllerNodeConfig().trajectory.goal_tolerance
+#: A path tolerance (rad) the tracked move breaks at some steps.
+PATH_TOL = (0.001, 0.001)
 
 
 def message(
@@ -58,10 +66,10 @@ def expected(times: tuple[float, ...], points: tuple[tuple[float, float], ...]) 
     return Trajectory(0.0, hold.sample(0.0), times, points, prior=hold)
 
 
-def start_controller(nodes: Nodes, probe: Probe) -> tuple[Process, Any]:
+def start_controller(nodes: Nodes, probe: Probe, *args: str) -> tuple[Process, Any]:
     ctrl = nodes.controller(
         "--params-file", SCENARIO, "--params-file", str(CONFIG / "smc.yaml"),
-        "-p", "rate_hz:=0.0", "-p", "use_sim_time:=true", "-p", "reference.type:=hold",
+        "-p", "rate_hz:=0.0", "-p", "use_sim_time:=true", "-p", "reference.type:=hold", *args,
     )  # fmt: skip
     Streams.wait_controller(probe, ctrl.output)
     pub = probe.publisher(JointTrajectory, ifc.JOINT_TRAJECTORY.path)
@@ -79,7 +87,10 @@ def test_a_trajectory_is_tracked_as_the_engine_tracks_it_and_its_goal_is_held(
     duration = TIMES[-1] + 2.1
     s = Streams(probe)
     diag = probe.collect(DiagnosticArray, ifc.DIAGNOSTICS.path)
-    ctrl, pub = start_controller(nodes, probe)
+    # A path tolerance the move breaks now and then: ~/state's count of those steps is the
+    # engine's too.
+    tol = f"trajectory.path_tolerance:={list(PATH_TOL)}"
+    ctrl, pub = start_controller(nodes, probe, "-p", tol)
     pub.publish(message(TIMES, POINTS, swap=True))  # matched by name, not by order
     assert probe.spin_until(lambda: lines(ctrl, "trajectory accepted"), 10.0), ctrl.output()
     # Refused (far too fast for the torque limit): one line naming the point and the limit,
@@ -99,9 +110,24 @@ def test_a_trajectory_is_tracked_as_the_engine_tracks_it_and_its_goal_is_held(
     probe.spin_until(lambda: min(len(x) for x in every) >= n, 10)
     assert " 0 timeouts" in sim.output(), sim.output()
     sc = default_scenario("smc", "a", duration=duration)
-    sc = replace(sc, controller=replace(sc.controller, reference=expected(TIMES, POINTS)))
+    sc = replace(
+        sc,
+        controller=replace(sc.controller, reference=expected(TIMES, POINTS)),
+        trajectory=TrajectoryConfig(path_tolerance=PATH_TOL),
+    )
     r = run(sc)
-    assert_equal_to_engine(s, r)
+    assert_equal_to_engine(s, r)  # every ~/state column, the trajectory's too
+    # ~/state's trajectory columns: running during the move, succeeded after it; some steps
+    # outside the path tolerance, counted once each.
+    col = {k: i for i, k in enumerate(ifc.STATE_LABELS)}
+    state = np.array([list(m.data) for m in s.state])
+    code, violations = state[:, col["trajectory"]], state[:, col["path_violations"]]
+    law_t = state[:, col["t"]]
+    assert (code[law_t < TIMES[-1]] == STATE_CODES[RUNNING]).all()
+    assert code[-1] == STATE_CODES[SUCCEEDED]
+    assert violations[-1] > 0 and (np.diff(violations) >= 0).all()
+    assert (np.diff(violations) <= 1).all()
+    assert (violations[law_t >= TIMES[-1]] == violations[-1]).all()
     # The goal held for 2 s after the last point (gravity on: the default scenario's g).
     assert sc.sim.plant.arm.g > 9.0
     t = np.array([stamp(m) for m in s.ref]) * 1e-9
