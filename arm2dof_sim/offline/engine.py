@@ -58,8 +58,9 @@ from arm2dof_control.core.laws import (
 )
 from arm2dof_control.core.model import ArmParams
 from arm2dof_control.core.reference import Sine
+from arm2dof_control.core.trajectory import Trajectory, TrajectoryConfig, monitor_columns
 from arm2dof_control.errors import Arm2dofError
-from arm2dof_control.ros_interface import STATE_LABELS
+from arm2dof_control.ros_interface import STATE_LABELS, STEP_STATE_LABELS
 from arm2dof_sim.plant import DisturbanceParams, FrictionParams, PlantParams, default_arm
 from arm2dof_sim.simulator import SimConfig, Simulator, fast_kernel
 
@@ -72,7 +73,10 @@ class ScenarioError(Arm2dofError, ValueError):
 
 @dataclass(frozen=True)
 class Scenario:
-    """One closed-loop experiment: duration (s), controller, simulator, control period."""
+    """One closed-loop experiment: duration (s), controller, simulator, control period;
+    ``trajectory``: the controller node's ``trajectory.*`` tolerances (the ``~/state``
+    trajectory columns of a :class:`~arm2dof_control.core.trajectory.Trajectory`
+    reference)."""
 
     duration: float = 10.0
     controller: ControllerConfig = field(default_factory=ControllerConfig)
@@ -80,6 +84,7 @@ class Scenario:
     control_period_ns: int = CONTROL_PERIOD_NS
     events: tuple[tuple[float, ControllerConfig], ...] = ()
     name: str = ""
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.duration) and self.duration > 0.0):
@@ -104,7 +109,8 @@ class RunResult:
     law's time); ``q``/``qd`` measured; ``q_true``/``qd_true`` the true state at that
     sample's stamp; ``q_d``/``qd_d``/``qdd_d`` the reference; ``tau`` joint torque and
     ``current`` the controller's commands; ``motor_current`` the actual motor currents at
-    the tick; ``state`` the ``ControlStep.state_vector()`` rows (``STATE_LABELS``).
+    the tick; ``state`` the ``~/state`` rows (``STATE_LABELS``: ``ControlStep.state_vector()``,
+    then :func:`trajectory_columns`).
     """
 
     scenario: Scenario
@@ -133,6 +139,39 @@ class RunResult:
     def error(self, measured: bool = False) -> FloatArray:
         """Tracking error ``q_d - q`` per tick, of the true position (default) or measured."""
         return self.q_d - (self.q if measured else self.q_true)
+
+
+def trajectory_columns(scenario: Scenario, step_state: FloatArray) -> FloatArray:
+    """The trajectory columns of ``~/state`` for the step rows ``step_state``
+    (``STEP_STATE_LABELS``) of a run of ``scenario``: those a node publishes for the same
+    reference taken as a trajectory before the first sample
+    (:func:`~arm2dof_control.core.trajectory.monitor_columns`; idle unless the reference
+    is a :class:`~arm2dof_control.core.trajectory.Trajectory`, which an event replacing
+    the reference aborts)."""
+    ref = scenario.controller.reference
+    traj = ref if isinstance(ref, Trajectory) else None
+    col = {k: i for i, k in enumerate(STEP_STATE_LABELS)}
+    t = step_state[:, col["t"]]
+    t_abort = math.inf
+    if traj is not None:
+        period = scenario.control_period_ns
+        for when, cfg in scenario.events:
+            if cfg.reference != traj:
+                # the first step at or after the event's tick (a tick may repeat a step)
+                j = -(-round(when * 1e9) // period)
+                while 0 < j < t.shape[0] and t[j] <= t[j - 1]:
+                    j += 1
+                if j < t.shape[0]:
+                    t_abort = float(t[j])
+                break
+    e = step_state[:, [col["e1"], col["e2"]]]
+    cols = monitor_columns(t.tolist(), e.tolist(), traj, scenario.trajectory, t_abort)
+    return np.array(cols, dtype=float).reshape(len(cols), 2)
+
+
+def _full_state(scenario: Scenario, step_state: FloatArray) -> FloatArray:
+    """``step_state`` with :func:`trajectory_columns` appended (``STATE_LABELS``)."""
+    return np.hstack([step_state, trajectory_columns(scenario, step_state)])
 
 
 #: Environment variable: ``0`` runs every engine tick on the Python path (as ``compiled=False``).
@@ -204,7 +243,7 @@ def _run_compiled(scenario: Scenario, progress: ProgressFn | None = None) -> Run
             loop.run(PROGRESS_TICKS)
             progress(loop.next_tick, loop.n_ticks)
     a = loop.arrays()
-    state = a["state"]
+    state = a["state"] = _full_state(scenario, a["state"])
     return RunResult(
         scenario=scenario,
         **a,
@@ -264,7 +303,7 @@ def _run_python(scenario: Scenario, progress: ProgressFn | None = None) -> RunRe
         progress(n_ticks, n_ticks)
     ref_a = np.array(rows_ref, dtype=float)
     cmd_a = np.array(rows_cmd, dtype=float)
-    state = np.array(rows_state, dtype=float)
+    state = _full_state(scenario, np.array(rows_state, dtype=float))
     return RunResult(
         scenario=scenario,
         t=np.array(rows_t),

@@ -165,6 +165,7 @@ def build(
         sim=sim_cfg.sim,
         control_period_ns=sim_cfg.control_period_ns,
         name=name or preset,
+        trajectory=ctrl_cfg.trajectory,
     )
 
 
@@ -176,5 +177,5 @@ def values_of(sc: Scenario) -> dict[str, dict[str, Value]]:
     sim = sim_values(
         SimNodeConfig(sim=sc.sim, control_period_ns=sc.control_period_ns, duration=sc.duration)
     )
-    ctrl = controller_values(ControllerNodeConfig(core=sc.controller))
+    ctrl = controller_values(ControllerNodeConfig(core=sc.controller, trajectory=sc.trajectory))
     return {SIM_NODE: sim, CONTROLLER_NODE: ctrl}

@@ -41,7 +41,7 @@ from arm2dof_control.core import reference as _reference
 from arm2dof_control.core import transmission as _actuation
 from arm2dof_control.core.controller import ControllerConfig, InputRejected, is_law_switch
 from arm2dof_control.core.model import scalar_args
-from arm2dof_control.ros_interface import STATE_LABELS
+from arm2dof_control.ros_interface import STEP_STATE_LABELS
 from arm2dof_sim import kernel
 from arm2dof_sim.kernel import jit
 
@@ -107,7 +107,7 @@ L_E, L_ED, L_SIG, L_UEQ, L_UR, L_UH, L_U, L_TRAW, L_TAU = 0, 2, 4, 6, 8, 10, 12,
 N_L = 18
 
 # --- a step row sr (35): ControlStep.state_vector() (25), tau, current, reference q qd qdd ---
-N_STATE = len(STATE_LABELS)
+N_STATE = len(STEP_STATE_LABELS)
 R_TAU, R_CUR, R_REF = N_STATE, N_STATE + 2, N_STATE + 4
 N_R = N_STATE + 10
 SV_TAU, SV_OFF, SV_QDD, SV_ID, SV_SWITCHES, SV_T = 16, 18, 20, 22, 23, 24

@@ -282,3 +282,35 @@ def test_default_scenario_is_the_documented_one() -> None:
         (0.0, 0.0),
     )
     assert sc.controller.drives == (sc.sim.drives[0].constants, sc.sim.drives[1].constants)
+
+
+def test_state_rows_end_with_the_trajectory_columns_a_node_would_publish() -> None:
+    # The step's columns, then the monitor's (core.trajectory.monitor_columns), as a node
+    # publishes them for the same trajectory taken before the first sample.
+    from arm2dof_control.core import trajectory as tj
+    from arm2dof_control.ros_interface import STEP_STATE_LABELS, TRAJECTORY_STATE_LABELS
+
+    base = default_scenario("smc", duration=0.6)
+    hold = Hold((0.0, 0.0))
+    tr = tj.Trajectory(0.0, hold.sample(0.0), (0.3,), ((0.05, -0.05),), prior=hold)
+    cfg = tj.TrajectoryConfig(path_tolerance=(1e-4, 1e-4), goal_time=0.2)
+    sc = replace(base, controller=replace(base.controller, reference=tr), trajectory=cfg)
+    res = run(sc)
+    n_step = len(STEP_STATE_LABELS)
+    assert res.state.shape == (sc.n_ticks, n_step + len(TRAJECTORY_STATE_LABELS))
+    ctrl, m = Controller(sc.controller), tj.TrajectoryMonitor(cfg)
+    m.start(tr)
+    for j, t in enumerate(res.stamp):  # every tick a new sample here (stamps increase)
+        step = ctrl.step(float(t), res.q[j], res.qd[j])
+        m.update(step.t, step.law.e)
+        assert res.state[j].tolist() == [*step.state_vector(), *m.columns()], j
+    codes = res.state[:, STATE_LABELS.index("trajectory")]
+    assert codes[0] == tj.STATE_CODES[tj.RUNNING] and codes[-1] != tj.STATE_CODES[tj.RUNNING]
+    assert res.state[-1, STATE_LABELS.index("path_violations")] > 0
+    # No trajectory: idle columns. An event replacing the trajectory aborts it there.
+    assert (run(base).state[:, n_step:] == (tj.STATE_CODES[tj.IDLE], 0.0)).all()
+    ev = replace(sc, events=((0.1, replace(sc.controller, reference=hold)),))
+    aborted = run(ev).state
+    after = aborted[:, STATE_LABELS.index("t")] >= 0.1
+    assert (aborted[after, n_step] == tj.STATE_CODES[tj.ABORTED]).all()
+    assert np.array_equal(aborted[~after, n_step:], res.state[~after, n_step:])
