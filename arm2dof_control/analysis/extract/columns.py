@@ -21,7 +21,11 @@ from arm2dof_control.analysis.extract.run import (
     IntArray,
 )
 from arm2dof_control.bag import cdr
-from arm2dof_control.ros_interface import STATE_LABELS
+from arm2dof_control.ros_interface import (
+    STATE_LABELS,
+    STEP_STATE_LABELS,
+    TRAJECTORY_STATE_LABELS,
+)
 
 #: Raw messages a topic buffers before they are parsed together (bounds the buffer).
 _BLOCK = 4096
@@ -29,6 +33,7 @@ _BLOCK = 4096
 _STATE_FIELDS = frozenset(
     {"t", "law_id", "switch_count", "e1", "e2", "tau1", "tau2"}
     | {"tau_raw1", "tau_raw2", "bumpless1", "bumpless2"}
+    | set(TRAJECTORY_STATE_LABELS)
 )
 _STAMP_PATHS = ("header.stamp.sec", "header.stamp.nanosec")
 _Rows = npt.NDArray[np.uint8]
@@ -383,13 +388,15 @@ def _dim_labels(msg: Any) -> tuple[str, ...]:
 
 
 def _state_labels(msg: Any) -> tuple[str, ...]:
+    """The message's labels; unlabelled: ``STATE_LABELS``, or the step's alone for a row of
+    their length (recorded before the trajectory columns)."""
     dims = msg.layout.dim
     if dims:
         label = str(dims[0].label)
         labels = tuple(s.strip() for s in label.split(","))
         if len(labels) > 1:
             return labels
-    return STATE_LABELS
+    return STEP_STATE_LABELS if len(msg.data) == len(STEP_STATE_LABELS) else STATE_LABELS
 
 
 def raise_first_error(name: str, sinks: Iterable[Sink | None]) -> None:

@@ -124,6 +124,11 @@ class Run:
     #: The accepted trajectories (recorded ``~/joint_trajectory`` and the controller's
     #: /diagnostics; :mod:`~arm2dof_control.analysis.extract.trajectories`).
     trajectories: list[TrajectoryWindow] = field(default_factory=list)
+    #: ``~/state``'s trajectory columns (``TRAJECTORY_STATE_LABELS``: the tolerance
+    #: monitor's state code and path violation count) on their times, as ``t_sat``; None
+    #: for a bag recorded before them.
+    t_monitor: FloatArray | None = None
+    monitor: FloatArray | None = None
 
     @property
     def laws(self) -> list[str]:

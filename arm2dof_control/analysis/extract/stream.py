@@ -307,6 +307,18 @@ def _saturation(
     return t_sat, sat
 
 
+def _monitor(
+    st: dict[str, FloatArray], st_stamp: IntArray | None, t0: int
+) -> tuple[FloatArray | None, FloatArray | None]:
+    """The trajectory columns of ``~/state`` (``TRAJECTORY_STATE_LABELS``) on their times;
+    None for a bag recorded before them."""
+    if st_stamp is None or not all(k in st for k in ifc.TRAJECTORY_STATE_LABELS):
+        return None, None
+    cols = np.column_stack([st[k] for k in ifc.TRAJECTORY_STATE_LABELS])
+    t, vals = strictly_increasing((st_stamp - t0).astype(np.float64) * 1e-9, cols)
+    return t, vals
+
+
 def extract_run(
     records: Iterable[Record],
     name: str,
@@ -369,6 +381,7 @@ def extract_run(
     windows = _trajectories(got, st, st_stamp, t0, s_log, t_all, notes)
     del s_log
     t_sat, sat = _saturation(st, st_stamp, t0)
+    t_monitor, monitor = _monitor(st, st_stamp, t0)
 
     run_law = segments[0].law
     return Run(
@@ -396,4 +409,6 @@ def extract_run(
         lost=lost,
         notes=notes,
         trajectories=windows,
+        t_monitor=t_monitor,
+        monitor=monitor,
     )

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from arm2dof_control import bag
+from arm2dof_control import ros_interface as ifc
 from arm2dof_control.analysis import extract as ex
 from arm2dof_control.bag import cdr
 from arm2dof_control.core.laws import law_id
@@ -110,6 +111,7 @@ def irregular(n: int, seed: int) -> list[Record]:
         row.update(e1=0.01, e2=0.02, tau1=tau[0], tau_raw1=tau[0] * (1 + (k % 7 == 0)))
         row.update(law_id=float(law_id("smc" if k < n // 2 else "nismc")))
         row.update(switch_count=float(k >= n // 2), t=(stamp - T0 + 7_000_000) * 1e-9)
+        row.update(trajectory=float(k % 6), path_violations=float(k // 10))
         data = [row[lab] for lab in STATE_LABELS]
         if rng.random() < 0.005:
             data = data[:-1]
@@ -206,3 +208,50 @@ def test_load_run_reports_an_undecodable_message_like_the_reader(tmp_path: Path)
     with pytest.raises(ex.ExtractError) as got:
         ex.load_run(path)
     assert str(got.value) == f"bad: {err.value}"
+
+
+@pytest.mark.parametrize("labelled", [True, False])
+def test_a_bag_recorded_before_the_trajectory_columns_loads_the_same(
+    synth, tmp_path: Path, labelled: bool
+) -> None:
+    # ~/state is read by label: a bag with only the step's 25 columns (labelled, or not
+    # labelled at all) gives the same run, its trajectory columns absent (None).
+    spec = synth.Spec(switch_at=1.0)
+    evts = synth.events(spec)
+    n_step = len(ifc.STEP_STATE_LABELS)
+    new, old = [], []
+    k = 0
+    for log, pub, topic, msg in evts:
+        row = msg
+        if topic == ifc.STATE.path:
+            data = list(msg["data"])
+            assert len(data) == len(ifc.STATE_LABELS)
+            data[n_step:] = [float(k % 6), float(k // 100)]
+            k += 1
+            row = {"layout": {"dim": [dict(msg["layout"]["dim"][0])], "data_offset": 0}}
+            row["data"] = data
+            label = ifc.layout_label(ifc.STEP_STATE_LABELS) if labelled else ""
+            dim = {"label": label, "size": n_step, "stride": n_step}
+            short = {"layout": {"dim": [dim], "data_offset": 0}, "data": data[:n_step]}
+            old.append((log, pub, topic, short))
+        else:
+            old.append((log, pub, topic, msg))
+        new.append((log, pub, topic, row))
+    runs = {}
+    for name, ev in (("new", new), ("old", old)):
+        path = synth.write_bag(tmp_path / f"{name}.mcap", ev)
+        with bag.BagReader(path) as reader:
+            topics = list(reader.topics)
+            raw = ex.extract_run(reader.messages(topics, raw=True), name="a")
+            dec = ex.extract_run(reader.messages(topics), name="a")
+        assert_same_run(raw, dec)
+        runs[name] = raw
+    got, before = runs["new"], runs["old"]
+    assert before.t_monitor is None and before.monitor is None
+    assert got.t_monitor is not None and got.monitor is not None
+    np.testing.assert_array_equal(got.t_monitor, got.t_sat)
+    assert set(got.monitor[:, 0]) == {float(x) for x in range(6)}
+    assert got.monitor[-1, 1] > 0
+    rest = dataclasses.replace(got, t_monitor=None, monitor=None)
+    assert_same_run(rest, before)
+    assert before.laws == ["smc", "hnismc"] and before.sat is not None
