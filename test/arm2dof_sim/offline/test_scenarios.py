@@ -76,3 +76,13 @@ def test_values_of_records_both_nodes_full_parameter_sets() -> None:
     assert vals["arm2dof_controller"]["nismc.alpha"] == [800.0, 800.0]
     assert sim_config(vals["arm2dof_sim"]).sim == sc.sim
     assert controller_config(vals["arm2dof_controller"]).core == sc.controller
+
+
+def test_the_controllers_trajectory_tolerances_reach_the_scenario_and_its_values() -> None:
+    sc = scenarios.build(
+        "smc", None, {"trajectory.path_tolerance": 0.01, "trajectory.goal_time": 2.0}
+    )
+    assert sc.trajectory.path_tolerance == (0.01, 0.01) and sc.trajectory.goal_time == 2.0
+    assert default_scenario("smc").trajectory == controller_config({}).trajectory
+    vals = scenarios.values_of(sc)
+    assert controller_config(vals["arm2dof_controller"]).trajectory == sc.trajectory
