@@ -26,13 +26,14 @@ its readers have it.
 
 Trajectories (``trajectory_msgs/JointTrajectory`` on ``~/joint_trajectory``, only while
 active): :class:`arm2dof_control.ros.trajectory_input.TrajectoryInput` takes, refuses or
-aborts them and judges the tolerances (``trajectory.*``, on /diagnostics with the law times
-of the latest accepted trajectory; a status goes out at once on each acceptance, refusal
-and abort and on a change of the tolerances, so a bag of /diagnostics holds every one of
-them); the node is its host (time origin: the stamp of the first accepted sample). A law
-restart (activation, an input gap) or a fault clear while a trajectory or hold was in
-force holds the latest measured position at rest. After its last point a trajectory holds
-its goal.
+aborts them and judges the tolerances (``trajectory.*``, on every step before it is
+published: the monitor's state and path violation count end its ``~/state`` row; on
+/diagnostics with the law times of the latest accepted trajectory; a status goes out at
+once on each acceptance, refusal and abort and on a change of the tolerances, so a bag of
+/diagnostics holds every one of them); the node is its host (time origin: the stamp of
+the first accepted sample). A law restart (activation, an input gap) or a fault clear
+while a trajectory or hold was in force holds the latest measured position at rest. After
+its last point a trajectory holds its goal.
 
 Law time is ``t = (stamp_ns - origin_ns) * 1e-9`` with ``origin_ns`` the stamp of the first
 accepted sample, exactly as in the offline engine (docs/architecture.md, "Time base").

@@ -32,7 +32,8 @@ again whenever a live parameter change alters that text.
 - ``~/joint_trajectory`` (trajectory_msgs/JointTrajectory): with ``control: internal``
   and the cycle running, taken, refused or aborted as by controller_node
   (:class:`arm2dof_control.ros.trajectory_input.TrajectoryInput`; law time 0 = the
-  activation's stamp), tolerances judged on every cycle and reported on /diagnostics; with
+  activation's stamp), tolerances judged on every cycle before its step is published and
+  reported on /diagnostics and in ``~/state``'s trajectory columns; with
   ``control: external`` every trajectory is refused with that reason (the law runs in the
   node that sends the commands). An activation (also after a fault and ``~/recover``) while
   a trajectory or hold was in force holds the position measured in its first cycle, at
