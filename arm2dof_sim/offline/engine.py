@@ -58,7 +58,12 @@ from arm2dof_control.core.laws import (
 )
 from arm2dof_control.core.model import ArmParams
 from arm2dof_control.core.reference import Sine
-from arm2dof_control.core.trajectory import Trajectory, TrajectoryConfig, monitor_columns
+from arm2dof_control.core.trajectory import (
+    Trajectory,
+    TrajectoryConfig,
+    TrajectoryMonitor,
+    monitor_columns,
+)
 from arm2dof_control.errors import Arm2dofError
 from arm2dof_control.ros_interface import STATE_LABELS, STEP_STATE_LABELS
 from arm2dof_sim.plant import DisturbanceParams, FrictionParams, PlantParams, default_arm
@@ -148,22 +153,23 @@ def trajectory_columns(scenario: Scenario, step_state: FloatArray) -> FloatArray
     (:func:`~arm2dof_control.core.trajectory.monitor_columns`; idle unless the reference
     is a :class:`~arm2dof_control.core.trajectory.Trajectory`, which an event replacing
     the reference aborts)."""
-    ref = scenario.controller.reference
-    traj = ref if isinstance(ref, Trajectory) else None
+    traj = scenario.controller.reference
+    if not isinstance(traj, Trajectory):  # the idle columns on every row (cheap: no replay)
+        idle = TrajectoryMonitor(scenario.trajectory).columns()
+        return np.tile(np.array(idle, dtype=float), (step_state.shape[0], 1))
     col = {k: i for i, k in enumerate(STEP_STATE_LABELS)}
     t = step_state[:, col["t"]]
     t_abort = math.inf
-    if traj is not None:
-        period = scenario.control_period_ns
-        for when, cfg in scenario.events:
-            if cfg.reference != traj:
-                # the first step at or after the event's tick (a tick may repeat a step)
-                j = -(-round(when * 1e9) // period)
-                while 0 < j < t.shape[0] and t[j] <= t[j - 1]:
-                    j += 1
-                if j < t.shape[0]:
-                    t_abort = float(t[j])
-                break
+    period = scenario.control_period_ns
+    for when, cfg in scenario.events:
+        if cfg.reference != traj:
+            # the first step at or after the event's tick (a tick may repeat a step)
+            j = -(-round(when * 1e9) // period)
+            while 0 < j < t.shape[0] and t[j] <= t[j - 1]:
+                j += 1
+            if j < t.shape[0]:
+                t_abort = float(t[j])
+            break
     e = step_state[:, [col["e1"], col["e2"]]]
     cols = monitor_columns(t.tolist(), e.tolist(), traj, scenario.trajectory, t_abort)
     return np.array(cols, dtype=float).reshape(len(cols), 2)

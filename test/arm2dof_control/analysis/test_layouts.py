@@ -310,11 +310,12 @@ def plotjuggler_errors(root: ET.Element) -> list[str]:
 
 def test_the_plotjuggler_checker_finds_planted_mistakes() -> None:
     assert plotjuggler_errors(live_view.plotjuggler_layout()) == []
+    n_state = len(ifc.STATE_LABELS)
     for wrong, fragment in (
         ("/joint_state/shoulder/position", "on no arm2dof topic"),
         ("/joint_states/wrist/position", "not <joint>/"),
         ("/joint_states/shoulder/angle", "not <joint>/"),
-        ("/arm2dof_controller/state/data[25]", "index past the 25 entries"),
+        (f"{ifc.STATE.path}/data[{n_state}]", f"index past the {n_state} entries"),
         ("/arm2dof_controller/state/data", "an array without an index"),
         ("/arm2dof_controller/state/values[0]", "no field 'values[0]'"),
         ("/arm2dof_controller/state/layout/dim[0]/label", "is a string, not a number"),
