@@ -26,13 +26,14 @@ its readers have it.
 
 Trajectories (``trajectory_msgs/JointTrajectory`` on ``~/joint_trajectory``, only while
 active): :class:`arm2dof_control.ros.trajectory_input.TrajectoryInput` takes, refuses or
-aborts them and judges the tolerances (``trajectory.*``, on /diagnostics with the law times
-of the latest accepted trajectory; a status goes out at once on each acceptance, refusal
-and abort and on a change of the tolerances, so a bag of /diagnostics holds every one of
-them); the node is its host (time origin: the stamp of the first accepted sample). A law
-restart (activation, an input gap) or a fault clear while a trajectory or hold was in
-force holds the latest measured position at rest. After its last point a trajectory holds
-its goal.
+aborts them and judges the tolerances (``trajectory.*``, on every step before it is
+published: the monitor's state and path violation count end its ``~/state`` row; on
+/diagnostics with the law times of the latest accepted trajectory; a status goes out at
+once on each acceptance, refusal and abort and on a change of the tolerances, so a bag of
+/diagnostics holds every one of them); the node is its host (time origin: the stamp of
+the first accepted sample). A law restart (activation, an input gap) or a fault clear
+while a trajectory or hold was in force holds the latest measured position at rest. After
+its last point a trajectory holds its goal.
 
 Law time is ``t = (stamp_ns - origin_ns) * 1e-9`` with ``origin_ns`` the stamp of the first
 accepted sample, exactly as in the offline engine (docs/architecture.md, "Time base").
@@ -533,10 +534,11 @@ class ControllerNode(LifecycleNode):
         except InputRejected as exc:  # a bound lowered between parse and step
             self._reject("bounds", str(exc))
             return
-        self._publish_step(sample, step)
-        self.trajectory.update(step)
+        self._publish_step(sample, step, self.trajectory.update(step))
 
-    def _publish_step(self, sample: Sample, step: ControlStep) -> None:
+    def _publish_step(
+        self, sample: Sample, step: ControlStep, trajectory: tuple[float, float]
+    ) -> None:
         self.steps += 1
         self._steps_window += 1
         sat = step.saturated
@@ -555,7 +557,7 @@ class ControllerNode(LifecycleNode):
         stamp.sec, stamp.nanosec = divmod(st_ns, 1_000_000_000)
         self.pub_reference.publish(ref)
         state = self._msg_state
-        state.data = step.state_vector()
+        state.data = [*step.state_vector(), *trajectory]
         self.pub_state.publish(state)
         if self.controller.fault_count != self._faults_seen:
             self._faults_seen = self.controller.fault_count
