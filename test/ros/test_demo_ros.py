@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from arm2dof_control import ros_interface as ifc
 from arm2dof_control.apps.processes import wait_until
 
 
@@ -207,6 +208,9 @@ def test_ten_lockstep_runs_record_every_message_and_equal_the_offline_metrics(
             _assert_close(got["segments"], want["segments"], f"run {i} ({law})")
             seq = _sequence_counts(run_dir / "bags" / law)
             for topic, c in seq.items():
+                if topic == ifc.JOINT_TRAJECTORY.path:  # an input: nothing publishes it here
+                    assert c.received == 0 and c.publishers == 0, (i, topic, c)
+                    continue
                 assert c.complete or (topic == "/diagnostics" and not c.checked), (i, topic, c)
             _assert_one_time_base(run_dir / "bags" / law, law)
             i += 1

@@ -356,7 +356,8 @@ def test_far_future_stamp_is_rejected_and_a_restarted_source_recovers(
     vals = sim.diag_values()
     assert vals["rejected_stamp"] == "0", vals  # (the last sample goes stale again by now)
     # The restarted stamps start a new law time origin: t = 0 at the first of them.
-    state_by_t = [m.data[-1] for m in sim.state[-5:]]
+    t_col = ifc.STATE_LABELS.index("t")
+    state_by_t = [m.data[t_col] for m in sim.state[-5:]]
     assert state_by_t == pytest.approx([k * PERIOD_S for k in range(5)], abs=1e-12)
 
 
