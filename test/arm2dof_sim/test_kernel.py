@@ -326,13 +326,8 @@ def test_the_sources_digest_changes_with_any_one_source(
     assert kernel.sources_digest(tuple(paths)) != before
 
 
-def _start_kernel(pkg: Path, cache: Path) -> tuple[int, int]:
-    """(cache hits, cache misses) of ``advance_substeps`` in a fresh process on ``pkg``."""
-    code = (
-        "from arm2dof_sim.simulator import fast_kernel\n"
-        "s = fast_kernel().advance_substeps.stats\n"
-        "print(sum(s.cache_hits.values()), sum(s.cache_misses.values()))\n"
-    )
+def _cache_stats(pkg: Path, cache: Path, code: str, timeout: float) -> tuple[int, int]:
+    """(cache hits, cache misses) that ``code`` prints, run in a fresh process on ``pkg``."""
     env = {k: v for k, v in os.environ.items() if k != "ARM2DOF_SIM_FAST"}
     env.update(NUMBA_CACHE_DIR=str(cache), PYTHONPATH=str(pkg))
     out = subprocess.run(
@@ -342,11 +337,21 @@ def _start_kernel(pkg: Path, cache: Path) -> tuple[int, int]:
         env=env,
         capture_output=True,
         text=True,
-        timeout=240,
+        timeout=timeout,
     )
     assert out.returncode == 0, out.stderr
     hits, misses = out.stdout.split()
     return int(hits), int(misses)
+
+
+def _start_kernel(pkg: Path, cache: Path) -> tuple[int, int]:
+    """(cache hits, cache misses) of ``advance_substeps`` in a fresh process on ``pkg``."""
+    code = (
+        "from arm2dof_sim.simulator import fast_kernel\n"
+        "s = fast_kernel().advance_substeps.stats\n"
+        "print(sum(s.cache_hits.values()), sum(s.cache_misses.values()))\n"
+    )
+    return _cache_stats(pkg, cache, code, 240)
 
 
 def _start_tick(pkg: Path, cache: Path) -> tuple[int, int]:
@@ -359,20 +364,7 @@ def _start_tick(pkg: Path, cache: Path) -> tuple[int, int]:
         "s = engine.compiled_tick().run_loop.stats\n"
         "print(sum(s.cache_hits.values()), sum(s.cache_misses.values()))\n"
     )
-    env = {k: v for k, v in os.environ.items() if k != "ARM2DOF_SIM_FAST"}
-    env.update(NUMBA_CACHE_DIR=str(cache), PYTHONPATH=str(pkg))
-    out = subprocess.run(
-        [sys.executable, "-c", code],
-        check=False,
-        cwd=pkg,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert out.returncode == 0, out.stderr
-    hits, misses = out.stdout.split()
-    return int(hits), int(misses)
+    return _cache_stats(pkg, cache, code, 600)
 
 
 @pytest.mark.slow
